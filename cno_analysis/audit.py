@@ -1,0 +1,160 @@
+"""Equation audit: is the force of (eq. 7) the negative gradient of the potential of (eq. 6)?
+
+The printed eq. 6, U_i = -sum_j (c_a e^{-r^2/l_a} + c_r e^{-r^2/l_r}), is differentiated by CasADi
+and compared with eq. 7 as printed. They disagree: eq. 6's negative gradient has the repulsive
+term with the opposite sign (both Gaussians attract). The potential whose negative gradient *is*
+eq. 7 is u(r) = c_r e^{-r^2/l_r} - c_a e^{-r^2/l_a}; the toolkit uses it. The audit decides each
+term separately by switching the other term off (c_r = 0 or c_a = 0) in the same Functions, so no
+formula is restated here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .model import symbolic as sym
+from .status import FAIL, PASS, Check, CheckSection
+
+__all__ = ["AuditResult", "audit_equations", "check_section", "MATCH_RTOL"]
+
+#: Relative agreement that counts as "the same expression": a few hundred ulps of the
+#: evaluated force (exp and products only; no cancellation at the sample points chosen).
+MATCH_RTOL = 1e-12
+
+
+@dataclass(frozen=True)
+class AuditResult:
+    """Outcome of the eq. 6 / eq. 7 audit.
+
+    Attributes
+    ----------
+    eq6_matches_eq7 : bool
+        -grad(eq. 6 as printed) equals eq. 7 as printed at every sample.
+    corrected_matches_eq7 : bool
+        -grad u with u = c_r e^{-r^2/l_r} - c_a e^{-r^2/l_a} equals eq. 7 at every sample.
+    attractive_term_sign : str
+        ``"same"`` or ``"opposite"``: eq. 6's attractive term against eq. 7's.
+    repulsive_term_sign : str
+        ``"same"`` or ``"opposite"``: eq. 6's repulsive term against eq. 7's.
+    eq6_max_rel_error, corrected_max_rel_error : float
+        Largest |difference| / |eq. 7| over the samples.
+    n_samples : int
+    """
+
+    eq6_matches_eq7: bool
+    corrected_matches_eq7: bool
+    attractive_term_sign: str
+    repulsive_term_sign: str
+    eq6_max_rel_error: float
+    corrected_max_rel_error: float
+    n_samples: int
+
+    @property
+    def explanation(self) -> str:
+        if self.eq6_matches_eq7:
+            return "eq. 7 is the negative gradient of eq. 6 as printed"
+        terms = [name for name, s in (("attractive", self.attractive_term_sign),
+                                      ("repulsive", self.repulsive_term_sign)) if s == "opposite"]
+        return (f"-grad(eq. 6 as printed) differs from eq. 7 in the sign of the {' and '.join(terms)} "
+                f"term (max relative error {self.eq6_max_rel_error:.3g}); the potential consistent "
+                f"with eq. 7 is u(r) = c_r exp(-r^2/l_r) - c_a exp(-r^2/l_a)")
+
+    def to_dict(self) -> dict:
+        return {
+            "eq6_matches_eq7": self.eq6_matches_eq7,
+            "corrected_matches_eq7": self.corrected_matches_eq7,
+            "attractive_term_sign": self.attractive_term_sign,
+            "repulsive_term_sign": self.repulsive_term_sign,
+            "eq6_max_rel_error": self.eq6_max_rel_error,
+            "corrected_max_rel_error": self.corrected_max_rel_error,
+            "n_samples": self.n_samples,
+            "potential_used": "u(r) = c_r*exp(-r^2/l_r) - c_a*exp(-r^2/l_a)",
+            "explanation": self.explanation,
+        }
+
+
+def _neg_grad(potential_fn: ca.Function) -> ca.Function:
+    d = ca.SX.sym("d", 2)
+    theta = ca.SX.sym("potential", 4)
+    g = -ca.gradient(potential_fn(d, theta), d)
+    return ca.Function(f"neg_grad_{potential_fn.name()}", [d, theta], [g], ["d", "potential"], ["f"])
+
+
+def _max_rel_error(a_fn: ca.Function, b_fn: ca.Function, points, thetas) -> float:
+    worst = 0.0
+    for theta in thetas:
+        for d in points:
+            a = np.asarray(a_fn(d, theta)).ravel()
+            b = np.asarray(b_fn(d, theta)).ravel()
+            scale = max(np.linalg.norm(b), np.finfo(float).tiny)
+            worst = max(worst, float(np.linalg.norm(a - b) / scale))
+    return worst
+
+
+def audit_equations(potential=None, n_points: int = 24, seed: int = 0) -> AuditResult:
+    """Compare -grad(eq. 6) and -grad(u) with eq. 7 at sample points.
+
+    Parameters
+    ----------
+    potential : PotentialParams, optional
+        Included among the sampled parameter sets (with four fixed others).
+    n_points : int
+        Relative positions sampled uniformly in the square [-1.5, 1.5]^2 (away from 0).
+    """
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(-1.5, 1.5, size=(n_points, 2))
+    points = points[np.linalg.norm(points, axis=1) > 0.05]
+    thetas = [[1.0, 1.0, 1.0, 0.1], [2.0, 0.5, 3.0, 0.2], [0.5, 3.0, 1.5, 0.7], [1.0, 0.2, 1.0, 1.0]]
+    if potential is not None:
+        thetas.append(sym.potential_vector(potential))
+    eq6 = _neg_grad(sym.pair_potential_eq6_printed())
+    eq7 = sym.pair_force_eq7_printed()
+    corrected = _neg_grad(sym.pair_potential())
+
+    eq6_err = _max_rel_error(eq6, eq7, points, thetas)
+    corr_err = _max_rel_error(corrected, eq7, points, thetas)
+
+    def term_sign(switch_off: int) -> str:
+        # Zero one strength (c_a is index 0, c_r index 2) to isolate the other term.
+        only = [list(t) for t in thetas]
+        for t in only:
+            t[switch_off] = 0.0
+        same = _max_rel_error(eq6, eq7, points, only)
+        flipped = _max_rel_error(_negated(eq6), eq7, points, only)
+        if same <= MATCH_RTOL:
+            return "same"
+        if flipped <= MATCH_RTOL:
+            return "opposite"
+        return "different"
+
+    return AuditResult(
+        eq6_matches_eq7=eq6_err <= MATCH_RTOL,
+        corrected_matches_eq7=corr_err <= MATCH_RTOL,
+        attractive_term_sign=term_sign(2),
+        repulsive_term_sign=term_sign(0),
+        eq6_max_rel_error=eq6_err,
+        corrected_max_rel_error=corr_err,
+        n_samples=len(points) * len(thetas),
+    )
+
+
+def _negated(fn: ca.Function) -> ca.Function:
+    d = ca.SX.sym("d", 2)
+    theta = ca.SX.sym("potential", 4)
+    return ca.Function(f"minus_{fn.name()}", [d, theta], [-fn(d, theta)], ["d", "potential"], ["f"])
+
+
+def check_section(params) -> CheckSection:
+    """The ``audit`` section of ``check`` (CONTRACT.md s. 2)."""
+    result = audit_equations(params.potential)
+    ok = result.corrected_matches_eq7
+    check = Check(
+        "audit.eq6_vs_eq7",
+        PASS if ok else FAIL,
+        result.explanation + ("; the toolkit uses that potential" if ok else
+                              "; the corrected potential does NOT reproduce eq. 7"),
+    )
+    return CheckSection("audit", result.to_dict(), [check])

@@ -1,0 +1,308 @@
+"""Two robots under the pair potential: equilibrium spacing, its stability, and Theorem 1.
+
+The pair energy (eq. 6-7, repulsive sign as in eq. 7) is u(r) = c_r e^{-r^2/l_r} - c_a e^{-r^2/l_a}.
+Its non-trivial stationary distance solves u'(r) = 0, r > 0, which has the closed form
+(derivation in ``proofs/theorem1.md``)::
+
+    r*^2 = l_a l_r ln(c_r l_a / (c_a l_r)) / (l_a - l_r),
+
+existing iff r*^2 > 0. At r*, the Hessian of u(|p|) for p in R^2 has the radial eigenvalue
+u''(r*) = 4 r*^2 E (1/l_r - 1/l_a), E = (c_a/l_a) e^{-r*^2/l_a}, and the tangential eigenvalue
+u'(r*)/r* = 0 (rotating the pair costs nothing). So the equilibrium is a stable ring of minima iff
+l_a > l_r and c_r l_a > c_a l_r; Theorem 1's printed condition is equivalent (the exponent l_a/l_r
+is positive and changes nothing).
+
+The closed form is the reference; the toolkit's figure is the CasADi rootfinder on the symbolic
+gradient, started from a sign-change bracket found on a grid, never from the closed form.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .model import numeric as num
+from .model import symbolic as sym
+from .status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
+
+__all__ = [
+    "SPACING_RTOL",
+    "PairAnalysis",
+    "Theorem1Result",
+    "closed_form_spacing",
+    "rootfinder_spacing",
+    "pair_hessian",
+    "analyse_pair",
+    "theorem1",
+    "check_section",
+    "theorem1_check_section",
+]
+
+#: Required agreement between the closed form and the rootfinder (issue 2: 1e-9 relative).
+SPACING_RTOL = 1e-9
+#: Newton stops at |u'(r)/r| below this (u'/r is O(c/l); 1e-14 is ~100 ulps of that scale).
+ROOT_ABSTOL = 1e-14
+
+
+def closed_form_spacing(potential) -> float | None:
+    """r* from the closed form, or ``None`` when u'(r) = 0 has no root r > 0."""
+    c_a, l_a, c_r, l_r = sym.potential_vector(potential)
+    r2 = l_a * l_r * math.log(c_r * l_a / (c_a * l_r)) / (l_a - l_r)
+    return math.sqrt(r2) if r2 > 0 else None
+
+
+@dataclass(frozen=True)
+class RootResult:
+    """Outcome of the rootfinder: ``status`` is ``"found"``, ``"none"`` (no sign change of u'/r
+    on (0, r_max]) or ``"failed"`` (the solver did not converge)."""
+
+    status: str
+    spacing: float | None
+    residual: float | None
+    message: str
+
+
+def _bracket(potential, r_max: float, n_grid: int = 4000) -> tuple[float, float] | None:
+    # g(r) = u'(r)/r is continuous on (0, inf) and has the same roots as u' there.
+    r = np.geomspace(1e-6 * r_max, r_max, n_grid)
+    _, du, _ = num.radial(r, potential)
+    g = du / r
+    idx = np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]
+    if idx.size == 0:
+        return None
+    i = int(idx[0])
+    return float(r[i]), float(r[i + 1])
+
+
+def rootfinder_spacing(potential) -> RootResult:
+    """r* by CasADi's Newton rootfinder on the symbolic radial gradient u'(r)/r.
+
+    The search range is r <= 10 sqrt(max(l_a, l_r)): beyond it both Gaussians are below e^{-100}
+    and u' cannot change sign in floating point.
+    """
+    theta = num.theta(potential)
+    r_max = 10.0 * math.sqrt(max(potential.l_a, potential.l_r))
+    bracket = _bracket(potential, r_max)
+    if bracket is None:
+        return RootResult("none", None, None, f"u'(r)/r has no sign change on (0, {r_max:.3g}]")
+    r = ca.SX.sym("r")
+    _, du, _ = sym.radial_profile()(r, theta)
+    # Solve in s = log r so Newton cannot step to r <= 0.
+    s = ca.SX.sym("s")
+    g = ca.substitute(du / r, r, ca.exp(s))
+    residual = ca.Function("radial_gradient_residual", [s], [g], ["log_r"], ["g"])
+    solver = ca.rootfinder("pair_spacing", "newton", residual,
+                           {"abstol": ROOT_ABSTOL, "max_iter": 100, "error_on_fail": False})
+    s0 = math.log(0.5 * (bracket[0] + bracket[1]))
+    s_star = float(solver(s0))
+    ok = solver.stats().get("success", False)
+    r_star = math.exp(s_star)
+    res = abs(float(residual(s_star)))
+    inside = bracket[0] * 0.5 <= r_star <= bracket[1] * 2.0
+    if not ok or not math.isfinite(r_star) or not inside:
+        return RootResult("failed", None, res,
+                          f"Newton did not converge inside the bracket {bracket} "
+                          f"(return status {solver.stats().get('return_status')})")
+    return RootResult("found", r_star, res, "converged")
+
+
+def pair_hessian(r: float, potential) -> np.ndarray:
+    """Hessian of the pair energy u(|p|) at p = (r, 0): minus the pair-force Jacobian (eq. 7)."""
+    _, jac = num.pair_force_batch([[r, 0.0]], potential)
+    return -jac[0]
+
+
+@dataclass(frozen=True)
+class PairAnalysis:
+    """Everything known about two robots under the pair potential.
+
+    Attributes
+    ----------
+    exists : bool
+        u'(r) = 0 has a root r* > 0.
+    spacing : float or None
+        r* from the rootfinder (``None`` when no equilibrium exists).
+    closed_form_spacing : float or None
+    spacing_rel_error : float or None
+        |rootfinder - closed form| / closed form.
+    rootfinder_status : str
+    stable : bool
+        Radial Hessian eigenvalue > 0 at r* (the tangential one is exactly 0).
+    hessian_eigenvalues : list[float] or None
+        [radial, tangential] of the 2x2 Hessian of u(|p|) at |p| = r*.
+    sensed_at_equilibrium : bool
+        r* < s_d: a neighbour at the equilibrium distance is sensed at all.
+    cutoff_force_jump : float
+        |f| just inside s_d (0 when s_d is infinite): the force drops to 0 outside.
+    max_force : float
+        Largest |f| over r, for scale.
+    equilibrium_energy : float or None
+        u(r*).
+    """
+
+    exists: bool
+    spacing: float | None
+    closed_form_spacing: float | None
+    spacing_rel_error: float | None
+    rootfinder_status: str
+    rootfinder_message: str
+    stable: bool
+    hessian_eigenvalues: list[float] | None
+    sensed_at_equilibrium: bool
+    cutoff_force_jump: float
+    max_force: float
+    equilibrium_energy: float | None
+
+    def to_dict(self) -> dict:
+        return {
+            "exists": self.exists,
+            "spacing": self.spacing,
+            "stable": self.stable,
+            "hessian_eigenvalues": self.hessian_eigenvalues,
+            "sensed_at_equilibrium": self.sensed_at_equilibrium,
+            "closed_form_spacing": self.closed_form_spacing,
+            "spacing_rel_error": self.spacing_rel_error,
+            "rootfinder_status": self.rootfinder_status,
+            "cutoff_force_jump": self.cutoff_force_jump,
+            "max_force": self.max_force,
+            "equilibrium_energy": self.equilibrium_energy,
+        }
+
+
+def _max_force(potential) -> float:
+    r = np.geomspace(1e-4, 10.0 * math.sqrt(max(potential.l_a, potential.l_r)), 4000)
+    _, du, _ = num.radial(r, potential)
+    return float(np.max(np.abs(du)))
+
+
+def analyse_pair(potential) -> PairAnalysis:
+    """Equilibrium spacing, Hessian and sensing of two robots (eq. 6-7, Theorem 1).
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> round(analyse_pair(DEFAULT.potential).spacing, 6)     # Fig. 5 parameters
+    0.505809
+    """
+    closed = closed_form_spacing(potential)
+    root = rootfinder_spacing(potential)
+    s_d = potential.sensing_distance
+    jump = 0.0
+    if math.isfinite(s_d):
+        _, du, _ = num.radial(np.array([s_d]), potential)
+        jump = float(abs(du[0]))
+    spacing = root.spacing
+    rel = None
+    if spacing is not None and closed is not None:
+        rel = abs(spacing - closed) / closed
+    if spacing is None:
+        return PairAnalysis(False, None, closed, rel, root.status, root.message, False, None,
+                            False, jump, _max_force(potential), None)
+    hess = pair_hessian(spacing, potential)
+    radial = float(hess[0, 0])       # along p = (r, 0)
+    tangential = float(hess[1, 1])   # across it; off-diagonals vanish by symmetry
+    u, _, _ = num.radial(np.array([spacing]), potential)
+    return PairAnalysis(
+        exists=True,
+        spacing=spacing,
+        closed_form_spacing=closed,
+        spacing_rel_error=rel,
+        rootfinder_status=root.status,
+        rootfinder_message=root.message,
+        stable=radial > 0,
+        hessian_eigenvalues=[radial, tangential],
+        sensed_at_equilibrium=spacing < s_d,
+        cutoff_force_jump=jump,
+        max_force=_max_force(potential),
+        equilibrium_energy=float(u[0]),
+    )
+
+
+@dataclass(frozen=True)
+class Theorem1Result:
+    """Theorem 1's printed condition against the derived one.
+
+    ``printed``: l_a > l_r and (c_r l_a / (c_a l_r))^(l_a/l_r) > 1, evaluated as
+    (l_a/l_r) ln(c_r l_a/(c_a l_r)) > 0 (the same inequality, immune to overflow).
+    ``derived``: a pair equilibrium exists and is stable, l_a > l_r and c_r l_a > c_a l_r.
+    ``claim_holds_for_pair``: derived and sensed (r* < s_d); the theorem omits the cut-off.
+    """
+
+    printed: bool
+    derived: bool
+    sensed: bool
+
+    @property
+    def claim_holds_for_pair(self) -> bool:
+        return self.derived and self.sensed
+
+    def to_dict(self) -> dict:
+        return {
+            "printed": self.printed,
+            "derived": self.derived,
+            "equivalent": "proved: x^(l_a/l_r) > 1 <=> ln x > 0 since l_a/l_r > 0 (proofs/theorem1.md)",
+            "sensed_at_equilibrium": self.sensed,
+            "claim_holds_for_pair": self.claim_holds_for_pair,
+            "caveats": [
+                "the condition ignores the sensing cut-off: a neighbour at r* is felt only if r* < s_d",
+                "with more than one neighbour the distances are not r*: they follow the N-robot "
+                "equilibrium of (eq. 10) (see the formation section)",
+            ],
+        }
+
+
+def theorem1(potential, pair: PairAnalysis | None = None) -> Theorem1Result:
+    """Evaluate Theorem 1's printed condition and the exact condition derived from u."""
+    c_a, l_a, c_r, l_r = sym.potential_vector(potential)
+    printed = l_a > l_r and (l_a / l_r) * math.log(c_r * l_a / (c_a * l_r)) > 0
+    pair = pair or analyse_pair(potential)
+    return Theorem1Result(printed=printed, derived=pair.exists and pair.stable,
+                          sensed=pair.sensed_at_equilibrium)
+
+
+def check_section(params) -> CheckSection:
+    """The ``pair`` section of ``check`` (CONTRACT.md s. 2)."""
+    p = analyse_pair(params.potential)
+    checks = []
+    if p.rootfinder_status == "failed":
+        checks.append(Check("pair.rootfinder", INCONCLUSIVE, p.rootfinder_message))
+    elif p.exists:
+        agree = p.spacing_rel_error is not None and p.spacing_rel_error <= SPACING_RTOL
+        checks.append(Check(
+            "pair.rootfinder", PASS if agree else INCONCLUSIVE,
+            f"CasADi rootfinder r* = {p.spacing:.12g}, closed form {p.closed_form_spacing!r}, "
+            f"relative difference {p.spacing_rel_error!r} (required <= {SPACING_RTOL:g})"))
+    if p.exists:
+        radial, tangential = p.hessian_eigenvalues
+        checks.append(Check(
+            "pair.equilibrium", PASS if p.stable else FAIL,
+            f"r* = {p.spacing:.6g}; Hessian eigenvalues radial {radial:.6g}, tangential "
+            f"{tangential:.3g} (rotation of the pair, neutral); "
+            + ("stable" if p.stable else "unstable: a maximum of the pair energy")))
+        jump = (f"; the force jumps from {p.cutoff_force_jump:.3g} to 0 at s_d "
+                f"({p.cutoff_force_jump / p.max_force:.2%} of the peak force)"
+                if math.isfinite(params.potential.sensing_distance) else "")
+        checks.append(Check(
+            "pair.sensed", PASS if p.sensed_at_equilibrium else FAIL,
+            f"r* = {p.spacing:.6g} {'<' if p.sensed_at_equilibrium else '>='} s_d = "
+            f"{params.potential.sensing_distance:g}{jump}"))
+    else:
+        checks.append(Check("pair.equilibrium", FAIL,
+                            "no equilibrium spacing: u'(r) = 0 has no root r > 0 "
+                            f"({p.rootfinder_message})"))
+    return CheckSection("pair", p.to_dict(), checks)
+
+
+def theorem1_check_section(params) -> CheckSection:
+    """The ``theorem1`` section of ``check`` (CONTRACT.md s. 2)."""
+    t = theorem1(params.potential)
+    if t.printed != t.derived:  # proved impossible; reaching it means a numerical fault
+        status, detail = INCONCLUSIVE, "printed and derived conditions disagree (numerical fault)"
+    elif t.printed:
+        status, detail = PASS, "l_a > l_r and c_r l_a > c_a l_r: Theorem 1's condition holds"
+    else:
+        status, detail = FAIL, "Theorem 1's condition fails: no stable pair spacing"
+    return CheckSection("theorem1", t.to_dict(), [Check("theorem1.condition", status, detail)])

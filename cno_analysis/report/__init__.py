@@ -1,0 +1,1 @@
+"""Figures and report writers. matplotlib is imported only inside this package."""

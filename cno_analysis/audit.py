@@ -10,6 +10,7 @@ formula is restated here.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -76,6 +77,7 @@ class AuditResult:
         }
 
 
+@functools.cache
 def _neg_grad(potential_fn: ca.Function) -> ca.Function:
     d = ca.SX.sym("d", 2)
     theta = ca.SX.sym("potential", 4)
@@ -83,15 +85,24 @@ def _neg_grad(potential_fn: ca.Function) -> ca.Function:
     return ca.Function(f"neg_grad_{potential_fn.name()}", [d, theta], [g], ["d", "potential"], ["f"])
 
 
+@functools.cache
+def _negated(fn: ca.Function) -> ca.Function:
+    d = ca.SX.sym("d", 2)
+    theta = ca.SX.sym("potential", 4)
+    return ca.Function(f"minus_{fn.name()}", [d, theta], [-fn(d, theta)], ["d", "potential"], ["f"])
+
+
 def _max_rel_error(a_fn: ca.Function, b_fn: ca.Function, points, thetas) -> float:
-    worst = 0.0
-    for theta in thetas:
-        for d in points:
-            a = np.asarray(a_fn(d, theta)).ravel()
-            b = np.asarray(b_fn(d, theta)).ravel()
-            scale = max(np.linalg.norm(b), np.finfo(float).tiny)
-            worst = max(worst, float(np.linalg.norm(a - b) / scale))
-    return worst
+    """max over all (point, parameter set) pairs of |a - b| / |b|, evaluated in one mapped call."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    thetas = np.asarray(thetas, dtype=float).reshape(-1, 4)
+    D = np.tile(points.T, (1, len(thetas)))
+    TH = np.repeat(thetas.T, len(points), axis=1)
+    m = D.shape[1]
+    a = np.asarray(a_fn.map(m)(D, TH))
+    b = np.asarray(b_fn.map(m)(D, TH))
+    scale = np.maximum(np.linalg.norm(b, axis=0), np.finfo(float).tiny)
+    return float(np.max(np.linalg.norm(a - b, axis=0) / scale))
 
 
 def audit_equations(potential=None, n_points: int = 24, seed: int = 0) -> AuditResult:
@@ -139,12 +150,6 @@ def audit_equations(potential=None, n_points: int = 24, seed: int = 0) -> AuditR
         corrected_max_rel_error=corr_err,
         n_samples=len(points) * len(thetas),
     )
-
-
-def _negated(fn: ca.Function) -> ca.Function:
-    d = ca.SX.sym("d", 2)
-    theta = ca.SX.sym("potential", 4)
-    return ca.Function(f"minus_{fn.name()}", [d, theta], [-fn(d, theta)], ["d", "potential"], ["f"])
 
 
 def check_section(params) -> CheckSection:

@@ -43,7 +43,7 @@ __all__ = [
 
 #: Required agreement between the closed form and the rootfinder (issue 2: 1e-9 relative).
 SPACING_RTOL = 1e-9
-#: Newton stops at |u'(r)/r| below this (u'/r is O(c/l); 1e-14 is ~100 ulps of that scale).
+#: Newton stops at a rescaled |u'(r)/r| below this times max(c/l): ~100 ulps of the terms' size.
 ROOT_ABSTOL = 1e-14
 
 
@@ -66,8 +66,9 @@ class RootResult:
 
 
 def _bracket(potential, r_max: float, n_grid: int = 4000) -> tuple[float, float] | None:
-    # g(r) = u'(r)/r is continuous on (0, inf) and has the same roots as u' there.
-    r = np.geomspace(1e-6 * r_max, r_max, n_grid)
+    # g(r) = u'(r)/r is continuous on (0, inf) and has the same roots as u' there; in s = r^2 it is
+    # a difference of two exponentials, so it has at most one root and a grid cannot skip a pair.
+    r = np.geomspace(1e-7 * r_max, r_max, n_grid)
     _, du, _ = num.radial(r, potential)
     g = du / r
     idx = np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]
@@ -80,22 +81,25 @@ def _bracket(potential, r_max: float, n_grid: int = 4000) -> tuple[float, float]
 def rootfinder_spacing(potential) -> RootResult:
     """r* by CasADi's Newton rootfinder on the symbolic radial gradient u'(r)/r.
 
-    The search range is r <= 10 sqrt(max(l_a, l_r)): beyond it both Gaussians are below e^{-100}
-    and u' cannot change sign in floating point.
+    The search range is r^2 <= 700 max(l_a, l_r): beyond it both Gaussians are below e^{-700}, at
+    the edge of double-precision underflow, and u' has no sign left to change.
     """
     theta = num.theta(potential)
-    r_max = 10.0 * math.sqrt(max(potential.l_a, potential.l_r))
+    r_max = math.sqrt(700.0 * max(potential.l_a, potential.l_r))
     bracket = _bracket(potential, r_max)
     if bracket is None:
         return RootResult("none", None, None, f"u'(r)/r has no sign change on (0, {r_max:.3g}]")
     r = ca.SX.sym("r")
     _, du, _ = sym.radial_profile()(r, theta)
-    # Solve in s = log r so Newton cannot step to r <= 0.
+    # Solve in s = log r so Newton cannot step to r <= 0, and rescale by the slower Gaussian
+    # e^{-r^2/max(l)} so the residual stays O(c/l) however far out r* lies.
     s = ca.SX.sym("s")
-    g = ca.substitute(du / r, r, ca.exp(s))
+    l_max = max(potential.l_a, potential.l_r)
+    g = ca.substitute(du / r * ca.exp(r ** 2 / l_max), r, ca.exp(s))
     residual = ca.Function("radial_gradient_residual", [s], [g], ["log_r"], ["g"])
+    scale = max(potential.c_a / potential.l_a, potential.c_r / potential.l_r)
     solver = ca.rootfinder("pair_spacing", "newton", residual,
-                           {"abstol": ROOT_ABSTOL, "max_iter": 100, "error_on_fail": False})
+                           {"abstol": ROOT_ABSTOL * scale, "max_iter": 100, "error_on_fail": False})
     s0 = math.log(0.5 * (bracket[0] + bracket[1]))
     s_star = float(solver(s0))
     ok = solver.stats().get("success", False)
@@ -269,6 +273,12 @@ def check_section(params) -> CheckSection:
     checks = []
     if p.rootfinder_status == "failed":
         checks.append(Check("pair.rootfinder", INCONCLUSIVE, p.rootfinder_message))
+        return CheckSection("pair", p.to_dict(), checks)
+    if (p.closed_form_spacing is None) != (p.spacing is None):
+        checks.append(Check("pair.rootfinder", INCONCLUSIVE,
+                            f"closed form r* = {p.closed_form_spacing!r} but rootfinder: "
+                            f"{p.rootfinder_message}; existence is undecided numerically"))
+        return CheckSection("pair", p.to_dict(), checks)
     elif p.exists:
         agree = p.spacing_rel_error is not None and p.spacing_rel_error <= SPACING_RTOL
         checks.append(Check(

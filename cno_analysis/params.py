@@ -164,6 +164,11 @@ class Params:
                 data[name] = update
         if data["scenario"].get("initial_state") is None:
             data["scenario"].pop("initial_state", None)
+        else:
+            f = sections.get("formation")
+            explicit = dataclasses.is_dataclass(f) or (isinstance(f, dict) and "n_robots" in f)
+            if not explicit:
+                data["formation"].pop("n_robots", None)  # the initial state sets it
         return from_dict(data)
 
 

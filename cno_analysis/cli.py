@@ -1,0 +1,121 @@
+"""Command line: argument parsing and I/O only (CONTRACT.md s. 2-4).
+
+Exit codes: 0 = success / verdict ``pass``; 1 = verdict ``fail`` or ``inconclusive``;
+2 = unusable input (one line on stderr naming the field, the value and the rule; no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Sequence
+
+from .errors import CnoError, InputError
+
+__all__ = ["main", "build_parser"]
+
+EXIT_PASS = 0
+EXIT_NOT_PASS = 1
+EXIT_BAD_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports usage errors as one line and exit code 2."""
+
+    def error(self, message):  # noqa: D401 - argparse hook
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="cno-analysis",
+        description="Formal analysis and verification of the CNO swarm-formation controller "
+                    "('Flexible and Scalable Formation for Unicycle Robots').",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    p_check = sub.add_parser(
+        "check", help="pre-deployment gate: run every analysis, one verdict",
+        description="Run every analysis that applies to the parameter set and give one verdict. "
+                    "Exit 0 = pass, 1 = fail or inconclusive, 2 = unusable input.")
+    p_check.add_argument("file", nargs="?", metavar="FILE",
+                         help="parameter file (TOML); default: the paper's Fig. 5 set")
+    p_check.add_argument("--json", action="store_true",
+                         help="print exactly one JSON object (schema cno-analysis/check/1)")
+
+    p_sim = sub.add_parser(
+        "simulate", help="simulate a scenario file",
+        description="Simulate N unicycles under the full controller (eq. 3, 4, 7, 10) and write "
+                    "trajectory.npz, summary.json, trajectories.png and spacing.png to DIR.")
+    p_sim.add_argument("scenario", metavar="SCENARIO", help="scenario file (TOML)")
+    p_sim.add_argument("--out", default="sim-out", metavar="DIR",
+                       help="output directory (default ./sim-out)")
+    p_sim.add_argument("--animate", action="store_true", help="also write trajectories.gif")
+    return parser
+
+
+def _cmd_check(args) -> int:
+    from . import params as params_mod
+    from .check import run_check
+    from .status import PASS
+
+    params = params_mod.load(args.file)
+    result = run_check(params)
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
+    else:
+        print(format_check_table(result))
+    return EXIT_PASS if result.verdict == PASS else EXIT_NOT_PASS
+
+
+def format_check_table(result) -> str:
+    """Human-readable table of a :class:`~cno_analysis.check.CheckResult`."""
+    width = max([len(c.name) for c in result.checks] + [5])
+    lines = [f"{'check'.ljust(width)}  {'status'.ljust(12)}  detail"]
+    lines.append("-" * (width + 16 + 40))
+    for c in result.checks:
+        lines.append(f"{c.name.ljust(width)}  {c.status.ljust(12)}  {c.detail}")
+    lines.append("")
+    lines.append(f"verdict: {result.verdict}")
+    return "\n".join(lines)
+
+
+def _cmd_simulate(args) -> int:
+    from . import params as params_mod
+    from .simulate import simulate, write_outputs
+
+    params = params_mod.load(args.scenario)
+    result = simulate(params)
+    write_outputs(result, args.out, animate=args.animate)
+    s = result.summary
+    print(f"{s['n_robots']} robots, {s['steps']} steps in {s['wall_time_s']:.2f} s; "
+          f"min distance {s['min_distance']:.4g}, final min spacing {s['final_min_spacing']:.4g}, "
+          f"collisions {s['collisions']}, obstacle intrusions {s['obstacle_intrusions']}; "
+          f"wrote {args.out}/")
+    if result.status != "ok":
+        print(f"simulation stopped early: {result.message}", file=sys.stderr)
+        return EXIT_NOT_PASS
+    return EXIT_PASS
+
+
+_COMMANDS = {"check": _cmd_check, "simulate": _cmd_simulate}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``cno-analysis`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return _COMMANDS[args.command](args)
+    except InputError as exc:
+        print(f"cno-analysis {args.command}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except CnoError as exc:
+        print(f"cno-analysis {args.command}: {exc}", file=sys.stderr)
+        return EXIT_NOT_PASS
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,68 @@
+"""The command line through a subprocess, as users and CI call it (CONTRACT.md s. 1-2)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from .test_params import BAD
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "cno_analysis", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=300)
+
+
+def test_check_default_json_schema_and_exit_code():
+    r = run("check", "--json")
+    out = json.loads(r.stdout)
+    assert out["schema"] == "cno-analysis/check/1"
+    assert out["verdict"] in ("pass", "fail", "inconclusive")
+    assert r.returncode == (0 if out["verdict"] == "pass" else 1)
+    for key in ("audit", "pair", "theorem1"):
+        assert key in out
+    assert out["audit"]["eq6_matches_eq7"] is False
+    assert set(out["pair"]) >= {"exists", "spacing", "stable", "hessian_eigenvalues",
+                                "sensed_at_equilibrium"}
+    assert set(out["theorem1"]) >= {"printed", "derived"}
+    for c in out["checks"]:
+        assert set(c) == {"name", "status", "detail"} and c["status"] in ("pass", "fail", "inconclusive")
+    statuses = {c["status"] for c in out["checks"]}
+    expected = "fail" if "fail" in statuses else ("inconclusive" if "inconclusive" in statuses else "pass")
+    assert out["verdict"] == expected
+
+
+def test_check_table_output(tmp_path):
+    f = tmp_path / "weak.toml"
+    f.write_text("[potential]\nc_r = 0.05\n")   # c_r l_a < c_a l_r: no pair equilibrium
+    r = run("check", str(f))
+    assert r.returncode == 1
+    assert "pair.equilibrium" in r.stdout and "fail" in r.stdout and "verdict: fail" in r.stdout
+    r = run("check", str(f), "--json")
+    out = json.loads(r.stdout)
+    assert out["pair"]["exists"] is False and out["pair"]["spacing"] is None
+    assert out["theorem1"] == {**out["theorem1"], "printed": False, "derived": False}
+
+
+@pytest.mark.parametrize("text, field, rule", BAD[:: 4], ids=[b[1] for b in BAD[:: 4]])
+def test_bad_input_exit_2_one_line_no_traceback(tmp_path, text, field, rule):
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    r = run("check", str(f), "--json")
+    assert r.returncode == 2
+    assert r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and field in lines[0] and rule in lines[0]
+    assert "Traceback" not in r.stderr
+
+
+def test_missing_file_and_bad_usage(tmp_path):
+    r = run("check", str(tmp_path / "nope.toml"))
+    assert r.returncode == 2 and "no such file" in r.stderr and "Traceback" not in r.stderr
+    r = run("check", "--jsn")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    r = run()
+    assert r.returncode == 2

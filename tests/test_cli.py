@@ -47,7 +47,7 @@ def test_check_table_output(tmp_path):
     assert out["theorem1"] == {**out["theorem1"], "printed": False, "derived": False}
 
 
-@pytest.mark.parametrize("text, field, rule", BAD[:: 4], ids=[b[1] for b in BAD[:: 4]])
+@pytest.mark.parametrize("text, field, rule", BAD, ids=[b[1] + ":" + b[2][:12] for b in BAD])
 def test_bad_input_exit_2_one_line_no_traceback(tmp_path, text, field, rule):
     f = tmp_path / "p.toml"
     f.write_text(text)

@@ -1,0 +1,363 @@
+"""The simulation loop: N unicycles (eq. 3) under the tracking law (eq. 4) toward P_d (eq. 10).
+
+:func:`simulate` integrates the closed loop with classical fixed-step RK4 (or, for small runs,
+scipy's ``solve_ivp`` as a second integrator), records the trajectory and returns a
+:class:`SimulationResult`. The per-step glue lives here (reference evaluation, obstacle
+switches, neighbour-list upkeep, divergence checks, recording); the right-hand side is one of
+the backends of :mod:`cno_analysis.simulate.backends`.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..errors import InputError, ParameterError, SimulationError
+from . import tolerances as tol
+from .backends import LIST_EXPIRED, CasadiBackend, CompiledBackend, make_par
+from .metrics import Metrics
+from .neighbours import NeighbourList
+from .obstacles import EncounterState
+from .references import checked, from_params
+
+__all__ = ["simulate", "SimulationResult", "OK", "DIVERGED", "initial_state"]
+
+OK = "ok"
+DIVERGED = "diverged"
+BACKENDS = {"compiled": CompiledBackend, "casadi": CasadiBackend}
+INTEGRATORS = ("rk4", "solve_ivp")
+
+
+@dataclass
+class SimulationResult:
+    """Outcome of :func:`simulate`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Times of the recorded frames (every ``record_every``-th step, and the last state).
+    state : ndarray, shape (T, N, 3)
+        x, y, phi of each robot (phi is not wrapped).
+    desired : ndarray, shape (T, N, 2)
+        P_d of (eq. 10) at each frame.
+    reference : ndarray, shape (T, 2)
+        The reference P_r(t) (the leader's target in leader mode).
+    summary : dict
+        Exactly the keys of summary.json (CONTRACT.md s. 3).
+    status : str
+        ``"ok"`` or ``"diverged"``.
+    message : str
+        What happened; for a diverged run, the step, time and robot.
+    sample_t, min_distance_t : ndarray, shape (S,)
+        Every sample (step start and final state) and its smallest pair distance.
+    mean_nearest_t : ndarray, shape (T,)
+        Mean nearest-neighbour distance at each frame (over robots with a neighbour within the
+        interaction radius).
+    failed_step, failed_robot : int
+        Where a diverged run stopped (-1 otherwise).
+    """
+
+    t: np.ndarray
+    state: np.ndarray
+    desired: np.ndarray
+    reference: np.ndarray
+    summary: dict
+    status: str
+    message: str
+    params: object = None
+    sample_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    min_distance_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    mean_nearest_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    failed_step: int = -1
+    failed_robot: int = -1
+    backend: str = "compiled"
+    integrator: str = "rk4"
+    neighbour_builds: int = 0
+    encounters: int = 0
+
+    @property
+    def success(self) -> bool:
+        return self.status == OK
+
+
+def initial_state(params, rng: np.random.Generator) -> np.ndarray:
+    """Initial (N, 3) state: ``scenario.initial_state``, else uniform in ``initial_region``
+    with headings uniform in (-pi, pi]."""
+    sc = params.scenario
+    if sc.initial_state is not None:
+        return np.array(sc.initial_state, dtype=float).reshape(-1, 3)
+    n = params.formation.n_robots
+    x0, x1, y0, y1 = sc.initial_region
+    q = np.empty((n, 3))
+    q[:, 0] = rng.uniform(x0, x1, n)
+    q[:, 1] = rng.uniform(y0, y1, n)
+    q[:, 2] = math.pi - rng.uniform(0.0, 2.0 * math.pi, n)
+    return q
+
+
+class _Progress:
+    def __init__(self, enabled: bool, steps: int):
+        self.enabled = enabled and steps > 0
+        self.steps = steps
+        self.last = 0.0
+
+    def __call__(self, k: int) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if now - self.last < 0.25 and k < self.steps:
+            return
+        self.last = now
+        frac = k / self.steps
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\rsimulate [{bar:<30}] {100 * frac:5.1f}% ({k}/{self.steps} steps)")
+        if k >= self.steps:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _pack(ref: Callable, t: float) -> np.ndarray:
+    p, v = ref(t)
+    return np.concatenate([p, v])
+
+
+class _Recorder:
+    """Frames every ``stride`` steps plus the last; per-sample distances."""
+
+    def __init__(self, n: int, steps: int, stride: int):
+        self.stride = stride
+        frames = len(range(0, steps, stride)) + 1
+        self.t = np.zeros(frames)
+        self.state = np.zeros((frames, n, 3))
+        self.desired = np.zeros((frames, n, 2))
+        self.reference = np.zeros((frames, 2))
+        self.mean_nearest = np.zeros(frames)
+        self.count = 0
+        self.sample_t: list[float] = []
+        self.min_dist: list[float] = []
+
+    def sample(self, k, t, q, Pd, ref4, smallest, r2, nl, final=False):
+        self.sample_t.append(t)
+        self.min_dist.append(smallest)
+        if final or k % self.stride == 0:
+            i = self.count
+            self.t[i] = t
+            self.state[i] = q
+            self.desired[i] = Pd
+            self.reference[i] = ref4[:2]
+            near = np.sqrt(nl.nearest_r2(r2)) if r2.size else np.full(q.shape[0], np.inf)
+            near = near[near < nl.covered()]
+            self.mean_nearest[i] = float(np.mean(near)) if near.size else np.nan
+            self.count += 1
+
+    def arrays(self):
+        c = self.count
+        return (self.t[:c].copy(), self.state[:c].copy(), self.desired[:c].copy(),
+                self.reference[:c].copy(), self.mean_nearest[:c].copy())
+
+
+def _bad_robot(q: np.ndarray) -> int:
+    bad = ~np.isfinite(q).all(axis=1) | (np.abs(q[:, :2]) > tol.DIVERGENCE_BOUND).any(axis=1)
+    idx = np.flatnonzero(bad)
+    return int(idx[0]) if idx.size else -1
+
+
+def simulate(params, *, reference=None, progress=None, backend: str = "compiled",
+             integrator: str = "rk4", record_every: int | None = None) -> SimulationResult:
+    """Simulate the swarm of a scenario (CONTRACT.md s. 3).
+
+    Each robot follows the unicycle kinematics (eq. 3) under the tracking law (eq. 4) toward its
+    desired point P_d (eq. 10): the reference P_r(t), the formation force F_i (eq. 7) summed over
+    neighbours closer than ``sensing_distance``, and the obstacle term s_oi alpha2 P_oi
+    (eq. 8, 9, 11). With ``tracking.feedforward = "exact"`` the heading rate of the target
+    d(phi_d)/dt uses dP_d/dt = dP_r/dt + alpha1 dF_i/dt (+ the obstacle term's rate), with
+    dF_i/dt = sum_j J(P_i - P_j)(Pdot_i - Pdot_j) from the pair-force Jacobian.
+
+    Parameters
+    ----------
+    params : Params
+        A scenario (:func:`cno_analysis.params.load`).
+    reference : callable, optional
+        ``t -> (P_r (2,), P_r_dot (2,))``, overriding ``params.reference``.
+    progress : bool, optional
+        Progress bar on stderr; ``None`` shows it only when stderr is a terminal.
+    backend : {"compiled", "casadi"}
+        ``"compiled"``: C code generated from the CasADi model (needs a C compiler);
+        ``"casadi"``: the same Functions evaluated by CasADi (slow, no compiler).
+    integrator : {"rk4", "solve_ivp"}
+        Fixed-step classical RK4 at ``scenario.dt``; or scipy's ``solve_ivp`` (DOP853, tight
+        tolerances), sampled at the same times, for small runs without obstacles and with
+        continuous control (the tests' second integrator).
+    record_every : int, optional
+        Record every k-th step (the metrics still see every step). Default 1, raised
+        automatically when the frames would exceed ``tolerances.RECORD_BUDGET_BYTES``.
+
+    Returns
+    -------
+    SimulationResult
+        ``status`` is ``"diverged"`` when the state became non-finite or left
+        ``|x|, |y| <= DIVERGENCE_BOUND``; the frames up to the last good state are kept and the
+        message names the step and the robot.
+
+    Raises
+    ------
+    InputError
+        Unknown ``backend`` or ``integrator``, an unusable ``reference`` callable, or a
+        ``solve_ivp`` run with obstacles or sampled control.
+    ParameterError
+        ``tracking.sample_period`` not a multiple of ``scenario.dt``; all-pairs interaction
+        (``sensing_distance = inf``) for too many robots.
+    SimulationError
+        No C compiler for the compiled backend, or a kernel error.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> r = simulate(DEFAULT.replace(scenario={"duration": 0.1}), progress=False)
+    >>> r.status, r.state.shape
+    ('ok', (11, 20, 3))
+    """
+    if backend not in BACKENDS:
+        raise InputError(f"`backend` must be one of {tuple(BACKENDS)}, got {backend!r}")
+    if integrator not in INTEGRATORS:
+        raise InputError(f"`integrator` must be one of {INTEGRATORS}, got {integrator!r}")
+    wall0 = time.perf_counter()
+    sc, tr = params.scenario, params.tracking
+    ref = checked(reference) if reference is not None else from_params(params.reference)
+    seeds = np.random.SeedSequence(sc.seed).spawn(2)
+    q = initial_state(params, np.random.default_rng(seeds[0]))
+    n = q.shape[0]
+    dt = float(sc.dt)
+    steps = max(1, int(round(sc.duration / dt)))
+    hold = 0
+    if tr.sample_period > 0:
+        hold = int(round(tr.sample_period / dt))
+        if hold < 1 or abs(hold * dt - tr.sample_period) > 1e-9 * tr.sample_period:
+            raise ParameterError("tracking.sample_period", tr.sample_period,
+                                 f"must be a positive multiple of scenario.dt = {dt}")
+    if integrator == "solve_ivp" and (params.obstacles or hold):
+        raise InputError("integrator \"solve_ivp\" supports runs without obstacles and with "
+                         "continuous control (tracking.sample_period = 0)")
+    if record_every is None:
+        per_step = n * 5 * 8
+        record_every = max(1, math.ceil((steps + 1) * per_step / tol.RECORD_BUDGET_BYTES))
+    elif not (isinstance(record_every, int) and record_every >= 1):
+        raise InputError(f"`record_every` must be an integer >= 1, got {record_every!r}")
+
+    impl = BACKENDS[backend](make_par(params), n)
+    radius = max(params.potential.sensing_distance, 2.0 * params.formation.robot_radius)
+    nl = NeighbourList(n, math.inf if integrator == "solve_ivp" else radius)
+    nl.build(q)
+    enc = EncounterState(n, params.obstacles, params.obstacle_avoidance,
+                         np.random.default_rng(seeds[1]))
+    metrics = Metrics(n, params.formation.robot_radius, params.obstacles,
+                      0.9 * steps * dt)
+    rec = _Recorder(n, steps, record_every)
+    bar = _Progress(sys.stderr.isatty() if progress is None else bool(progress), steps)
+    status, message, failed_step, failed_robot = OK, "", -1, -1
+
+    def sample(k, t, q, out, Pd, r2, ref4, final=False):
+        smallest = metrics.observe(t, q, out[:, 2], r2, nl)
+        rec.sample(k, t, q, Pd, ref4, smallest, r2, nl, final=final)
+
+    def ensure_list(q):
+        if not nl.valid(q):
+            nl.build(q)
+
+    k_done = 0
+    if integrator == "solve_ivp":
+        q, k_done = _run_solve_ivp(impl, q, ref, dt, steps, enc, nl, sample)
+        if k_done < steps:
+            status = DIVERGED
+            failed_step, failed_robot = k_done, max(0, _bad_robot(q))
+            message = f"solve_ivp stopped at step {k_done}"
+    else:
+        vw = Pd_hold = None
+        for k in range(steps):
+            t = k * dt
+            enc.update(q[:, :2])
+            if hold == 0:
+                ref3 = np.array([_pack(ref, t), _pack(ref, t + 0.5 * dt), _pack(ref, t + dt)])
+                code, q1, out, Pd, r2 = impl.rk4(q, dt, ref3, enc.s_o, enc.theta, nl)
+                if code == LIST_EXPIRED:
+                    nl.build(q)
+                    code, q1, out, Pd, r2 = impl.rk4(q, dt, ref3, enc.s_o, enc.theta, nl)
+                    if code == LIST_EXPIRED:
+                        raise SimulationError(
+                            f"at step {k} (t = {t:g}) a robot moves more than half the "
+                            f"neighbour-list skin ({0.5 * nl.skin:g}) within one step; "
+                            "reduce scenario.dt", step=k)
+                ref4 = ref3[0]
+            else:
+                ref4 = _pack(ref, t)
+                ensure_list(q)
+                if k % hold == 0:
+                    _qd, out_c, Pd_c, r2 = impl.rhs(q, ref4, enc.s_o, enc.theta, nl)
+                    vw = np.ascontiguousarray(out_c[:, :2])
+                    Pd_hold = Pd_c.copy()
+                else:
+                    r2 = nl.squared_distances(q)
+                out = np.zeros((n, 4))
+                out[:, 2] = np.hypot(*(Pd_hold - q[:, :2]).T)
+                Pd = Pd_hold
+                q1 = impl.hold_rk4(q, dt, vw)
+            sample(k, t, q, out, Pd, r2, ref4)
+            bad = _bad_robot(q1)
+            if bad >= 0:
+                status, failed_step, failed_robot = DIVERGED, k + 1, bad
+                message = (f"diverged: the state of robot {bad} became "
+                           f"{'non-finite' if not np.isfinite(q1[bad]).all() else 'unbounded'} "
+                           f"at step {k + 1} (t = {(k + 1) * dt:g}); kept the {k + 1} steps "
+                           "before it")
+                break
+            q = q1
+            k_done = k + 1
+            bar(k_done)
+    t_end = k_done * dt
+    if status == OK or integrator == "rk4":
+        # Final sample at the last good state.
+        enc.update(q[:, :2])
+        ensure_list(q)
+        ref4 = _pack(ref, t_end)
+        _qd, out, Pd, r2 = impl.rhs(q, ref4, enc.s_o, enc.theta, nl)
+        if hold:
+            out = out.copy()
+            out[:, 2] = np.hypot(*(Pd_hold - q[:, :2]).T) if Pd_hold is not None else out[:, 2]
+            Pd = Pd_hold if Pd_hold is not None else Pd
+        sample(k_done, t_end, q, out, Pd, r2, ref4, final=True)
+    if status == OK:
+        message = f"completed {k_done} steps of dt = {dt:g} ({n} robots)"
+    t_arr, state, desired, reference_arr, mean_near = rec.arrays()
+    summary = metrics.summary(n, t_end, k_done, q, time.perf_counter() - wall0)
+    return SimulationResult(
+        t=t_arr, state=state, desired=desired, reference=reference_arr, summary=summary,
+        status=status, message=message, params=params, sample_t=np.array(rec.sample_t),
+        min_distance_t=np.array(rec.min_dist), mean_nearest_t=mean_near,
+        failed_step=failed_step, failed_robot=failed_robot, backend=backend,
+        integrator=integrator, neighbour_builds=nl.builds, encounters=enc.encounters)
+
+
+def _run_solve_ivp(impl, q0, ref, dt, steps, enc, nl, sample):
+    """Second integrator: solve_ivp over the whole run, sampled at the RK4 step times."""
+    from scipy.integrate import solve_ivp
+
+    n = q0.shape[0]
+
+    def fun(t, y):
+        return impl.rhs(y.reshape(n, 3), _pack(ref, t), enc.s_o, enc.theta, nl)[0].ravel()
+
+    t_eval = np.arange(steps + 1) * dt
+    sol = solve_ivp(fun, (0.0, steps * dt), q0.ravel(), method=tol.SOLVE_IVP_METHOD,
+                    rtol=tol.SOLVE_IVP_RTOL, atol=tol.SOLVE_IVP_ATOL, t_eval=t_eval)
+    done = sol.y.shape[1] - 1
+    for k in range(done):
+        qk = sol.y[:, k].reshape(n, 3)
+        ref4 = _pack(ref, t_eval[k])
+        _qd, out, Pd, r2 = impl.rhs(qk, ref4, enc.s_o, enc.theta, nl)
+        sample(k, t_eval[k], qk, out, Pd, r2, ref4)
+    return sol.y[:, done].reshape(n, 3).copy(), done

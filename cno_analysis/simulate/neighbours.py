@@ -1,0 +1,123 @@
+"""Neighbour pair lists for the sensing cut-off of (eq. 6-7): a k-d tree with a Verlet skin.
+
+The list holds every unordered pair closer than ``radius + skin`` at the positions where it was
+built. While no robot has moved more than ``skin / 2`` from those positions, every pair closer
+than ``radius`` is in the list, so summing the pair force over the list *and* testing the exact
+cut-off |d| < s_d per pair gives the all-pairs sum exactly. The engine checks the displacement
+at every RK4 stage (in the compiled loop) and rebuilds when it fails. Building costs
+O(N log N), each step O(N * neighbours) at fixed density; memory is O(N * neighbours).
+
+With ``radius = inf`` (sensing_distance = inf) the list is all N(N-1)/2 pairs and never expires.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..errors import ParameterError
+from . import tolerances as tol
+
+__all__ = ["NeighbourList"]
+
+
+class NeighbourList:
+    """Pairs (``pi[p]``, ``pj[p]``), ``pi < pj``, sorted, as int32 arrays.
+
+    Parameters
+    ----------
+    n : int
+        Number of robots.
+    radius : float
+        Interaction radius (may be inf).
+    skin : float, optional
+        Verlet skin; default ``SKIN_FRACTION * radius``.
+    """
+
+    def __init__(self, n: int, radius: float, skin: float | None = None):
+        self.n = int(n)
+        self.radius = float(radius)
+        if math.isinf(self.radius):
+            pairs = self.n * (self.n - 1) // 2
+            if pairs > tol.MAX_ALL_PAIRS:
+                raise ParameterError(
+                    "potential.sensing_distance", math.inf,
+                    f"must be finite for n_robots = {self.n}: all-pairs interaction needs "
+                    f"{pairs} pairs, more than the {tol.MAX_ALL_PAIRS} the simulator holds")
+            self.skin = math.inf
+        else:
+            self.skin = tol.SKIN_FRACTION * self.radius if skin is None else float(skin)
+        self.builds = 0
+        self.pi = np.zeros(0, dtype=np.int32)
+        self.pj = np.zeros(0, dtype=np.int32)
+        self.built_at = np.zeros((self.n, 2))
+
+    @property
+    def half_skin2(self) -> float:
+        """(skin / 2)^2, the squared displacement allowed before the list expires."""
+        return (0.5 * self.skin) ** 2
+
+    @property
+    def npairs(self) -> int:
+        return int(self.pi.size)
+
+    def build(self, P: np.ndarray) -> None:
+        """Rebuild the list at positions ``P`` (N, 2)."""
+        P = np.ascontiguousarray(P[:, :2], dtype=float)
+        if math.isinf(self.radius):
+            if self.builds == 0:
+                i, j = np.triu_indices(self.n, k=1)
+                self._set(i, j)
+        else:
+            pairs = cKDTree(P).query_pairs(self.radius + self.skin, output_type="ndarray")
+            if pairs.size:
+                i = np.minimum(pairs[:, 0], pairs[:, 1])
+                j = np.maximum(pairs[:, 0], pairs[:, 1])
+                order = np.lexsort((j, i))
+                self._set(i[order], j[order])
+            else:
+                self._set(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+        self.built_at = P.copy()
+        self.builds += 1
+
+    def _set(self, i, j) -> None:
+        self.pi = np.ascontiguousarray(i, dtype=np.int32)
+        self.pj = np.ascontiguousarray(j, dtype=np.int32)
+        # Segment starts for per-robot minima (nearest neighbour) over the sorted list.
+        self._by_i_start = np.flatnonzero(np.r_[True, self.pi[1:] != self.pi[:-1]]) \
+            if self.pi.size else np.zeros(0, dtype=np.int64)
+        self._order_j = np.argsort(self.pj, kind="stable")
+        pj_sorted = self.pj[self._order_j]
+        self._by_j_start = np.flatnonzero(np.r_[True, pj_sorted[1:] != pj_sorted[:-1]]) \
+            if self.pj.size else np.zeros(0, dtype=np.int64)
+
+    def valid(self, P: np.ndarray) -> bool:
+        """True while every robot is within skin/2 of where the list was built."""
+        if math.isinf(self.skin):
+            return True
+        d = P[:, :2] - self.built_at
+        return bool(np.max(np.einsum("ij,ij->i", d, d), initial=0.0) <= self.half_skin2)
+
+    def covered(self) -> float:
+        """Distance below which every pair is guaranteed to be in a valid list."""
+        return self.radius
+
+    def squared_distances(self, P: np.ndarray) -> np.ndarray:
+        """|P_i - P_j|^2 for every listed pair; shape (npairs,)."""
+        d = P[self.pi, :2] - P[self.pj, :2]
+        return np.einsum("ij,ij->i", d, d)
+
+    def nearest_r2(self, r2: np.ndarray) -> np.ndarray:
+        """Per-robot smallest squared distance over the listed pairs (inf if none); (N,)."""
+        out = np.full(self.n, np.inf)
+        if r2.size == 0:
+            return out
+        a = np.minimum.reduceat(r2, self._by_i_start)
+        out[self.pi[self._by_i_start]] = a
+        rj = r2[self._order_j]
+        b = np.minimum.reduceat(rj, self._by_j_start)
+        idx = self.pj[self._order_j][self._by_j_start]
+        out[idx] = np.minimum(out[idx], b)
+        return out

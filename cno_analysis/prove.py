@@ -1,0 +1,310 @@
+"""``cno-analysis prove``: run every claim script under ``proofs/`` and collect one verdict each.
+
+Each claim of the paper has a stable id (``proofs/claims.md``) and one script,
+``proofs/claim_<id>.py``, that recomputes its evidence with the toolkit's own analyses and prints
+one JSON object (CONTRACT.md s. 4)::
+
+    {"id": str, "statement": str, "verdict": str, "condition": str | null, "evidence": {...}}
+
+Verdicts form a small vocabulary (:data:`VERDICTS`):
+
+``holds``
+    the claim is true as stated, on validated evidence;
+``holds-under``
+    true under the stated ``condition`` (which the paper does not state, or states differently);
+``refuted``
+    false; ``evidence["counterexample"]`` holds a case anyone can rerun;
+``inconclusive``
+    the evidence does not decide it (an analysis that has not landed, did not converge, or whose
+    certificate did not re-check). Never promoted to ``holds``.
+
+A script that crashes, times out or prints something that is not a verdict is recorded as
+``inconclusive`` with the failure in its evidence, and ``prove`` exits 1 ("exit 0 when every
+script ran").
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+__all__ = [
+    "SCHEMA",
+    "HOLDS",
+    "HOLDS_UNDER",
+    "REFUTED",
+    "INCONCLUSIVE",
+    "VERDICTS",
+    "SCRIPT_TIMEOUT_S",
+    "ClaimVerdict",
+    "ProveResult",
+    "proofs_dir",
+    "claim_ids",
+    "claim_scripts",
+    "run_claim_script",
+    "run_all",
+    "emit",
+    "unavailable",
+    "json_safe",
+    "format_table",
+]
+
+SCHEMA = "cno-analysis/prove/1"
+
+HOLDS = "holds"
+HOLDS_UNDER = "holds-under"
+REFUTED = "refuted"
+INCONCLUSIVE = "inconclusive"
+VERDICTS = (HOLDS, HOLDS_UNDER, REFUTED, INCONCLUSIVE)
+
+#: Wall-clock limit per claim script. The slowest scripts run short simulations and
+#: equilibrium sweeps of a few seconds; a script that needs minutes is broken, not thorough.
+SCRIPT_TIMEOUT_S = 300.0
+
+
+def json_safe(obj: Any) -> Any:
+    """Plain JSON form: numpy scalars/arrays to Python, non-finite floats to strings."""
+    try:
+        import numpy as np
+    except ImportError:  # pragma: no cover - numpy is a dependency
+        np = None
+    if np is not None:
+        if isinstance(obj, np.ndarray):
+            return json_safe(obj.tolist())
+        if isinstance(obj, np.generic):
+            return json_safe(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return "nan" if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
+@dataclass(frozen=True)
+class ClaimVerdict:
+    """The verdict on one claim of the paper.
+
+    Parameters
+    ----------
+    id : str
+        Stable id from ``proofs/claims.md``.
+    statement : str
+        The claim, as the paper makes it (with its equation or section).
+    verdict : str
+        One of :data:`VERDICTS`.
+    condition : str or None
+        Required (and only allowed) for ``holds-under``.
+    evidence : dict
+        The numbers behind the verdict; ``evidence["counterexample"]`` is required for
+        ``refuted``; ``evidence["reason"]`` is required for ``inconclusive``.
+    summary : str
+        One line for people.
+
+    Raises
+    ------
+    ValueError
+        A verdict outside :data:`VERDICTS`, or a verdict without what it must carry.
+
+    Examples
+    --------
+    >>> ClaimVerdict("x", "a claim", "holds-under", "l_a > l_r", {"n": 1}).verdict
+    'holds-under'
+    """
+
+    id: str
+    statement: str
+    verdict: str
+    condition: str | None
+    evidence: dict = field(default_factory=dict)
+    summary: str = ""
+
+    def __post_init__(self):
+        if self.verdict not in VERDICTS:
+            raise ValueError(f"`verdict` must be one of {VERDICTS}, got {self.verdict!r}")
+        if (self.verdict == HOLDS_UNDER) != bool(self.condition):
+            raise ValueError(f"claim {self.id!r}: `condition` is required for {HOLDS_UNDER!r} "
+                             f"and only for it (verdict {self.verdict!r}, condition "
+                             f"{self.condition!r})")
+        if self.verdict == REFUTED and "counterexample" not in self.evidence:
+            raise ValueError(f"claim {self.id!r}: a refutation needs evidence['counterexample']")
+        if self.verdict == INCONCLUSIVE and "reason" not in self.evidence:
+            raise ValueError(f"claim {self.id!r}: inconclusive needs evidence['reason']")
+
+    def to_dict(self) -> dict:
+        return json_safe({"id": self.id, "statement": self.statement, "verdict": self.verdict,
+                          "condition": self.condition, "evidence": self.evidence,
+                          "summary": self.summary})
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ClaimVerdict":
+        """Rebuild (and so re-validate) a verdict from a script's JSON."""
+        if not isinstance(d, dict):
+            raise ValueError(f"a verdict must be a JSON object, got {type(d).__name__}")
+        missing = [k for k in ("id", "statement", "verdict", "condition", "evidence") if k not in d]
+        if missing:
+            raise ValueError(f"verdict JSON lacks {missing}")
+        return cls(d["id"], d["statement"], d["verdict"], d["condition"], d["evidence"],
+                   d.get("summary", ""))
+
+
+def unavailable(claim_id: str, statement: str, reason: str, **evidence) -> ClaimVerdict:
+    """An ``inconclusive`` verdict for a claim whose analysis is missing or did not finish."""
+    return ClaimVerdict(claim_id, statement, INCONCLUSIVE, None, {"reason": reason, **evidence},
+                        summary=f"inconclusive: {reason}")
+
+
+def emit(verdict: ClaimVerdict) -> None:
+    """Print ``verdict`` as the one JSON object a claim script writes on stdout."""
+    print(json.dumps(verdict.to_dict(), indent=2, allow_nan=False))
+
+
+# ----------------------------------------------------------------------------- discovery
+
+
+def proofs_dir() -> Path:
+    """The ``proofs/`` directory of the source tree this package was installed from."""
+    return Path(__file__).resolve().parents[1] / "proofs"
+
+
+_ID_LINE = re.compile(r"^##+\s+`([a-z0-9_]+)`", re.MULTILINE)
+
+
+def claim_ids(directory: Path | None = None) -> list[str]:
+    """Claim ids in the order ``claims.md`` lists them (headings ``## `id` ...``)."""
+    d = directory or proofs_dir()
+    text = (d / "claims.md").read_text(encoding="utf-8")
+    return _ID_LINE.findall(text)
+
+
+def claim_scripts(directory: Path | None = None) -> dict[str, Path]:
+    """``{id: path}`` of every ``claim_<id>.py``, in ``claims.md`` order, then any others."""
+    d = directory or proofs_dir()
+    found = {p.stem[len("claim_"):]: p for p in sorted(d.glob("claim_*.py"))}
+    order = [i for i in claim_ids(d) if i in found] + sorted(set(found) - set(claim_ids(d)))
+    return {i: found[i] for i in order}
+
+
+# ----------------------------------------------------------------------------- running
+
+
+@dataclass(frozen=True)
+class ScriptRun:
+    """One claim script's run: whether it ran cleanly, its verdict and its cost."""
+
+    id: str
+    ran: bool
+    verdict: ClaimVerdict
+    wall_time_s: float
+    message: str
+
+
+def run_claim_script(path: Path, timeout: float = SCRIPT_TIMEOUT_S) -> ScriptRun:
+    """Run one claim script in a fresh interpreter and parse its verdict.
+
+    A failure of any kind gives ``ran=False`` and an ``inconclusive`` verdict naming it.
+    """
+    path = Path(path)
+    cid = path.stem[len("claim_"):]
+    t0 = time.perf_counter()
+    env = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg")
+    try:
+        proc = subprocess.run([sys.executable, str(path)], capture_output=True, text=True,
+                              timeout=timeout, env=env, cwd=str(path.parent.parent))
+    except subprocess.TimeoutExpired:
+        dt = time.perf_counter() - t0
+        v = unavailable(cid, "(script timed out)", f"{path.name} exceeded {timeout:g} s")
+        return ScriptRun(cid, False, v, dt, "timeout")
+    dt = time.perf_counter() - t0
+    if proc.returncode != 0:
+        tail = (proc.stderr.strip().splitlines() or ["(no stderr)"])[-1]
+        v = unavailable(cid, "(script failed)", f"{path.name} exited {proc.returncode}: {tail}")
+        return ScriptRun(cid, False, v, dt, tail)
+    try:
+        verdict = ClaimVerdict.from_dict(json.loads(proc.stdout))
+    except (ValueError, json.JSONDecodeError) as exc:
+        v = unavailable(cid, "(bad output)", f"{path.name} printed no valid verdict: {exc}")
+        return ScriptRun(cid, False, v, dt, str(exc))
+    if verdict.id != cid:
+        v = unavailable(cid, verdict.statement,
+                        f"{path.name} reported id {verdict.id!r}, expected {cid!r}")
+        return ScriptRun(cid, False, v, dt, "id mismatch")
+    return ScriptRun(cid, True, verdict, dt, "ok")
+
+
+@dataclass
+class ProveResult:
+    """Every claim's verdict; ``all_ran`` is False when any script failed to run."""
+
+    runs: list[ScriptRun]
+
+    @property
+    def all_ran(self) -> bool:
+        return all(r.ran for r in self.runs)
+
+    @property
+    def claims(self) -> list[ClaimVerdict]:
+        return [r.verdict for r in self.runs]
+
+    def by_id(self) -> dict[str, ClaimVerdict]:
+        return {r.id: r.verdict for r in self.runs}
+
+    def to_dict(self) -> dict:
+        return {"schema": SCHEMA, "claims": [c.to_dict() for c in self.claims]}
+
+
+def run_all(directory: Path | None = None, *, jobs: int = 2,
+            progress: Callable[[str], None] | None = None,
+            timeout: float = SCRIPT_TIMEOUT_S) -> ProveResult:
+    """Run every claim script (``jobs`` at a time) and return the verdicts in claims.md order.
+
+    Parameters
+    ----------
+    directory : Path, optional
+        Where the scripts are (default :func:`proofs_dir`).
+    jobs : int
+        Scripts run concurrently (each is its own process).
+    progress : callable, optional
+        Called with one line per finished script.
+    """
+    scripts = claim_scripts(directory)
+    done = [0]
+
+    def one(item):
+        cid, path = item
+        run = run_claim_script(path, timeout)
+        done[0] += 1
+        if progress is not None:
+            progress(f"[{done[0]}/{len(scripts)}] {cid}: {run.verdict.verdict} "
+                     f"({run.wall_time_s:.1f} s)")
+        return run
+
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        runs = list(pool.map(one, scripts.items()))
+    return ProveResult(runs)
+
+
+def format_table(result: ProveResult) -> str:
+    """Human-readable list of verdicts: id, verdict, and the condition or summary."""
+    width = max([len(r.id) for r in result.runs] + [5])
+    vw = max(len(v) for v in VERDICTS)
+    lines = [f"{'claim'.ljust(width)}  {'verdict'.ljust(vw)}  why", "-" * (width + vw + 44)]
+    for r in result.runs:
+        c = r.verdict
+        why = c.summary or (c.condition or "")
+        lines.append(f"{r.id.ljust(width)}  {c.verdict.ljust(vw)}  {why}")
+    counts = {v: sum(c.verdict == v for c in result.claims) for v in VERDICTS}
+    lines.append("")
+    lines.append(", ".join(f"{n} {v}" for v, n in counts.items()) +
+                 ("" if result.all_ran else "; SOME SCRIPTS DID NOT RUN"))
+    return "\n".join(lines)

@@ -49,9 +49,10 @@ class CompiledBackend:
 
     name = "compiled"
 
-    def __init__(self, par: np.ndarray, n: int):
+    def __init__(self, par: np.ndarray, n: int, threads: int = 1):
         from . import compiled
         self.lib = compiled.load()
+        self.lib.set_threads(int(threads))
         self.par = np.ascontiguousarray(par, dtype=float)
         self.n = n
         self._np = -1
@@ -64,26 +65,28 @@ class CompiledBackend:
         if npairs != self._np:
             self.wk = np.zeros(max(1, self.lib.workspace_size(self.n, npairs)))
             self.r2 = np.zeros(max(1, npairs))
+            self.k = np.zeros(4 * 3 * self.n)
             self._np = npairs
 
-    def rhs(self, q, ref, so, th, nl):
+    def rhs(self, q, ref, so, rot, nl):
         """(q_dot (N,3), out (N,4) = v, w, rho, dphi, P_d (N,2), r2 (npairs,)) at state q."""
         self._ensure(nl.npairs)
         qdot = np.zeros((self.n, 3))
         out = np.zeros((self.n, 4))
         Pd = np.zeros((self.n, 2))
-        code = self.lib.rhs(self.n, nl.npairs, nl.pi, nl.pj, np.ascontiguousarray(q),
-                            np.ascontiguousarray(ref, dtype=float), so, th, self.par, self.wk,
-                            qdot, out, Pd, self.r2)
+        code = self.lib.rhs(self.n, nl.npairs, nl.pi, nl.pj, nl.rowptr, nl.ent,
+                            np.ascontiguousarray(q), np.ascontiguousarray(ref, dtype=float), so,
+                            rot, self.par, self.wk, qdot, out, Pd, self.r2)
         if code:
             raise _flag_error(code)
         return qdot, out, Pd, self.r2[:nl.npairs].copy()
 
-    def rk4(self, q0, dt, ref3, so, th, nl):
+    def rk4(self, q0, dt, ref3, so, rot, nl):
         """One RK4 step; returns (code, q1, out, P_d, r2) with the stage-1 outputs."""
         self._ensure(nl.npairs)
         q1 = np.empty((self.n, 3))
-        code = self.lib.rk4(self.n, nl.npairs, nl.pi, nl.pj, q0, dt, ref3, so, th, self.par,
+        code = self.lib.rk4(self.n, nl.npairs, nl.pi, nl.pj, nl.rowptr, nl.ent, q0, dt, ref3, so,
+                            rot, self.par,
                             self.wk, nl.built_at, nl.half_skin2, self.qs, self.k, q1, self.out,
                             self.Pd, self.r2)
         if code > LIST_EXPIRED:
@@ -109,7 +112,7 @@ class CasadiBackend:
 
     name = "casadi"
 
-    def __init__(self, par: np.ndarray, n: int):
+    def __init__(self, par: np.ndarray, n: int, threads: int = 1):
         self.par = np.asarray(par, dtype=float)
         self.n = n
 
@@ -129,7 +132,7 @@ class CasadiBackend:
             np.add.at(F, nl.pj[m], -f)
         return F, J, m, r2
 
-    def rhs(self, q, ref, so, th, nl):
+    def rhs(self, q, ref, so, rot, nl):
         """(q_dot (N,3), out (N,4) = v, w, rho, dphi, P_d (N,2), r2 (npairs,)) at state q."""
         par, n = self.par, self.n
         q = np.asarray(q, dtype=float)
@@ -143,7 +146,7 @@ class CasadiBackend:
         if leader:
             Pr[1:] = P[0]
         lit, alpha, gains, vmax = par[12], par[5:7], par[7:9], par[10]
-        Pd, _v, Pdot = _mapped("cno_stage_a", n)(q.T, Pr.T, F.T, so[None, :], th[None, :], lit,
+        Pd, _v, Pdot = _mapped("cno_stage_a", n)(q.T, Pr.T, F.T, so[None, :], rot.T, lit,
                                                   alpha, gains, vmax)
         Pd = np.asarray(Pd).T
         Pdot = np.asarray(Pdot).T
@@ -158,29 +161,29 @@ class CasadiBackend:
             np.add.at(dF, nl.pj[m], -t)
         if leader:
             dF[0] = 0.0
-        res = _mapped("cno_stage_c", n)(q.T, Pr.T, Prdot.T, F.T, dF.T, so[None, :], th[None, :],
+        res = _mapped("cno_stage_c", n)(q.T, Pr.T, Prdot.T, F.T, dF.T, so[None, :], rot.T,
                                          lit, alpha, gains, par[9], vmax, par[11], Pdot.T)
         qdot = np.asarray(res[0]).T
         out = np.column_stack([np.asarray(x).ravel() for x in res[1:5]])
         return qdot, out, Pd, r2
 
-    def rk4(self, q0, dt, ref3, so, th, nl):
+    def rk4(self, q0, dt, ref3, so, rot, nl):
         """One RK4 step; returns (code, q1, out, P_d, r2) with the stage-1 outputs."""
         if not nl.valid(q0):
             return LIST_EXPIRED, None, None, None, None
-        k1, out, Pd, r2 = self.rhs(q0, ref3[0], so, th, nl)
+        k1, out, Pd, r2 = self.rhs(q0, ref3[0], so, rot, nl)
         qs = q0 + 0.5 * dt * k1
         if not nl.valid(qs):
             return LIST_EXPIRED, None, None, None, None
-        k2 = self.rhs(qs, ref3[1], so, th, nl)[0]
+        k2 = self.rhs(qs, ref3[1], so, rot, nl)[0]
         qs = q0 + 0.5 * dt * k2
         if not nl.valid(qs):
             return LIST_EXPIRED, None, None, None, None
-        k3 = self.rhs(qs, ref3[1], so, th, nl)[0]
+        k3 = self.rhs(qs, ref3[1], so, rot, nl)[0]
         qs = q0 + dt * k3
         if not nl.valid(qs):
             return LIST_EXPIRED, None, None, None, None
-        k4 = self.rhs(qs, ref3[2], so, th, nl)[0]
+        k4 = self.rhs(qs, ref3[2], so, rot, nl)[0]
         return 0, q0 + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), out, Pd, r2
 
     def hold_rk4(self, q0, dt, vw):

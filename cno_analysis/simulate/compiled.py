@@ -32,7 +32,11 @@ from . import kernels
 
 __all__ = ["load", "CompiledKernels", "cache_dir", "find_compiler"]
 
-CFLAGS = ("-O2", "-fPIC", "-shared", "-fno-fast-math", "-std=c99")
+#: -O3 with reciprocal multiplication (x / l -> x * (1/l), hoisted: the divisors are
+#: parameters) and no errno from libm; NaN and inf semantics are kept (no -ffast-math), so a
+#: diverging run is still detected. Reassociation is not allowed, so sums keep their order.
+CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-fno-math-errno", "-freciprocal-math",
+          "-fno-trapping-math", "-fno-semantic-interposition")
 
 
 def cache_dir() -> Path:
@@ -70,7 +74,8 @@ def generate_source() -> str:
     sizes = {"SZ_ARG": 0, "SZ_RES": 0, "SZ_IW": 0, "SZ_W": 0}
     for cname, make in kernels.KERNELS.items():
         f = make()
-        renamed = ca.Function(cname, f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out())
+        renamed = ca.Function(cname, f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out(),
+                              {"cse": True})
         cg.add(renamed)
         sizes["SZ_ARG"] = max(sizes["SZ_ARG"], renamed.sz_arg())
         sizes["SZ_RES"] = max(sizes["SZ_RES"], renamed.sz_res())
@@ -81,8 +86,23 @@ def generate_source() -> str:
     return cg.dump() + "\n" + macros + "\n" + driver
 
 
+#: OpenMP parallelises the loops over pairs and robots; ``simulate(..., threads=...)`` sets the
+#: count (default ``$CNO_ANALYSIS_THREADS`` or 1: on a machine shared with other jobs, spinning
+#: OpenMP threads cost more than they give). Results do not depend on the thread count
+#: (driver.c, "Determinism").
+OPENMP = ("-fopenmp",)
+
+
 def _build(source: str, compiler: str) -> Path:
-    key = hashlib.sha256("\0".join([source, compiler, *CFLAGS, platform.machine(),
+    try:
+        return _build_with(source, compiler, CFLAGS + OPENMP)
+    except SimulationError:
+        # A compiler without OpenMP support still builds the serial library (same results).
+        return _build_with(source, compiler, CFLAGS)
+
+
+def _build_with(source: str, compiler: str, flags: tuple[str, ...]) -> Path:
+    key = hashlib.sha256("\0".join([source, compiler, *flags, platform.machine(),
                                     platform.system()]).encode()).hexdigest()[:20]
     out_dir = cache_dir()
     lib = out_dir / f"cno_kernels_{key}.so"
@@ -93,7 +113,7 @@ def _build(source: str, compiler: str) -> Path:
         src = Path(tmp) / "cno_kernels.c"
         src.write_text(source, encoding="utf-8")
         tmp_lib = Path(tmp) / lib.name
-        proc = subprocess.run([compiler, *CFLAGS, "-o", str(tmp_lib), str(src), "-lm"],
+        proc = subprocess.run([compiler, *flags, "-o", str(tmp_lib), str(src), "-lm"],
                               capture_output=True, text=True)
         if proc.returncode != 0:
             raise SimulationError(f"compiling the simulator kernels with {compiler} failed "
@@ -104,6 +124,7 @@ def _build(source: str, compiler: str) -> Path:
 
 _dbl = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 _int = np.ctypeslib.ndpointer(dtype=np.int32, flags="C_CONTIGUOUS")
+_i64 = np.ctypeslib.ndpointer(dtype=np.int64, flags="C_CONTIGUOUS")
 _ll = ctypes.c_longlong
 
 
@@ -116,10 +137,10 @@ class CompiledKernels:
         self._lib = lib
         lib.cno_workspace_size.argtypes = [_ll, _ll]
         lib.cno_workspace_size.restype = _ll
-        lib.cno_rhs.argtypes = [_ll, _ll, _int, _int, _dbl, _dbl, _dbl, _dbl, _dbl, _dbl,
-                                _dbl, _dbl, _dbl, _dbl]
+        lib.cno_rhs.argtypes = [_ll, _ll, _int, _int, _i64, _int, _dbl, _dbl, _dbl, _dbl, _dbl,
+                                _dbl, _dbl, _dbl, _dbl, _dbl]
         lib.cno_rhs.restype = ctypes.c_int
-        lib.cno_rk4.argtypes = [_ll, _ll, _int, _int, _dbl, ctypes.c_double, _dbl, _dbl, _dbl,
+        lib.cno_rk4.argtypes = [_ll, _ll, _int, _int, _i64, _int, _dbl, ctypes.c_double, _dbl, _dbl, _dbl,
                                 _dbl, _dbl, _dbl, ctypes.c_double, _dbl, _dbl, _dbl, _dbl, _dbl,
                                 _dbl]
         lib.cno_rk4.restype = ctypes.c_int
@@ -129,6 +150,12 @@ class CompiledKernels:
         self.rk4 = lib.cno_rk4
         self.hold_rk4 = lib.cno_hold_rk4
         self.workspace_size = lib.cno_workspace_size
+        lib.cno_threads.argtypes = []
+        lib.cno_threads.restype = ctypes.c_int
+        self.threads = lib.cno_threads
+        lib.cno_set_threads.argtypes = [ctypes.c_int]
+        lib.cno_set_threads.restype = None
+        self.set_threads = lib.cno_set_threads
 
 
 @functools.cache

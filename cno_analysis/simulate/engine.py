@@ -10,6 +10,7 @@ the backends of :mod:`cno_analysis.simulate.backends`.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -168,7 +169,8 @@ def _bad_robot(q: np.ndarray) -> int:
 
 
 def simulate(params, *, reference=None, progress=None, backend: str = "compiled",
-             integrator: str = "rk4", record_every: int | None = None) -> SimulationResult:
+             integrator: str = "rk4", record_every: int | None = None,
+             threads: int | None = None) -> SimulationResult:
     """Simulate the swarm of a scenario (CONTRACT.md s. 3).
 
     Each robot follows the unicycle kinematics (eq. 3) under the tracking law (eq. 4) toward its
@@ -196,6 +198,9 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
     record_every : int, optional
         Record every k-th step (the metrics still see every step). Default 1, raised
         automatically when the frames would exceed ``tolerances.RECORD_BUDGET_BYTES``.
+    threads : int, optional
+        OpenMP threads of the compiled backend; default ``$CNO_ANALYSIS_THREADS`` or 1. The
+        result does not depend on it.
 
     Returns
     -------
@@ -249,7 +254,16 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
     elif not (isinstance(record_every, int) and record_every >= 1):
         raise InputError(f"`record_every` must be an integer >= 1, got {record_every!r}")
 
-    impl = BACKENDS[backend](make_par(params), n)
+    if threads is None:
+        env = os.environ.get("CNO_ANALYSIS_THREADS", "1")
+        try:
+            threads = int(env)
+        except ValueError:
+            raise InputError(f"$CNO_ANALYSIS_THREADS must be an integer >= 1, got {env!r}") \
+                from None
+    if not (isinstance(threads, int) and threads >= 1):
+        raise InputError(f"`threads` must be an integer >= 1, got {threads!r}")
+    impl = BACKENDS[backend](make_par(params), n, threads)
     radius = max(params.potential.sensing_distance, 2.0 * params.formation.robot_radius)
     nl = NeighbourList(n, math.inf if integrator == "solve_ivp" else radius)
     nl.build(q)
@@ -283,21 +297,16 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
             enc.update(q[:, :2])
             if hold == 0:
                 ref3 = np.array([_pack(ref, t), _pack(ref, t + 0.5 * dt), _pack(ref, t + dt)])
-                code, q1, out, Pd, r2 = impl.rk4(q, dt, ref3, enc.s_o, enc.theta, nl)
+                code, q1, out, Pd, r2 = impl.rk4(q, dt, ref3, enc.s_o, enc.rot, nl)
                 if code == LIST_EXPIRED:
-                    nl.build(q)
-                    code, q1, out, Pd, r2 = impl.rk4(q, dt, ref3, enc.s_o, enc.theta, nl)
-                    if code == LIST_EXPIRED:
-                        raise SimulationError(
-                            f"at step {k} (t = {t:g}) a robot moves more than half the "
-                            f"neighbour-list skin ({0.5 * nl.skin:g}) within one step; "
-                            "reduce scenario.dt", step=k)
+                    code, q1, out, Pd, r2 = _retry_with_fresh_list(impl, q, dt, ref3, enc, nl,
+                                                                   k)
                 ref4 = ref3[0]
             else:
                 ref4 = _pack(ref, t)
                 ensure_list(q)
                 if k % hold == 0:
-                    _qd, out_c, Pd_c, r2 = impl.rhs(q, ref4, enc.s_o, enc.theta, nl)
+                    _qd, out_c, Pd_c, r2 = impl.rhs(q, ref4, enc.s_o, enc.rot, nl)
                     vw = np.ascontiguousarray(out_c[:, :2])
                     Pd_hold = Pd_c.copy()
                 else:
@@ -324,7 +333,7 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
         enc.update(q[:, :2])
         ensure_list(q)
         ref4 = _pack(ref, t_end)
-        _qd, out, Pd, r2 = impl.rhs(q, ref4, enc.s_o, enc.theta, nl)
+        _qd, out, Pd, r2 = impl.rhs(q, ref4, enc.s_o, enc.rot, nl)
         if hold:
             out = out.copy()
             out[:, 2] = np.hypot(*(Pd_hold - q[:, :2]).T) if Pd_hold is not None else out[:, 2]
@@ -342,6 +351,22 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
         integrator=integrator, neighbour_builds=nl.builds, encounters=enc.encounters)
 
 
+def _retry_with_fresh_list(impl, q, dt, ref3, enc, nl, k):
+    """Rebuild an expired neighbour list at ``q`` and redo the step; while a stage still moves a
+    robot more than half the skin, double the skin (more pairs, still exact) and retry."""
+    nl.reset_skin()
+    for _ in range(tol.MAX_SKIN_DOUBLINGS + 1):
+        nl.build(q)
+        code, q1, out, Pd, r2 = impl.rk4(q, dt, ref3, enc.s_o, enc.rot, nl)
+        if code != LIST_EXPIRED:
+            return code, q1, out, Pd, r2
+        nl.skin *= 2.0
+    raise SimulationError(
+        f"at step {k} (t = {k * dt:g}) a robot moves more than half the neighbour-list skin "
+        f"({0.5 * nl.skin:g}) within one step even after {tol.MAX_SKIN_DOUBLINGS} doublings; "
+        "reduce scenario.dt or bound the speed with tracking.v_max", step=k)
+
+
 def _run_solve_ivp(impl, q0, ref, dt, steps, enc, nl, sample):
     """Second integrator: solve_ivp over the whole run, sampled at the RK4 step times."""
     from scipy.integrate import solve_ivp
@@ -349,7 +374,7 @@ def _run_solve_ivp(impl, q0, ref, dt, steps, enc, nl, sample):
     n = q0.shape[0]
 
     def fun(t, y):
-        return impl.rhs(y.reshape(n, 3), _pack(ref, t), enc.s_o, enc.theta, nl)[0].ravel()
+        return impl.rhs(y.reshape(n, 3), _pack(ref, t), enc.s_o, enc.rot, nl)[0].ravel()
 
     t_eval = np.arange(steps + 1) * dt
     sol = solve_ivp(fun, (0.0, steps * dt), q0.ravel(), method=tol.SOLVE_IVP_METHOD,
@@ -358,6 +383,6 @@ def _run_solve_ivp(impl, q0, ref, dt, steps, enc, nl, sample):
     for k in range(done):
         qk = sol.y[:, k].reshape(n, 3)
         ref4 = _pack(ref, t_eval[k])
-        _qd, out, Pd, r2 = impl.rhs(qk, ref4, enc.s_o, enc.theta, nl)
+        _qd, out, Pd, r2 = impl.rhs(qk, ref4, enc.s_o, enc.rot, nl)
         sample(k, t_eval[k], qk, out, Pd, r2, ref4)
     return sol.y[:, done].reshape(n, 3).copy(), done

@@ -8,15 +8,16 @@ automatic differentiation.
 
 Per-robot kernels (one robot, all inputs dense column vectors):
 
-``stage_a(q, P_r, F, s_o, theta_o, literal, alpha, gains, v_max) -> (P_d, v, P_dot)``
+``stage_a(q, P_r, F, s_o, rot_o, literal, alpha, gains, v_max) -> (P_d, v, P_dot)``
     Desired point (eq. 10) and the robot's velocity from (eq. 3) with v from (eq. 4), clipped to
     ``|v| <= v_max``. ``v`` does not depend on the feed-forward, so there is no algebraic loop.
-``stage_c(q, P_r, P_r_dot, F, F_dot, s_o, theta_o, literal, alpha, gains, feedforward,
+``stage_c(q, P_r, P_r_dot, F, F_dot, s_o, rot_o, literal, alpha, gains, feedforward,
 v_max, w_max, P_dot) -> (q_dot, v, w, rho, dphi, P_d, P_d_dot)``
     dP_d/dt = J_{P_r} P_r_dot + J_F F_dot + J_{P_i} P_dot (forward AD of the P_d expression),
     then (eq. 4) with that P_d_dot, saturation, then (eq. 3).
 
-Obstacle offset P_oi (eq. 8) with R(theta) = [[cos, sin], [-sin, cos]] as printed:
+Obstacle offset P_oi (eq. 8) with R(theta) = [[cos, sin], [-sin, cos]] as printed, from the
+input ``rot_o`` = (cos theta_oi, sin theta_oi):
 
 - ``literal = 1``: P_oi = R(theta) (x_i, y_i), the absolute position, as eq. 8 is printed.
 - ``literal = 0`` ("direction", the text's meaning): P_oi = R(theta) (P_r + alpha1 F_i - P_i),
@@ -36,9 +37,11 @@ from ..model import symbolic as sym
 __all__ = ["obstacle_offset", "stage_a", "stage_c", "pair_force", "unicycle", "KERNELS"]
 
 
-def _offset_expr(P, P_r, F, theta_o, literal, alpha1):
-    """P_oi of (eq. 8): R(theta) applied to P (literal) or to P_r + alpha1 F - P (direction)."""
-    c, s = ca.cos(theta_o), ca.sin(theta_o)
+def _offset_expr(P, P_r, F, rot_o, literal, alpha1):
+    """P_oi of (eq. 8): R(theta) applied to P (literal) or to P_r + alpha1 F - P (direction).
+
+    ``rot_o`` = (cos theta_oi, sin theta_oi); the engine evaluates them once per encounter."""
+    c, s = rot_o[0], rot_o[1]
     rot = ca.vertcat(ca.horzcat(c, s), ca.horzcat(-s, c))
     base = ca.if_else(literal, P, P_r + alpha1 * F - P)
     return ca.mtimes(rot, base)
@@ -50,21 +53,21 @@ def obstacle_offset() -> ca.Function:
     P = ca.SX.sym("P", 2)
     P_r = ca.SX.sym("P_r", 2)
     F = ca.SX.sym("F", 2)
-    theta_o = ca.SX.sym("theta_o")
+    rot_o = ca.SX.sym("rot_o", 2)
     literal = ca.SX.sym("literal")
     alpha1 = ca.SX.sym("alpha1")
-    return ca.Function("obstacle_offset", [P, P_r, F, theta_o, literal, alpha1],
-                       [_offset_expr(P, P_r, F, theta_o, literal, alpha1)],
-                       ["P", "P_r", "F", "theta_o", "literal", "alpha1"], ["P_o"])
+    return ca.Function("obstacle_offset", [P, P_r, F, rot_o, literal, alpha1],
+                       [_offset_expr(P, P_r, F, rot_o, literal, alpha1)],
+                       ["P", "P_r", "F", "rot_o", "literal", "alpha1"], ["P_o"])
 
 
 def _clip(x, bound):
     return ca.fmin(ca.fmax(x, -bound), bound)
 
 
-def _desired(q, P_r, F, s_o, theta_o, literal, alpha):
+def _desired(q, P_r, F, s_o, rot_o, literal, alpha):
     P = q[0:2]
-    P_o = obstacle_offset()(P, P_r, F, theta_o, literal, alpha[0])
+    P_o = obstacle_offset()(P, P_r, F, rot_o, literal, alpha[0])
     return sym.desired_point()(P_r, F, s_o, P_o, alpha[0], alpha[1])
 
 
@@ -72,14 +75,14 @@ def _syms():
     return dict(
         q=ca.SX.sym("q", 3), P_r=ca.SX.sym("P_r", 2), P_r_dot=ca.SX.sym("P_r_dot", 2),
         F=ca.SX.sym("F", 2), F_dot=ca.SX.sym("F_dot", 2), s_o=ca.SX.sym("s_o"),
-        theta_o=ca.SX.sym("theta_o"), literal=ca.SX.sym("literal"), alpha=ca.SX.sym("alpha", 2),
+        rot_o=ca.SX.sym("rot_o", 2), literal=ca.SX.sym("literal"), alpha=ca.SX.sym("alpha", 2),
         gains=ca.SX.sym("gains", 2), feedforward=ca.SX.sym("feedforward"),
         v_max=ca.SX.sym("v_max"), w_max=ca.SX.sym("w_max"), P_dot=ca.SX.sym("P_dot", 2),
     )
 
 
-STAGE_A_INPUTS = ("q", "P_r", "F", "s_o", "theta_o", "literal", "alpha", "gains", "v_max")
-STAGE_C_INPUTS = ("q", "P_r", "P_r_dot", "F", "F_dot", "s_o", "theta_o", "literal", "alpha",
+STAGE_A_INPUTS = ("q", "P_r", "F", "s_o", "rot_o", "literal", "alpha", "gains", "v_max")
+STAGE_C_INPUTS = ("q", "P_r", "P_r_dot", "F", "F_dot", "s_o", "rot_o", "literal", "alpha",
                   "gains", "feedforward", "v_max", "w_max", "P_dot")
 
 
@@ -87,7 +90,7 @@ STAGE_C_INPUTS = ("q", "P_r", "P_r_dot", "F", "F_dot", "s_o", "theta_o", "litera
 def stage_a() -> ca.Function:
     """Desired point (eq. 10) and robot velocity (eq. 3, 4); see the module docstring."""
     x = _syms()
-    P_d = _desired(x["q"], x["P_r"], x["F"], x["s_o"], x["theta_o"], x["literal"], x["alpha"])
+    P_d = _desired(x["q"], x["P_r"], x["F"], x["s_o"], x["rot_o"], x["literal"], x["alpha"])
     zero2 = ca.SX.zeros(2, 1)
     v = sym.tracking_law()(x["q"], P_d, zero2, x["gains"], 0)[0]
     v = _clip(v, x["v_max"])
@@ -101,7 +104,7 @@ def stage_c() -> ca.Function:
     """Exact dP_d/dt, tracking law (eq. 4) with feed-forward, saturation and (eq. 3)."""
     x = _syms()
     q = x["q"]
-    P_d = _desired(q, x["P_r"], x["F"], x["s_o"], x["theta_o"], x["literal"], x["alpha"])
+    P_d = _desired(q, x["P_r"], x["F"], x["s_o"], x["rot_o"], x["literal"], x["alpha"])
     args = ca.vertcat(x["P_r"], x["F"], q[0:2])
     rates = ca.vertcat(x["P_r_dot"], x["F_dot"], x["P_dot"])
     P_d_dot = ca.jtimes(P_d, args, rates)

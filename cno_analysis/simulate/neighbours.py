@@ -17,7 +17,7 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..errors import ParameterError
+from ..errors import ParameterError, SimulationError
 from . import tolerances as tol
 
 __all__ = ["NeighbourList"]
@@ -49,10 +49,15 @@ class NeighbourList:
             self.skin = math.inf
         else:
             self.skin = tol.SKIN_FRACTION * self.radius if skin is None else float(skin)
+        self._skin0 = self.skin
         self.builds = 0
         self.pi = np.zeros(0, dtype=np.int32)
         self.pj = np.zeros(0, dtype=np.int32)
         self.built_at = np.zeros((self.n, 2))
+
+    def reset_skin(self) -> None:
+        """Return to the initial skin (the engine doubles it only while a step needs more)."""
+        self.skin = self._skin0
 
     @property
     def half_skin2(self) -> float:
@@ -72,6 +77,11 @@ class NeighbourList:
                 self._set(i, j)
         else:
             pairs = cKDTree(P).query_pairs(self.radius + self.skin, output_type="ndarray")
+            if pairs.shape[0] > tol.MAX_ALL_PAIRS * 4:
+                raise SimulationError(
+                    f"the neighbour list (radius {self.radius:g} + skin {self.skin:g}) would "
+                    f"hold {pairs.shape[0]} pairs; the robots are too dense or move too fast "
+                    "per step (reduce scenario.dt or bound tracking.v_max)")
             if pairs.size:
                 i = np.minimum(pairs[:, 0], pairs[:, 1])
                 j = np.maximum(pairs[:, 0], pairs[:, 1])
@@ -92,6 +102,16 @@ class NeighbourList:
         pj_sorted = self.pj[self._order_j]
         self._by_j_start = np.flatnonzero(np.r_[True, pj_sorted[1:] != pj_sorted[:-1]]) \
             if self.pj.size else np.zeros(0, dtype=np.int64)
+        # CSR rows: robot r gathers +slot[p] for pi[p] = r and -slot[p] for pj[p] = r, in the
+        # order of the other robot's index (fixed, so sums do not depend on threads).
+        m = self.pi.size
+        rows = np.concatenate([self.pi, self.pj]).astype(np.int64)
+        other = np.concatenate([self.pj, self.pi])
+        code = np.concatenate([np.arange(m), -np.arange(m) - 1])
+        order = np.lexsort((other, rows))
+        self.ent = np.ascontiguousarray(code[order], dtype=np.int32)
+        self.rowptr = np.zeros(self.n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=self.n), out=self.rowptr[1:])
 
     def valid(self, P: np.ndarray) -> bool:
         """True while every robot is within skin/2 of where the list was built."""

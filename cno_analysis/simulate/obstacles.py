@@ -64,6 +64,7 @@ class EncounterState:
         self.rng = rng
         self.s_o = np.zeros(n)
         self.theta = np.zeros(n)
+        self.rot = np.column_stack([np.ones(n), np.zeros(n)])
         self.encounters = 0
 
     def update(self, P: np.ndarray) -> None:
@@ -78,3 +79,4 @@ class EncounterState:
             self.encounters += count
         self.theta[~meet] = 0.0  # eq. 9: theta = 0 otherwise
         self.s_o = meet.astype(float)
+        self.rot = np.ascontiguousarray(np.column_stack([np.cos(self.theta), np.sin(self.theta)]))

@@ -16,6 +16,10 @@ DIVERGENCE_BOUND = 1e6
 #: list was built (then no pair can have crossed from outside radius+skin to inside radius).
 SKIN_FRACTION = 0.25
 
+#: How often an RK4 step may double the skin when robots move more than half of it within one
+#: step (fast transients); each doubling keeps the list exact, only longer.
+MAX_SKIN_DOUBLINGS = 8
+
 #: Memory allowed for the recorded frames (state, desired) before the engine records every
 #: k-th step instead of every step (the metrics are still computed at every step).
 RECORD_BUDGET_BYTES = 1 << 30

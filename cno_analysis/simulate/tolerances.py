@@ -50,17 +50,20 @@ FEEDFORWARD_ABS = 1e-9
 #: the tested dt make it 16 within +-15%.
 RK4_ORDER_RATIO_RANGE = (13.5, 18.5)
 
-#: RK4 at dt = 1e-3 against solve_ivp (DOP853, rtol = atol = 1e-12) over a few seconds of a
-#: small formation run: both errors are far below 1e-8.
+#: RK4 at dt = 2.5e-4 against solve_ivp (DOP853, rtol = atol = 1e-12) over 1 s of a five-robot
+#: formation run: RK4's own error there is ~ (error at 2 dt) / 15 ~ 4e-9 (measured 4.7e-9 for
+#: the difference), solve_ivp's ~1e-11; 1e-8 bounds their sum with a factor 2.
 RK4_VS_SOLVE_IVP = 1e-8
 
-#: Translation / rotation invariance: the same run in a moved frame differs by round-off that
-#: grows through the (contracting, but chaotic-in-heading) dynamics; 1e-8 over a few seconds.
-INVARIANCE_ABS = 1e-8
+#: Translation / rotation / permutation invariance: the same run in a moved frame differs only
+#: by round-off (measured 3.5e-14 after 3 s of an 8-robot run); 1e-10 leaves room for its growth
+#: through the dynamics on other platforms.
+INVARIANCE_ABS = 1e-10
 
-#: Two robots at a static reference: spacing after the transient vs the root of
-#: A(s) = 1/(4 alpha1); the approach is exponential at rate ~ min(k, gamma, formation rate).
-PAIR_SPACING_ABS = 1e-6
+#: Two robots at a static reference: spacing after 20 s vs the root of A(s) = 1/(4 alpha1)
+#: (brentq, xtol 1e-14). The approach is exponential (rate >= ~1/s here), so the transient is
+#: below 1e-8 of the initial gap by then; measured 1.6e-13.
+PAIR_SPACING_ABS = 1e-9
 
 # ----------------------------------------------------------------------------- second integrator
 

@@ -95,11 +95,11 @@ def spacing(result) -> Figure:
     return fig
 
 
-def animation(result, *, frames: int = 120, max_robots: int = 2000):
+def animation(result, *, frames: int = 60, max_robots: int = 2000):
     """A :class:`matplotlib.animation.FuncAnimation` of the robots over the run."""
     from matplotlib.animation import FuncAnimation
 
-    fig = plt.figure(figsize=(5.2, 4.4))
+    fig = plt.figure(figsize=(5.2, 4.4), dpi=72)
     ax = fig.add_subplot(1, 1, 1)
     _obstacles(ax, result.params)
     ax.plot(result.reference[:, 0], result.reference[:, 1], color="k", lw=2.0)

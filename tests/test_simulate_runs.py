@@ -1,0 +1,235 @@
+"""Whole-run behaviour: determinism, divergence, obstacles, sampled control, saturation,
+outputs, the example scenarios and the error messages."""
+
+from __future__ import annotations
+
+import ast
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cno_analysis.errors import InputError, ParameterError, SimulationError
+from cno_analysis.params import DEFAULT, load
+from cno_analysis.simulate import metrics, simulate, write_outputs
+from cno_analysis.simulate import compiled
+from cno_analysis.simulate.obstacles import distance
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
+SHORT = DEFAULT.replace(scenario={"duration": 1.0, "dt": 0.01})
+
+
+def test_same_seed_same_run_other_seed_other_run():
+    a = simulate(SHORT, progress=False)
+    b = simulate(SHORT, progress=False)
+    c = simulate(SHORT.replace(scenario={"seed": 1}), progress=False)
+    assert np.array_equal(a.state, b.state) and np.array_equal(a.desired, b.desired)
+    assert not np.allclose(a.state[0], c.state[0])
+
+
+def test_initial_state_follows_the_region_and_heading_rule():
+    p = DEFAULT.replace(formation={"n_robots": 500},
+                        scenario={"duration": 0.01, "initial_region": [1.0, 2.0, -3.0, -2.5]})
+    q0 = simulate(p, progress=False).state[0]
+    assert np.all((q0[:, 0] >= 1.0) & (q0[:, 0] <= 2.0))
+    assert np.all((q0[:, 1] >= -3.0) & (q0[:, 1] <= -2.5))
+    assert np.all((q0[:, 2] > -math.pi) & (q0[:, 2] <= math.pi))
+
+
+def test_divergence_stops_with_step_and_robot_and_keeps_the_run():
+    def ref(t):
+        bad = math.nan if t > 0.305 else 0.0
+        return np.array([bad, 0.0]), np.zeros(2)
+    r = simulate(SHORT, reference=ref, progress=False)
+    assert r.status == "diverged" and not r.success
+    assert r.failed_step == 31 and r.failed_robot == 0
+    assert "step 31" in r.message and "robot 0" in r.message
+    assert np.all(np.isfinite(r.state)) and r.t[-1] == pytest.approx(0.30)
+    assert r.summary["steps"] == 30
+    assert set(r.summary) == set(metrics.SUMMARY_KEYS)
+
+
+def test_reference_callable_with_wrong_shape_is_an_input_error():
+    with pytest.raises(InputError, match="reference"):
+        simulate(SHORT, reference=lambda t: (np.zeros(3), np.zeros(2)), progress=False)
+
+
+@pytest.mark.parametrize("kwargs,match", [({"backend": "gpu"}, "backend"),
+                                          ({"integrator": "euler"}, "integrator"),
+                                          ({"record_every": 0}, "record_every"),
+                                          ({"threads": 0}, "threads")])
+def test_bad_options_are_input_errors(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        simulate(SHORT, progress=False, **kwargs)
+
+
+def test_missing_compiler_is_a_clear_error(monkeypatch):
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    with pytest.raises(SimulationError, match="C compiler"):
+        compiled.find_compiler()
+
+
+def test_all_pairs_for_too_many_robots_is_refused():
+    p = DEFAULT.replace(potential={"sensing_distance": math.inf}, formation={"n_robots": 4000},
+                        scenario={"duration": 0.01})
+    with pytest.raises(ParameterError, match="sensing_distance"):
+        simulate(p, progress=False)
+
+
+def test_sample_period_must_be_a_multiple_of_dt():
+    with pytest.raises(ParameterError, match="sample_period"):
+        simulate(SHORT.replace(tracking={"sample_period": 0.015}), progress=False)
+
+
+def test_zero_order_hold_keeps_commands_constant_between_samples():
+    """Under ZOH with period 5 dt, each robot turns by the same angle in every step of a hold
+    interval (w constant) and moves the same arc length (v constant)."""
+    p = SHORT.replace(tracking={"sample_period": 0.05})
+    r = simulate(p, progress=False, record_every=1)
+    dphi = np.diff(r.state[:, :, 2], axis=0)
+    ds = np.hypot(*np.diff(r.state[:, :, :2], axis=0).transpose(2, 0, 1))
+    for start in range(0, 100, 5):
+        block = slice(start, start + 5)
+        assert np.ptp(dphi[block], axis=0).max() < 1e-12
+        assert np.ptp(ds[block], axis=0).max() < 1e-12
+    # ... and the commands do change between intervals
+    assert np.ptp(dphi[0:10], axis=0).max() > 1e-6
+
+
+def test_speed_and_turn_rate_saturation():
+    p = SHORT.replace(tracking={"v_max": 0.3, "w_max": 1.0})
+    r = simulate(p, progress=False)
+    step = np.hypot(*np.diff(r.state[:, :, :2], axis=0).transpose(2, 0, 1))
+    turn = np.abs(np.diff(r.state[:, :, 2], axis=0))
+    dt = p.scenario.dt
+    # RK4 combines stage velocities with weights summing to one: |step| <= v_max dt.
+    assert step.max() <= 0.3 * dt * (1 + 1e-12) and step.max() > 0.29 * dt
+    assert turn.max() <= 1.0 * dt * (1 + 1e-12) and turn.max() > 0.99 * dt
+
+
+def test_record_every_subsamples_frames_but_not_metrics():
+    a = simulate(SHORT, progress=False)
+    b = simulate(SHORT, progress=False, record_every=7)
+    assert np.array_equal(b.state, a.state[list(range(0, 100, 7)) + [100]])
+    assert a.summary["min_distance"] == b.summary["min_distance"]
+    assert len(b.sample_t) == len(a.sample_t) == 101
+
+
+def test_metrics_against_recorded_frames():
+    """summary.json numbers recomputed from the trajectory with all pairs."""
+    r = simulate(SHORT, progress=False)
+    P = r.state[..., :2]
+    i, j = np.triu_indices(P.shape[1], k=1)
+    dist = np.linalg.norm(P[:, i] - P[:, j], axis=-1)
+    assert r.summary["min_distance"] == pytest.approx(dist.min(), rel=1e-12)
+    assert r.summary["final_min_spacing"] == pytest.approx(dist[-1].min(), rel=1e-12)
+    full = np.full((P.shape[1], P.shape[1]), np.inf)
+    full[i, j] = full[j, i] = dist[-1]
+    assert r.summary["final_mean_nearest_spacing"] == pytest.approx(full.min(axis=1).mean(),
+                                                                    rel=1e-12)
+    collided = {(a, b) for a, b, hit in zip(i, j, (dist < 2 * 0.05).any(axis=0)) if hit}
+    assert r.summary["collisions"] == len(collided)
+    rho = np.linalg.norm(r.desired - P, axis=-1)
+    assert r.summary["max_tracking_error_final"] == pytest.approx(rho[r.t >= 0.9 - 1e-12].max(),
+                                                                  rel=1e-12)
+
+
+OBSTACLE_RUN = DEFAULT.replace(
+    formation={"n_robots": 6, "alpha2": 0.0},
+    reference={"type": "line", "position": [-2.0, 0.0], "velocity": [1.0, 0.0]},
+    obstacles=[{"type": "circle", "center": [1.0, 0.0], "radius": 0.4},
+               {"type": "rectangle", "min": [2.5, -1.0], "max": [3.0, 1.0]}],
+    scenario={"duration": 6.0, "dt": 0.01, "initial_region": [-3.0, -2.0, -0.5, 0.5]})
+
+
+def test_intrusions_are_counted_sample_by_sample():
+    r = simulate(OBSTACLE_RUN, progress=False)  # alpha2 = 0: the robots ignore the obstacles
+    P = r.state[..., :2]
+    inside_circle = np.linalg.norm(P - np.array([1.0, 0.0]), axis=-1) < 0.4
+    inside_rect = (P[..., 0] > 2.5) & (P[..., 0] < 3.0) & (P[..., 1] > -1.0) & (P[..., 1] < 1.0)
+    want = int(np.count_nonzero(inside_circle | inside_rect))
+    assert want > 0 and r.summary["obstacle_intrusions"] == want
+
+
+def test_obstacle_term_switches_only_near_obstacles():
+    far = OBSTACLE_RUN.replace(formation={"alpha2": 2.0},
+                               obstacles=[{"type": "circle", "center": [1.0, 30.0],
+                                           "radius": 0.4}])
+    a = simulate(far, progress=False)
+    b = simulate(far.replace(obstacles=[]), progress=False)
+    assert a.encounters == 0 and np.array_equal(a.state, b.state)
+    near = OBSTACLE_RUN.replace(formation={"alpha2": 2.0})
+    c = simulate(near, progress=False)
+    d = simulate(near.replace(obstacle_avoidance={"mode": "literal"}), progress=False)
+    assert c.encounters > 0 and not np.allclose(c.state, b.state)
+    assert not np.allclose(c.state[-1], d.state[-1])
+    again = simulate(near, progress=False)
+    assert np.array_equal(c.state, again.state)  # the angles come from the seeded generator
+
+
+def test_obstacle_distance_geometry():
+    obs = OBSTACLE_RUN.obstacles
+    P = np.array([[1.0, 0.0], [1.0, 1.0], [2.75, 0.0], [2.0, 2.0], [3.5, 0.0]])
+    want = [0.0, 0.6, 0.0, math.hypot(0.5, 1.0), 0.5]
+    assert np.allclose(distance(P, obs), want, rtol=0, atol=1e-15)
+
+
+def test_write_outputs(tmp_path):
+    # 0.2 s = 21 frames: the GIF costs ~0.1 s per frame to render
+    r = simulate(OBSTACLE_RUN.replace(scenario={"duration": 0.2}), progress=False)
+    files = write_outputs(r, tmp_path / "out", animate=True)
+    names = sorted(f.name for f in files)
+    assert names == sorted(["trajectory.npz", "summary.json", "trajectories.png", "spacing.png",
+                            "trajectories.gif"])
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == names  # no temporaries left
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert list(summary) == list(metrics.SUMMARY_KEYS)
+    assert summary["schema"] == "cno-analysis/simulate/1" and summary == r.summary
+    with np.load(tmp_path / "out" / "trajectory.npz") as z:
+        assert sorted(z.files) == ["desired", "reference", "state", "t"]
+        T, N = len(r.t), 6
+        assert z["state"].shape == (T, N, 3) and z["desired"].shape == (T, N, 2)
+        assert z["reference"].shape == (T, 2) and np.array_equal(z["state"], r.state)
+    for name in ("trajectories.png", "spacing.png"):
+        assert (tmp_path / "out" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "out" / "trajectories.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+
+
+def test_write_outputs_refuses_a_file_as_directory(tmp_path):
+    f = tmp_path / "x"
+    f.write_text("")
+    with pytest.raises(InputError, match="not a directory"):
+        write_outputs(simulate(SHORT, progress=False), f)
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+def test_example_scenarios_run(path):
+    p = load(path)
+    text = path.read_text()
+    header = text.split("\n\n")[0]
+    assert header.startswith("#") and "why" in header  # says what it reproduces and why
+    r = simulate(p, progress=False)
+    assert r.status == "ok"
+    assert r.summary["steps"] == round(p.scenario.duration / p.scenario.dt)
+
+
+def test_fig5_flocks_at_the_origin():
+    r = simulate(load(ROOT / "examples" / "fig5_flocking.toml"), progress=False)
+    centroid = r.state[-1, :, :2].mean(axis=0)
+    spread0 = np.linalg.norm(r.state[0, :, :2] - r.state[0, :, :2].mean(axis=0), axis=1).max()
+    spread = np.linalg.norm(r.state[-1, :, :2] - centroid, axis=1).max()
+    assert np.linalg.norm(centroid) < 0.05 and spread < spread0 / 3
+    assert r.summary["final_min_spacing"] > 0.1  # arranged: no two robots on top of each other
+
+
+def test_simulate_package_never_imports_certify():
+    for f in (ROOT / "cno_analysis" / "simulate").glob("*.py"):
+        tree = ast.parse(f.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                assert "certify" not in (node.module or ""), f
+            elif isinstance(node, ast.Import):
+                assert all("certify" not in a.name for a in node.names), f

@@ -99,14 +99,18 @@ CASADI_SYMBOL_EXPORT int cno_rhs(long long n, long long np, const int* pi, const
   {
     DECLARE_WORK;
     double d[2];
+    /* A private copy of the potential: the compiler may then hoist its loads (and, with
+     * -freciprocal-math, the reciprocals of l_a and l_r) out of the loop. */
+    const double theta[4] = {par[0], par[1], par[2], par[3]};
 #pragma omp for schedule(static)
     for (p = 0; p < np; ++p) {
       const int a = pi[p], b = pj[p];
-      d[0] = q[3 * a] - q[3 * b];
-      d[1] = q[3 * a + 1] - q[3 * b + 1];
-      r2[p] = d[0] * d[0] + d[1] * d[1];
-      if (r2[p] < sd2) {
-        arg[0] = d; arg[1] = par;
+      const double dx = q[3 * a] - q[3 * b], dy = q[3 * a + 1] - q[3 * b + 1];
+      const double rr = dx * dx + dy * dy;
+      r2[p] = rr;
+      if (rr < sd2) {
+        d[0] = dx; d[1] = dy;
+        arg[0] = d; arg[1] = theta;
         res[0] = slot + 2 * p; res[1] = J + 4 * p;
         if (cno_pair_force(arg, res, iw, w, 0)) error = 11;
       } else {

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from . import audit, pair
+from . import tracking
 from .params import Params
 from .status import INCONCLUSIVE, Check, CheckSection, combine
 
@@ -26,6 +27,7 @@ PROVIDERS: list[tuple[str, Callable[[Params], Any]]] = [
     ("audit", audit.check_section),
     ("pair", pair.check_section),
     ("theorem1", pair.theorem1_check_section),
+    ("tracking", tracking.check_section),
     # formation, scalability and tracking providers are appended by their modules' issues.
 ]
 

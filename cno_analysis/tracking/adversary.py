@@ -1,0 +1,262 @@
+"""Worst tracking error found by simulation: lines, circles of every Omega, adversarial targets.
+
+The integrations here are plain :func:`scipy.integrate.solve_ivp` runs of the CasADi closed
+loop (:func:`~cno_analysis.tracking.error_dynamics.closed_loop`), a second method independent of
+the simulator in :mod:`cno_analysis.simulate` (which the tests compare against).
+
+The adversary ("hold-angle" family, proofs/tracking.md s. 6) steers the target with |u| = W so
+that, without feed-forward, dphi' = kappa (theta* - dphi) (it cancels the robot's heading
+dynamics through u_perp and spends the rest of its speed on u_par, pushing rho up). Its
+equilibria are exactly the circle steady states; the search is over theta* and kappa.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import minimize_scalar
+
+from .bounds import circle_steady_state
+from .error_dynamics import closed_loop, feedforward_flag
+
+__all__ = [
+    "LIMSUP_TAIL",
+    "Trajectory",
+    "integrate_target",
+    "line_target",
+    "circle_target",
+    "adversarial_run",
+    "fast_run",
+    "WorstCase",
+    "worst_case_search",
+]
+
+#: lim sup is estimated as the max over the last LIMSUP_TAIL fraction of a run.
+LIMSUP_TAIL = 0.3
+_RTOL, _ATOL = 1e-8, 1e-10
+
+
+@dataclass
+class Trajectory:
+    """A single-robot run: t (T,), q (T, 3), target (T, 2), target_dot (T, 2), rho, dphi (T,)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    target: np.ndarray
+    target_dot: np.ndarray
+    rho: np.ndarray
+    dphi: np.ndarray
+
+    def limsup_rho(self, tail: float = LIMSUP_TAIL) -> float:
+        return float(np.max(self.rho[self.t >= self.t[-1] * (1 - tail)]))
+
+    def limsup_dphi(self, tail: float = LIMSUP_TAIL) -> float:
+        return float(np.max(np.abs(self.dphi[self.t >= self.t[-1] * (1 - tail)])))
+
+
+def _gains(tracking):
+    return np.array([tracking.k, tracking.gamma]), feedforward_flag(tracking)
+
+
+def integrate_target(tracking, target, q0, duration: float, n_out: int = 2001) -> Trajectory:
+    """Integrate one robot (eq. 3-4) chasing ``target(t) -> (P (2,), P_dot (2,))``."""
+    f = closed_loop()
+    gains, ff = _gains(tracking)
+
+    def rhs(t, q):
+        P, Pd = target(t)
+        return np.asarray(f(q, P, Pd, gains, ff)[0]).ravel()
+
+    ts = np.linspace(0.0, duration, n_out)
+    sol = solve_ivp(rhs, (0.0, duration), np.asarray(q0, float), t_eval=ts, rtol=_RTOL,
+                    atol=_ATOL, method="DOP853")
+    P = np.array([target(t)[0] for t in sol.t])
+    Pd = np.array([target(t)[1] for t in sol.t])
+    out = [f(sol.y[:, i], P[i], Pd[i], gains, ff) for i in range(sol.t.size)]
+    return Trajectory(sol.t, sol.y.T, P, Pd, np.array([float(o[1]) for o in out]),
+                      np.array([float(o[2]) for o in out]))
+
+
+def line_target(V: float, heading: float = 0.0):
+    """P(t) = V t (cos h, sin h)."""
+    d = np.array([math.cos(heading), math.sin(heading)])
+    return lambda t: (V * t * d, V * d)
+
+
+def circle_target(V: float, omega: float):
+    """Circle through the origin's neighbourhood at angular rate omega, speed V (R = V/|omega|)."""
+    R = V / abs(omega)
+    return lambda t: (R * np.array([math.cos(omega * t), math.sin(omega * t)]),
+                      R * omega * np.array([-math.sin(omega * t), math.cos(omega * t)]))
+
+
+def _adversary_velocity(q, P, tracking, W, theta_star, kappa):
+    """Target velocity of the hold-angle adversary in the world frame (|u| = W)."""
+    e = P - q[:2]
+    rho = float(np.hypot(*e))
+    if rho < 1e-12:
+        return W * np.array([math.cos(q[2]), math.sin(q[2])])
+    eh = e / rho
+    ep = np.array([-eh[1], eh[0]])
+    bearing = math.atan2(e[1], e[0])
+    th = math.atan2(math.sin(bearing - q[2]), math.cos(bearing - q[2]))
+    k, g = tracking.k, tracking.gamma
+    ff = feedforward_flag(tracking)
+    # without feed-forward dphi' = -k th + g s c + u_perp / rho; hold th at theta_star
+    u_perp = rho * (k * th - (1 - ff) * g * math.sin(th) * math.cos(th)
+                    + kappa * (theta_star - th)) if not ff else W * math.copysign(1, theta_star)
+    u_perp = float(np.clip(u_perp, -W, W))
+    u_par = math.sqrt(max(W * W - u_perp * u_perp, 0.0))
+    return u_par * eh + u_perp * ep
+
+
+def adversarial_run(tracking, W: float, theta_star: float, kappa: float = 5.0,
+                    duration: float = 20.0, q0=(0.0, 0.0, 0.0), P0=(0.1, 0.0),
+                    n_out: int = 2001) -> Trajectory:
+    """Closed-loop adversary: integrate robot and target together, record the target path."""
+    f = closed_loop()
+    gains, ff = _gains(tracking)
+
+    def rhs(t, z):
+        q, P = z[:3], z[3:]
+        u = _adversary_velocity(q, P, tracking, W, theta_star, kappa)
+        return np.concatenate([np.asarray(f(q, P, u, gains, ff)[0]).ravel(), u])
+
+    ts = np.linspace(0.0, duration, n_out)
+    sol = solve_ivp(rhs, (0.0, duration), np.concatenate([q0, P0]), t_eval=ts, rtol=_RTOL,
+                    atol=_ATOL, method="DOP853", dense_output=True)
+    z = sol.y.T
+    U = np.array([_adversary_velocity(zz[:3], zz[3:], tracking, W, theta_star, kappa)
+                  for zz in z])
+    out = [f(zz[:3], zz[3:], u, gains, ff) for zz, u in zip(z, U)]
+    traj = Trajectory(sol.t, z[:, :3], z[:, 3:], U, np.array([float(o[1]) for o in out]),
+                      np.array([float(o[2]) for o in out]))
+    traj.dense = sol.sol  # for replaying the target open-loop in the simulator
+    traj.velocity = lambda t: _adversary_velocity(sol.sol(t)[:3], sol.sol(t)[3:], tracking,
+                                                  W, theta_star, kappa)
+    return traj
+
+
+@functools.cache
+def _fast_integrator(kind: str, n_out: int, duration: float) -> ca.Function:
+    """CVODES integrator of robot + target, target ``kind`` in {"line", "circle", "adversary"}.
+
+    Parameters ``par`` = (k, gamma, feedforward, W, omega_or_theta_star, kappa). Same closed
+    loop (eq. 3-4) as :func:`integrate_target`; the target law is written here in CasADi.
+    """
+    z = ca.SX.sym("z", 5)
+    par = ca.SX.sym("par", 6)
+    q, P = z[:3], z[3:]
+    gains, ff, W, a1, kappa = par[0:2], par[2], par[3], par[4], par[5]
+    if kind == "line":
+        u = ca.vertcat(W, 0)
+    elif kind == "circle":
+        u = a1 * ca.vertcat(-P[1], P[0])
+    elif kind == "adversary":
+        e = P - q[:2]
+        rho = ca.sqrt(ca.dot(e, e))
+        eh = e / rho
+        ep = ca.vertcat(-eh[1], eh[0])
+        th = ca.atan2(ca.sin(ca.atan2(e[1], e[0]) - q[2]), ca.cos(ca.atan2(e[1], e[0]) - q[2]))
+        up = rho * (gains[0] * th - (1 - ff) * gains[1] * ca.sin(th) * ca.cos(th)
+                    + kappa * (a1 - th))
+        up = ca.fmin(ca.fmax(up, -W), W)
+        # sqrt(x + eps^2) - eps <= sqrt(x): |u| <= W still, and the Jacobian stays finite
+        eps = 1e-9
+        u = (ca.sqrt(ca.fmax(W * W - up * up, 0) + eps * eps) - eps) * eh + up * ep
+    else:
+        raise ValueError(f"`kind` must be line, circle or adversary, got {kind!r}")
+    q_dot = closed_loop()(q, P, u, gains, ff)[0]
+    grid = list(np.linspace(0.0, duration, n_out)[1:])
+    return ca.integrator(f"target_{kind}", "cvodes",
+                         {"x": z, "p": par, "ode": ca.vertcat(q_dot, u)}, 0.0, grid,
+                         {"abstol": _ATOL, "reltol": _RTOL, "max_num_steps": 100000})
+
+
+def fast_run(tracking, kind: str, W: float, a1: float, kappa: float = 5.0,
+             duration: float = 20.0, q0=(-0.3, 0.1, 0.5), P0=None,
+             n_out: int = 801) -> Trajectory:
+    """A run of :func:`_fast_integrator`: ``a1`` is Omega (circle) or theta* (adversary)."""
+    gains, ff = _gains(tracking)
+    if P0 is None:
+        P0 = (W / abs(a1), 0.0) if kind == "circle" else (0.0, 0.0)
+    z0 = np.concatenate([np.asarray(q0, float), np.asarray(P0, float)])
+    par = [gains[0], gains[1], ff, W, a1, kappa]
+    Z = np.asarray(_fast_integrator(kind, n_out, float(duration))(x0=z0, p=par)["xf"])
+    Z = np.column_stack([z0, Z]).T
+    t = np.linspace(0.0, duration, n_out)
+    e = Z[:, 3:] - Z[:, :2]
+    rho = np.hypot(e[:, 0], e[:, 1])
+    bearing = np.arctan2(e[:, 1], e[:, 0])
+    dphi = np.arctan2(np.sin(bearing - Z[:, 2]), np.cos(bearing - Z[:, 2]))
+    return Trajectory(t, Z[:, :3], Z[:, 3:], np.full_like(Z[:, 3:], np.nan), rho, dphi)
+
+
+@dataclass
+class WorstCase:
+    """Largest lim sup rho (and |dphi|) found, with where it was found."""
+
+    limsup_rho: float
+    limsup_dphi: float
+    where: str
+    line: float
+    circles: list = field(default_factory=list)       # (Omega, sim lim sup, closed form | None)
+    adversary: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"limsup_rho": self.limsup_rho, "limsup_dphi": self.limsup_dphi,
+                "where": self.where, "line": self.line,
+                "circles": [{"omega": o, "limsup_rho": r, "closed_form": c}
+                            for o, r, c in self.circles],
+                "adversary": self.adversary}
+
+
+def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float = 20.0,
+                      search: bool = True) -> WorstCase:
+    """Worst lim sup rho over a line at speed W, circles at speed W for Omega across
+    (0, 1.2 k pi] and the hold-angle adversary (theta* searched on (0, pi)).
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> wc = worst_case_search(DEFAULT.tracking, 1.0, n_circles=2, search=False)
+    >>> round(wc.line, 4)                  # V / gamma
+    0.2
+    """
+    ff = bool(feedforward_flag(tracking))
+    k = tracking.k
+    best = (-1.0, 0.0, "")
+    lt = fast_run(tracking, "line", W, 0.0, duration=duration)
+    line = lt.limsup_rho()
+    best = max(best, (line, lt.limsup_dphi(), "line"))
+    circles = []
+    for om in np.linspace(0.15, 1.2, n_circles) * k * math.pi:
+        tr = fast_run(tracking, "circle", W, float(om), duration=duration)
+        cf = circle_steady_state(W, om, k, tracking.gamma, ff)
+        circles.append((float(om), tr.limsup_rho(), cf.rho))
+        best = max(best, (tr.limsup_rho(), tr.limsup_dphi(), f"circle Omega = {om:.4g}"))
+    adv: dict = {}
+    if search:
+        def neg(th):
+            return -fast_run(tracking, "adversary", W, th, duration=duration).limsup_rho()
+        grid = np.linspace(0.2, 2.8, 14)
+        vals = [neg(th) for th in grid]
+        i = int(np.argmin(vals))
+        res = minimize_scalar(neg, bounds=(grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]),
+                              method="bounded", options={"xatol": 1e-4, "maxiter": 25})
+        th = float(res.x) if res.fun < vals[i] else float(grid[i])
+        run = fast_run(tracking, "adversary", W, th, duration=duration)
+        adv = {"theta_star": th, "limsup_rho": run.limsup_rho(),
+               "limsup_dphi": run.limsup_dphi()}
+        best = max(best, (run.limsup_rho(), run.limsup_dphi(),
+                          f"hold-angle adversary theta* = {th:.4g}"))
+        far = fast_run(tracking, "adversary", W, 3.0, duration=duration)
+        adv["held_dphi_near_pi"] = far.limsup_dphi()
+        best = (best[0], max(best[1], far.limsup_dphi()), best[2])
+    return WorstCase(limsup_rho=best[0], limsup_dphi=best[1], where=best[2], line=line,
+                     circles=circles, adversary=adv)

@@ -1,0 +1,101 @@
+"""Closed-form ultimate bounds and steady errors of the tracking loop (eq. 4, 5).
+
+These are the independent references (derived in ``proofs/tracking.md``) against which the
+linearisation, the LMI, the SOS certificate and the simulations are tested.
+
+- Exact feed-forward, |dP_d/dt| <= W: dphi(t) = dphi(0) e^{-kt}, so lim |dphi| = 0 (any
+  delta > 0), and lim sup rho <= W / gamma (tight: a line at speed W attains it).
+- Line at speed V: the robot trails at rho = V / gamma, dphi = 0 (both variants).
+- Circle of angular rate Omega, target speed V = R |Omega|:
+  exact feed-forward: rho = V / sqrt(gamma^2 + Omega^2), dphi = 0;
+  no feed-forward: dphi = Omega / k and
+  rho = V / sqrt((Omega - gamma s c)^2 + gamma^2 c^4), s = sin(Omega/k), c = cos(Omega/k),
+  which exists only for |Omega| < k pi (w = k dphi cannot reach Omega otherwise).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+__all__ = [
+    "exact_feedforward_bound",
+    "line_steady_error",
+    "CircleSteadyState",
+    "circle_steady_state",
+    "worst_circle",
+]
+
+
+def exact_feedforward_bound(W: float, gamma: float) -> tuple[float, float]:
+    """(d, delta) = (W / gamma, 0) for exact feed-forward (proofs/tracking.md, s. 2).
+
+    Examples
+    --------
+    >>> exact_feedforward_bound(1.0, 5.0)
+    (0.2, 0.0)
+    """
+    return W / gamma, 0.0
+
+
+def line_steady_error(V: float, gamma: float) -> float:
+    """rho of the robot trailing a target on a straight line at speed V: V / gamma."""
+    return V / gamma
+
+
+@dataclass(frozen=True)
+class CircleSteadyState:
+    """Relative equilibrium of the robot chasing a target on a circle.
+
+    ``exists`` False (with ``message``) when |Omega| >= k pi without feed-forward.
+    """
+
+    exists: bool
+    rho: float | None
+    dphi: float | None
+    message: str
+
+
+def circle_steady_state(V: float, omega: float, k: float, gamma: float,
+                        feedforward: bool) -> CircleSteadyState:
+    """Closed-form steady (rho, dphi) for a circle at angular rate ``omega`` and speed ``V``.
+
+    Examples
+    --------
+    >>> s = circle_steady_state(1.0, 0.0, 5.0, 5.0, True)
+    >>> s.rho, s.dphi
+    (0.2, 0.0)
+    """
+    if feedforward:
+        return CircleSteadyState(True, V / math.hypot(gamma, omega), 0.0, "dphi = 0")
+    th = omega / k
+    if abs(th) >= math.pi:
+        return CircleSteadyState(False, None, None,
+                                 f"|Omega| = {abs(omega):.4g} >= k pi = {k * math.pi:.4g}: the "
+                                 "heading rate k dphi cannot match Omega, no steady state")
+    s, c = math.sin(th), math.cos(th)
+    den = math.sqrt((omega - gamma * s * c) ** 2 + gamma ** 2 * c ** 4)
+    return CircleSteadyState(True, V / den, th, "dphi = Omega / k")
+
+
+def worst_circle(W: float, k: float, gamma: float, feedforward: bool) -> tuple[float, float]:
+    """Largest steady rho over every circle at speed W: returns (rho, Omega).
+
+    With feed-forward it is Omega = 0 (the line), W / gamma. Without, the maximum of
+    :func:`circle_steady_state` over 0 <= Omega < k pi (grid, then bounded refinement).
+    """
+    if feedforward:
+        return W / gamma, 0.0
+    grid = np.linspace(0.0, k * math.pi * (1 - 1e-9), 4001)
+    vals = np.array([circle_steady_state(W, om, k, gamma, False).rho for om in grid])
+    i = int(np.argmax(vals))
+    lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
+    if hi > lo:
+        res = minimize_scalar(lambda om: -circle_steady_state(W, om, k, gamma, False).rho,
+                              bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
+        if -res.fun > vals[i]:
+            return float(-res.fun), float(res.x)
+    return float(vals[i]), float(grid[i])

@@ -15,6 +15,7 @@ from typing import Any, Callable
 
 from . import audit, pair
 from . import tracking
+from . import formation
 from .params import Params
 from .status import INCONCLUSIVE, Check, CheckSection, combine
 
@@ -28,6 +29,7 @@ PROVIDERS: list[tuple[str, Callable[[Params], Any]]] = [
     ("pair", pair.check_section),
     ("theorem1", pair.theorem1_check_section),
     ("tracking", tracking.check_section),
+    ("formation", formation.check_section),
     # formation, scalability and tracking providers are appended by their modules' issues.
 ]
 

@@ -1,0 +1,875 @@
+"""N-robot equilibria of the desired trajectory (eq. 10) with a fixed reference point.
+
+With a common fixed reference P_r, robot i is at rest when it sits on its desired point,
+P_i = P_r + alpha1 F_i (eq. 10 with s_oi = 0), F_i the formation force of (eq. 7). For symmetric
+sensing these rest points are exactly the stationary points of (``proofs/formation.md``)::
+
+    Phi(P) = sum_i |P_i - P_r|^2 / (2 alpha1) + 1/2 sum_{i != j, sensed} u(|P_i - P_j|),
+
+because grad_i Phi = (P_i - P_r)/alpha1 - F_i. In the pure-potential limit alpha1 -> inf the
+pull vanishes and Phi is the interaction energy alone.
+
+Every potential value, force and force Jacobian comes from the CasADi model
+(:func:`cno_analysis.model.symbolic.pair_potential` and :func:`~cno_analysis.model.symbolic.pair_force`),
+mapped over the list of sensed pairs; this module only scatters the pair terms into the
+gradient and the (sparse or dense) Hessian. Local minima are found by a trust-region Newton
+method (scipy ``trust-exact`` / ``trust-krylov``) on that exact gradient and Hessian, from
+several seeded starts; the residual ||grad Phi||_inf is returned as evidence and decides
+convergence.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import scipy.linalg as sla
+import scipy.optimize as so
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from ..model import numeric as num
+from ..model import symbolic as sym
+
+__all__ = [
+    "GRAD_RTOL",
+    "GRAD_ATOL",
+    "ZERO_EIG_RTOL",
+    "CUTOFF_BAND",
+    "CONVERGED",
+    "NOT_CONVERGED",
+    "pair_terms",
+    "sensed_pairs",
+    "PhiTerms",
+    "phi_terms",
+    "LocalMinimum",
+    "minimize_phi",
+    "SpacingStats",
+    "spacing_stats",
+    "Spectrum",
+    "hessian_spectrum",
+    "CutoffPair",
+    "cutoff_pairs",
+    "Equilibrium",
+    "initial_configurations",
+    "solve_equilibrium",
+]
+
+#: Convergence: ||grad Phi||_inf <= GRAD_RTOL * force_scale, where force_scale is the largest
+#: sum of magnitudes that cancel in one robot's gradient, max_i (|P_i - P_r|/alpha1 +
+#: sum_j |f_ij|) (see :class:`PhiTerms`). Rounding alone leaves ~N eps force_scale
+#: (<= 1e3 * 1.1e-16 = 1e-13 relative); 1e-10 is three orders above that. It is relative
+#: because collapsed clusters (catastrophic sets) sum N ~ 1e3 forces of size ~10.
+GRAD_RTOL = 1e-8
+#: Floor of the absolute tolerance (a configuration with no force at all).
+GRAD_ATOL = 1e-12
+#: A Hessian eigenvalue is "zero" when |lambda| <= ZERO_EIG_RTOL * max|lambda|. Dense eigvalsh
+#: errs by ~2N eps ||H|| (<= 5e-13 relative at N = 1000); an exact zero mode evaluated at a
+#: point with relative residual GRAD_RTOL moves by ~GRAD_RTOL = 1e-10 relative. 1e-9 is above
+#: both. Collapsed clusters of catastrophic sets have genuinely soft modes (1e-7 relative at
+#: N = 20 for the Fig. 5 set), which this keeps apart from zero; ``min_eigenvalue`` shows them.
+ZERO_EIG_RTOL = 1e-9
+#: Pairs with | |P_i - P_j| - s_d | <= CUTOFF_BAND * s_d are reported (issue 4: "within 5%").
+CUTOFF_BAND = 0.05
+#: The trust-region stage is asked for ||grad Phi||_2 <= TRUST_GTOL_FACTOR * tolerance (it
+#: usually stops earlier, when the decrease of Phi drowns in rounding); a Levenberg-Marquardt
+#: polish on the residual then finishes (see :func:`_newton_polish`). Asking the trust region
+#: for the full accuracy matters on soft, anharmonic modes, where a Newton step overshoots.
+TRUST_GTOL_FACTOR = 0.1
+#: Rounds of "freeze the sensed pairs, polish, re-sense" before giving up on consistency.
+MAX_ACTIVE_SET_ROUNDS = 8
+#: Above this number of unknowns the Hessian spectrum uses a sparse Lanczos iteration.
+DENSE_SPECTRUM_MAX = 2400
+#: Above this number of unknowns the minimiser uses trust-krylov (Hessian-vector products).
+DENSE_SOLVER_MAX = 400
+
+CONVERGED = "converged"
+NOT_CONVERGED = "not_converged"
+
+
+# ----------------------------------------------------------------------------- pair terms
+
+@functools.cache
+def pair_terms() -> ca.Function:
+    """u, f = -grad u and df/dd for one pair, composed from the model's named Functions.
+
+    Inputs ``d`` (2,) = P_i - P_j and ``potential`` (4,); outputs ``u``, ``f`` (2,) (eq. 7) and
+    ``jacobian`` (2, 2). The Hessian of u(|d|) is ``-jacobian``. Nothing is re-typed: the graph
+    calls :func:`~cno_analysis.model.symbolic.pair_potential` and
+    :func:`~cno_analysis.model.symbolic.pair_force`.
+    """
+    d = ca.SX.sym("d", 2)
+    theta = ca.SX.sym("potential", 4)
+    u = sym.pair_potential()(d, theta)
+    f, jac = sym.pair_force()(d, theta)
+    return ca.Function("pair_terms", [d, theta], [u, f, jac], ["d", "potential"],
+                       ["u", "f", "jacobian"])
+
+
+@functools.lru_cache(maxsize=32)
+def _mapped_pair_terms(m: int) -> ca.Function:
+    # ``potential`` is repeated (one copy for all m pairs), so only d is batched.
+    return pair_terms().map("pair_terms_map", "serial", m, [1], [])
+
+
+def _padded(m: int) -> int:
+    return max(64, 1 << (m - 1).bit_length())
+
+
+def _eval_pairs(d: np.ndarray, theta: np.ndarray):
+    """Evaluate :func:`pair_terms` on the rows of ``d`` (M, 2) through CasADi's buffer API.
+
+    Returns u (M,), f (M, 2), jac (M, 2, 2). Sizes are padded to a power of two so that only a
+    handful of mapped Functions are ever built.
+    """
+    m = d.shape[0]
+    if m == 0:
+        return np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2, 2))
+    mp = _padded(m)
+    D = np.ones((mp, 2))           # padding rows: any finite d
+    D[:m] = d
+    th = np.ascontiguousarray(theta, dtype=float)
+    U = np.empty(mp)
+    F = np.empty((mp, 2))
+    J = np.empty((mp, 4))
+    buf, trigger = _mapped_pair_terms(mp).buffer()
+    # CasADi is column-major: a (2, mp) matrix is an (mp, 2) C-contiguous array.
+    buf.set_arg(0, memoryview(D))
+    buf.set_arg(1, memoryview(th))
+    buf.set_res(0, memoryview(U))
+    buf.set_res(1, memoryview(F))
+    buf.set_res(2, memoryview(J))
+    trigger()
+    # Each 2x2 Jacobian is stored column-major: [J00, J10, J01, J11].
+    jac = J[:m].reshape(m, 2, 2).transpose(0, 2, 1)
+    return U[:m], F[:m], jac
+
+
+def sensed_pairs(P: np.ndarray, sensing_distance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index arrays (i, j), i < j, of the pairs with |P_i - P_j| < s_d (the cut-off of Sec. 3.1).
+
+    The strict inequality matches :func:`cno_analysis.model.symbolic.sensed`.
+    """
+    n = P.shape[0]
+    if n < 2:
+        z = np.zeros(0, dtype=np.intp)
+        return z, z
+    if not math.isfinite(sensing_distance) or n <= 64:
+        i, j = np.triu_indices(n, 1)
+    else:
+        pairs = cKDTree(P).query_pairs(sensing_distance, output_type="ndarray")
+        i, j = pairs[:, 0].astype(np.intp), pairs[:, 1].astype(np.intp)
+    if math.isfinite(sensing_distance):
+        d = P[i] - P[j]
+        keep = np.einsum("ij,ij->i", d, d) < sensing_distance ** 2
+        i, j = i[keep], j[keep]
+    return i, j
+
+
+@dataclass
+class PhiTerms:
+    """Phi, its gradient and Hessian at one configuration.
+
+    Attributes
+    ----------
+    value : float
+        Phi(P).
+    gradient : ndarray, shape (2N,)
+        Interleaved (x_0, y_0, x_1, ...).
+    hessian : ndarray (2N, 2N) or scipy.sparse.csr_matrix or None
+    interaction : float
+        The interaction part 1/2 sum_{i != j} u.
+    n_pairs : int
+        Number of sensed pairs.
+    force_scale : float
+        max_i (|P_i - P_r|/alpha1 + sum_j |f_ij|): the size of the terms that cancel in
+        grad_i Phi at an equilibrium, the scale of its rounding error.
+    """
+
+    value: float
+    gradient: np.ndarray
+    hessian: object
+    interaction: float
+    n_pairs: int
+    force_scale: float = 0.0
+
+    def tolerance(self, rtol: float | None = None) -> float:
+        """Absolute tolerance on ||grad Phi||_inf: ``rtol * force_scale`` (default GRAD_RTOL)."""
+        return max((GRAD_RTOL if rtol is None else rtol) * self.force_scale, GRAD_ATOL)
+
+
+def phi_terms(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
+              hessian: bool = True, sparse: bool | None = None, pairs=None) -> PhiTerms:
+    """Evaluate Phi, grad Phi and (optionally) the Hessian of Phi at positions ``P``.
+
+    Parameters
+    ----------
+    P : array_like, shape (N, 2)
+    potential : PotentialParams
+        Gaussian potential (eq. 6-7) and ``sensing_distance`` (inf: no cut-off).
+    alpha1 : float
+        Formation gain of (eq. 10); ``math.inf`` is the pure-potential limit (no pull).
+    reference : (2,)
+        The fixed reference point P_r.
+    hessian : bool
+        Also assemble the Hessian.
+    sparse : bool or None
+        Hessian format; ``None`` picks sparse when fewer than N^2/8 pairs are sensed.
+    pairs : (i, j) index arrays, optional
+        Use this frozen set of interacting pairs instead of the sensed ones (the smooth
+        branch of Phi on which the polish works; see :func:`minimize_phi`).
+
+    Returns
+    -------
+    PhiTerms
+
+    Notes
+    -----
+    grad_i Phi = (P_i - P_r)/alpha1 - F_i with F_i of (eq. 7), so grad Phi = 0 is the rest
+    condition P_i = P_r + alpha1 F_i of (eq. 10).
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> t = phi_terms([[0.0, 0.0], [0.5, 0.0]], DEFAULT.potential)
+    >>> round(t.value, 6)  # u(0.5) = e^{-2.5} - e^{-0.25}
+    -0.696715
+    """
+    P = np.asarray(P, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 2:
+        raise ValueError(f"`P` must have shape (N, 2), got {P.shape}")
+    n = P.shape[0]
+    i, j = sensed_pairs(P, potential.sensing_distance) if pairs is None else pairs
+    u, f, jac = _eval_pairs(P[i] - P[j], num.theta(potential))
+    interaction = float(np.sum(u))
+    grad = np.zeros((n, 2))
+    for c in range(2):
+        # d/dP_i u(|P_i - P_j|) = -f, d/dP_j = +f
+        grad[:, c] = (np.bincount(j, weights=f[:, c], minlength=n)
+                      - np.bincount(i, weights=f[:, c], minlength=n))
+    fn = np.linalg.norm(f, axis=1)
+    mag = np.bincount(i, weights=fn, minlength=n) + np.bincount(j, weights=fn, minlength=n)
+    value = interaction
+    pr = np.asarray(reference, dtype=float).reshape(1, 2)
+    pull = 0.0 if math.isinf(alpha1) else 1.0 / alpha1
+    if pull:
+        dev = P - pr
+        value += 0.5 * pull * float(np.sum(dev * dev))
+        grad += pull * dev
+        mag = mag + pull * np.linalg.norm(dev, axis=1)
+    H = None
+    if hessian:
+        if sparse is None:
+            sparse = len(i) < n * n / 8
+        H = _assemble_hessian(n, i, j, jac, pull, sparse)
+    return PhiTerms(value, grad.ravel(), H, interaction, len(i),
+                    float(mag.max()) if n else 0.0)
+
+
+def _assemble_hessian(n, i, j, jac, pull, sparse):
+    # Hessian of u(|P_i - P_j|): block -J on (i,i), (j,j) and +J on (i,j), (j,i).
+    diag = np.zeros((n, 2, 2))
+    for a in range(2):
+        for b in range(2):
+            w = jac[:, a, b]
+            diag[:, a, b] = -(np.bincount(i, weights=w, minlength=n)
+                              + np.bincount(j, weights=w, minlength=n))
+    diag[:, 0, 0] += pull
+    diag[:, 1, 1] += pull
+    if not sparse:
+        H4 = np.zeros((n, n, 2, 2))
+        H4[i, j] = jac
+        H4[j, i] = jac.transpose(0, 2, 1)
+        H4[np.arange(n), np.arange(n)] = diag
+        return H4.transpose(0, 2, 1, 3).reshape(2 * n, 2 * n)
+    ab_r = np.array([0, 0, 1, 1])
+    ab_c = np.array([0, 1, 0, 1])
+    blocks_i = np.concatenate([i, j, np.arange(n)])
+    blocks_j = np.concatenate([j, i, np.arange(n)])
+    vals = np.concatenate([jac.reshape(-1, 4), jac.transpose(0, 2, 1).reshape(-1, 4),
+                           diag.reshape(-1, 4)])
+    rows = (2 * blocks_i[:, None] + ab_r[None, :]).ravel()
+    cols = (2 * blocks_j[:, None] + ab_c[None, :]).ravel()
+    return sp.csr_matrix((vals.ravel(), (rows, cols)), shape=(2 * n, 2 * n))
+
+
+# ----------------------------------------------------------------------------- minimisation
+
+@dataclass(frozen=True)
+class LocalMinimum:
+    """Outcome of one local minimisation of Phi.
+
+    ``status`` is :data:`CONVERGED` when ||grad Phi||_inf <= ``tolerance`` at the returned
+    point, else :data:`NOT_CONVERGED` (the point is then not an equilibrium and must not be used
+    as one). ``residual`` is ||grad Phi||_inf there, recomputed after the solver returned;
+    ``tolerance`` = GRAD_RTOL * force_scale (see :class:`PhiTerms`).
+    """
+
+    status: str
+    message: str
+    positions: np.ndarray
+    phi: float
+    residual: float
+    iterations: int
+    evaluations: int
+    method: str
+    wall_time_s: float
+    tolerance: float = 0.0
+
+    @property
+    def success(self) -> bool:
+        return self.status == CONVERGED
+
+
+def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
+                 rtol: float = GRAD_RTOL, max_iter: int = 500,
+                 method: str | None = None) -> LocalMinimum:
+    """Local minimum of Phi from ``P0`` by trust-region Newton on the exact Hessian.
+
+    Parameters
+    ----------
+    P0 : array_like, shape (N, 2)
+        Start.
+    potential, alpha1, reference
+        As in :func:`phi_terms`.
+    rtol : float
+        Required ||grad Phi||_inf relative to the force scale (default :data:`GRAD_RTOL`).
+    max_iter : int
+    method : {"trust-krylov", "trust-exact"} or None
+        Trust-region stage; ``None`` is trust-krylov (Hessian-vector products with the exact,
+        sparse or dense, Hessian). A Levenberg-Marquardt polish on grad Phi = 0 follows.
+
+    Returns
+    -------
+    LocalMinimum
+    """
+    t0 = time.perf_counter()
+    P0 = np.asarray(P0, dtype=float)
+    n = P0.shape[0]
+    if method is None:
+        method = "trust-krylov"
+    cache: dict = {}
+    count = [0]
+
+    def trust_region(x, pairs):
+        cache: dict = {}
+
+        def terms(z):
+            key = z.tobytes()
+            if cache.get("key") != key:
+                count[0] += 1
+                cache["key"] = key
+                cache["t"] = phi_terms(z.reshape(n, 2), potential, alpha1, reference,
+                                       pairs=pairs)
+            return cache["t"]
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the status is judged below from the residual
+            return so.minimize(lambda z: terms(z).value, x, jac=lambda z: terms(z).gradient,
+                               hessp=lambda z, p: terms(z).hessian @ p, method=method,
+                               options={"gtol": TRUST_GTOL_FACTOR * terms(x).tolerance(rtol),
+                                        "maxiter": max_iter})
+
+    count = [0]
+    x = P0.ravel().copy()
+    if n < 2 and math.isinf(alpha1):
+        t = phi_terms(P0, potential, alpha1, reference, hessian=False)
+        return LocalMinimum(CONVERGED, "a single robot without pull is at rest anywhere",
+                            P0.copy(), t.value, float(np.max(np.abs(t.gradient), initial=0.0)),
+                            0, 1, "none", time.perf_counter() - t0, t.tolerance(rtol))
+    # Stage 1: trust region on Phi itself, cut-off included.
+    res = trust_region(x, None)
+    x = np.asarray(res.x, dtype=float)
+    iterations = int(res.nit)
+    # Stage 2 (active set): freeze the sensed pairs, minimise that smooth branch of Phi and
+    # polish it, re-sense; a point is a rest point of (eq. 10) only when the pairs sensed there
+    # are the frozen ones and the residual is small.
+    consistent = False
+    rounds = 0
+    for rounds in range(1, MAX_ACTIVE_SET_ROUNDS + 1):
+        frozen = sensed_pairs(x.reshape(n, 2), potential.sensing_distance)
+        tol = phi_terms(x.reshape(n, 2), potential, alpha1, reference, hessian=False,
+                        pairs=frozen).tolerance(rtol)
+        if rounds > 1:
+            res = trust_region(x, frozen)
+            x = np.asarray(res.x, dtype=float)
+            iterations += int(res.nit)
+        x, k = _newton_polish(x, n, potential, alpha1, reference, tol, pairs=frozen)
+        iterations += k
+        now = sensed_pairs(x.reshape(n, 2), potential.sensing_distance)
+        consistent = (len(now[0]) == len(frozen[0]) and np.array_equal(now[0], frozen[0])
+                      and np.array_equal(now[1], frozen[1]))
+        if consistent:
+            break
+    final = phi_terms(x.reshape(n, 2), potential, alpha1, reference, hessian=False)
+    residual = float(np.max(np.abs(final.gradient)))
+    tol = final.tolerance(rtol)
+    ok = math.isfinite(residual) and residual <= tol and consistent
+    why = "" if consistent else "; the sensed pairs kept changing (a pair sits at the cut-off)"
+    msg = (f"||grad Phi||_inf = {residual:.3g} <= {tol:.3g} after {iterations} iterations "
+           f"({rounds} active-set round(s))" if ok else
+           f"||grad Phi||_inf = {residual:.3g} (required <= {tol:.3g}) after {iterations} "
+           f"iterations, {rounds} active-set round(s){why}")
+    return LocalMinimum(CONVERGED if ok else NOT_CONVERGED, msg, x.reshape(n, 2), final.value,
+                        residual, iterations, count[0], method, time.perf_counter() - t0, tol)
+
+
+def _newton_polish(x, n, potential, alpha1, reference, tol, max_iter: int = 30, pairs=None):
+    """Levenberg-Marquardt steps on the equations grad Phi = 0 (Jacobian: the Hessian).
+
+    The trust-region methods accept steps by the decrease of Phi, which stalls once that
+    decrease falls below the rounding of Phi itself (|Phi| ~ 1e3 has ulp ~ 1e-13); the residual
+    ||grad Phi|| has no such floor, so the last digits are won here. Each step minimises
+    ||H p + g||^2 + mu ||p||^2, which stays well posed on the very soft modes of collapsed
+    clusters (eigenvalues down to 1e-8 of the largest) and on the exact symmetry modes.
+    Returns the point and the number of accepted steps.
+    """
+    import scipy.sparse.linalg as spla
+
+    t = phi_terms(x.reshape(n, 2), potential, alpha1, reference, pairs=pairs)
+    g = t.gradient
+    r2 = float(g @ g)
+    mu = None
+    accepted = 0
+    for _ in range(max_iter):
+        if float(np.max(np.abs(g))) <= tol:
+            break
+        H = t.hessian
+        if sp.issparse(H) or H.shape[0] > DENSE_SOLVER_MAX:
+            norm2 = spla.norm(H, 1) ** 2 if sp.issparse(H) else float(np.max(np.sum(np.abs(H), 1))) ** 2
+        else:
+            lam, V = sla.eigh(H, driver="evd")
+            norm2 = float(np.max(lam ** 2))
+        if mu is None:
+            mu = 1e-10 * norm2
+        if sp.issparse(H) or H.shape[0] > DENSE_SOLVER_MAX:
+            step = -spla.lsmr(spla.aslinearoperator(H), g, damp=math.sqrt(mu), atol=1e-15,
+                              btol=1e-15, maxiter=10 * H.shape[0])[0]
+        else:
+            step = -V @ ((lam / (lam ** 2 + mu)) * (V.T @ g))
+        xn = x + step
+        tn = phi_terms(xn.reshape(n, 2), potential, alpha1, reference, pairs=pairs)
+        gn = tn.gradient
+        rn2 = float(gn @ gn)
+        if rn2 < r2:
+            x, t, g, r2 = xn, tn, gn, rn2
+            mu = max(mu * 0.1, 1e-16 * norm2)
+            accepted += 1
+        else:
+            mu *= 100.0
+            if mu > 1e6 * norm2:
+                break
+    return x, accepted
+
+
+# ----------------------------------------------------------------------------- statistics
+
+@dataclass(frozen=True)
+class SpacingStats:
+    """Spacing of a configuration.
+
+    Attributes
+    ----------
+    min_spacing : float
+        Smallest pair distance (inf for one robot).
+    nearest : ndarray, shape (N,)
+        Each robot's nearest-neighbour distance.
+    mean_nearest_spacing, median_nearest_spacing, max_nearest_spacing : float
+    radius : float
+        Largest distance of a robot from the centroid.
+    """
+
+    min_spacing: float
+    nearest: np.ndarray
+    mean_nearest_spacing: float
+    median_nearest_spacing: float
+    max_nearest_spacing: float
+    radius: float
+
+    def to_dict(self) -> dict:
+        return {"min_spacing": self.min_spacing,
+                "mean_nearest_spacing": self.mean_nearest_spacing,
+                "median_nearest_spacing": self.median_nearest_spacing,
+                "max_nearest_spacing": self.max_nearest_spacing,
+                "radius": self.radius}
+
+
+def spacing_stats(P) -> SpacingStats:
+    """Minimum pair distance and nearest-neighbour statistics of positions ``P`` (N, 2)."""
+    P = np.asarray(P, dtype=float)
+    n = P.shape[0]
+    radius = float(np.max(np.linalg.norm(P - P.mean(axis=0), axis=1))) if n else 0.0
+    if n < 2:
+        return SpacingStats(math.inf, np.full(n, math.inf), math.inf, math.inf, math.inf, radius)
+    dist, _ = cKDTree(P).query(P, k=2)
+    nearest = dist[:, 1]
+    return SpacingStats(float(nearest.min()), nearest, float(nearest.mean()),
+                        float(np.median(nearest)), float(nearest.max()), radius)
+
+
+@dataclass(frozen=True)
+class Spectrum:
+    """Inertia of the Hessian of Phi at an equilibrium.
+
+    Attributes
+    ----------
+    negative, zero, positive : int
+        Eigenvalue counts after projection (zero: |lambda| <= ZERO_EIG_RTOL * max|lambda|).
+    projected : int
+        Symmetry modes projected out first: 1 with the pull (rotation about P_r), 3 (two
+        translations, one rotation) in the pure-potential limit; see :func:`symmetry_modes`.
+    symmetry_residual : float
+        max ||H t|| over the unit symmetry modes t (0 when none): evidence that they are zero
+        modes of the unprojected Hessian.
+    min_eigenvalue, max_eigenvalue : float
+        Of the projected Hessian.
+    eigenvalues : ndarray or None
+        The whole projected spectrum when computed densely.
+    method : str
+    """
+
+    negative: int
+    zero: int
+    positive: int
+    projected: int
+    symmetry_residual: float
+    min_eigenvalue: float
+    max_eigenvalue: float
+    eigenvalues: np.ndarray | None
+    method: str
+
+    @property
+    def stable(self) -> bool:
+        """A strict local minimum modulo the projected symmetries."""
+        return self.negative == 0 and self.zero == 0
+
+    def to_dict(self) -> dict:
+        return {"negative": self.negative, "zero": self.zero, "positive": self.positive,
+                "projected_symmetry_modes": self.projected,
+                "symmetry_residual": self.symmetry_residual,
+                "min_eigenvalue": self.min_eigenvalue, "max_eigenvalue": self.max_eigenvalue,
+                "method": self.method}
+
+
+def symmetry_modes(P, alpha1: float = math.inf, reference=(0.0, 0.0)) -> np.ndarray:
+    """Orthonormal (2N, k) basis of the exact symmetries of Phi at ``P``.
+
+    Pure-potential limit (``alpha1 = inf``): the translations in x and y and the rotation about
+    the centroid (k = 3). With the pull |P_i - P_r|^2/(2 alpha1), which is isotropic about P_r,
+    Phi stays invariant under rotation about P_r (k = 1). A mode that vanishes at ``P`` (every
+    robot on the rotation centre) is dropped.
+    """
+    P = np.asarray(P, dtype=float)
+    n = P.shape[0]
+    if math.isinf(alpha1):
+        c = P - P.mean(axis=0)
+        cols = [np.tile([1.0, 0.0], n), np.tile([0.0, 1.0], n)]
+    else:
+        c = P - np.asarray(reference, dtype=float).reshape(1, 2)
+        cols = []
+    rot = np.column_stack([-c[:, 1], c[:, 0]]).ravel()
+    scale = max(1.0, float(np.max(np.abs(P)))) if n else 1.0
+    if np.linalg.norm(rot) > 1e-9 * scale:
+        cols.append(rot)
+    if not cols:
+        return np.zeros((2 * n, 0))
+    Q, _ = np.linalg.qr(np.column_stack(cols))
+    return Q
+
+
+def hessian_spectrum(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0)) -> Spectrum:
+    """Negative / zero / positive eigenvalue counts of the Hessian of Phi at ``P``.
+
+    Phi's exact symmetries give zero modes of the Hessian at every equilibrium: in the
+    pure-potential limit (``alpha1 = inf``) the two translations and the rotation (three modes);
+    with the pull the rotation about P_r (one mode: the pull is isotropic about P_r, so even
+    with alpha1 finite one zero mode remains). They are projected out (H restricted to their
+    orthogonal complement) before counting, and ``symmetry_residual`` reports how nearly they
+    are zero modes. Any further zero eigenvalue counts as not stable.
+    """
+    P = np.asarray(P, dtype=float)
+    n = P.shape[0]
+    t = phi_terms(P, potential, alpha1, reference, sparse=2 * n > DENSE_SPECTRUM_MAX)
+    H = t.hessian
+    Q = symmetry_modes(P, alpha1, reference) if n >= 2 else np.zeros((2 * n, 0))
+    k = Q.shape[1]
+    HQ = H @ Q if k else np.zeros((2 * n, 0))
+    sym_res = float(np.max(np.linalg.norm(HQ, axis=0))) if k else 0.0
+    if 2 * n <= DENSE_SPECTRUM_MAX:
+        Hd = H.toarray() if sp.issparse(H) else np.asarray(H)
+        if k:
+            # P H P + sigma Q Q^T, P = I - Q Q^T: the symmetry modes move to sigma, above every
+            # other eigenvalue (sigma exceeds the Gershgorin bound of P H P), and are dropped.
+            QtHQ = Q.T @ HQ
+            PHP = Hd - Q @ HQ.T - HQ @ Q.T + Q @ QtHQ @ Q.T
+            sigma = 1.0 + 2.0 * float(np.max(np.sum(np.abs(PHP), axis=1)))
+            ev = sla.eigvalsh(PHP + sigma * (Q @ Q.T), driver="evd")[:-k]
+        else:
+            ev = sla.eigvalsh(Hd, driver="evd")
+        method = "dense eigvalsh"
+        scale = float(np.max(np.abs(ev))) if ev.size else 1.0
+        zero_tol = ZERO_EIG_RTOL * max(scale, 1e-300)
+        neg = int(np.sum(ev < -zero_tol))
+        zero = int(np.sum(np.abs(ev) <= zero_tol))
+        pos = int(np.sum(ev > zero_tol))
+        return Spectrum(neg, zero, pos, k, sym_res, float(ev.min()), float(ev.max()), ev, method)
+    # Large N: Lanczos for the extreme eigenvalues of the (implicitly projected) Hessian.
+    import scipy.sparse.linalg as spla
+
+    def mv(v):
+        if k:
+            v = v - Q @ (Q.T @ v)
+        w = H @ v
+        if k:
+            w = w - Q @ (Q.T @ w)
+        return w
+
+    op = spla.LinearOperator((2 * n, 2 * n), matvec=mv, dtype=float)
+    lmax = float(spla.eigsh(op, k=1, which="LA", return_eigenvectors=False, tol=1e-10)[0])
+    # Smallest eigenvalues: shift so they become the largest of (lmax I - H) on the complement.
+    shifted = spla.LinearOperator((2 * n, 2 * n), matvec=lambda v: lmax * v - mv(v) -
+                                  (lmax * (Q @ (Q.T @ v)) if k else 0.0), dtype=float)
+    top = spla.eigsh(shifted, k=6, which="LA", return_eigenvectors=False, tol=1e-10)
+    low = np.sort(lmax - top)
+    zero_tol = ZERO_EIG_RTOL * max(abs(lmax), abs(low[0]))
+    neg = int(np.sum(low < -zero_tol))
+    zero = int(np.sum(np.abs(low) <= zero_tol))
+    pos = 2 * n - k - neg - zero
+    return Spectrum(neg, zero, pos, k, sym_res, float(low[0]), lmax, None,
+                    "Lanczos (6 lowest, counts exact only when fewer than 6 are <= 0)")
+
+
+@dataclass(frozen=True)
+class CutoffPair:
+    """A pair within :data:`CUTOFF_BAND` of s_d: Phi jumps by ``energy_jump`` and the force by
+    ``force_jump`` when it crosses the cut-off."""
+
+    i: int
+    j: int
+    distance: float
+    sensed: bool
+    force_jump: float
+    energy_jump: float
+
+    def to_dict(self) -> dict:
+        return {"i": self.i, "j": self.j, "distance": self.distance, "sensed": self.sensed,
+                "force_jump": self.force_jump, "energy_jump": self.energy_jump}
+
+
+def cutoff_pairs(P, potential, band: float = CUTOFF_BAND) -> list[CutoffPair]:
+    """Pairs whose distance is within ``band * s_d`` of the sensing distance s_d.
+
+    There the cut-off makes Phi discontinuous: crossing s_d switches the pair's force
+    |f(d)| (eq. 7) on or off. Empty when s_d is infinite.
+    """
+    s_d = potential.sensing_distance
+    P = np.asarray(P, dtype=float)
+    if not math.isfinite(s_d) or P.shape[0] < 2:
+        return []
+    pairs = cKDTree(P).query_pairs(s_d * (1 + band), output_type="ndarray")
+    if pairs.size == 0:
+        return []
+    d = P[pairs[:, 0]] - P[pairs[:, 1]]
+    r = np.linalg.norm(d, axis=1)
+    near = np.abs(r - s_d) <= band * s_d
+    pairs, d, r = pairs[near], d[near], r[near]
+    u, f, _ = _eval_pairs(d, num.theta(potential))
+    fj = np.linalg.norm(f, axis=1)
+    return [CutoffPair(int(a), int(b), float(rr), bool(rr < s_d), float(ff), float(abs(uu)))
+            for (a, b), rr, ff, uu in zip(pairs, r, fj, u)]
+
+
+# ----------------------------------------------------------------------------- equilibrium
+
+def _reference_spacing(potential) -> float:
+    from ..pair import closed_form_spacing
+
+    r = closed_form_spacing(potential)
+    return r if r is not None else math.sqrt(min(potential.l_a, potential.l_r))
+
+
+def _hex_lattice(n: int, spacing: float) -> np.ndarray:
+    m = int(math.ceil(math.sqrt(n))) + 3
+    a, b = np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1))
+    pts = np.column_stack([(a + 0.5 * b).ravel(), (b * math.sqrt(3) / 2).ravel()]) * spacing
+    order = np.argsort(np.einsum("ij,ij->i", pts, pts), kind="stable")
+    return pts[order[:n]]
+
+
+def initial_configurations(n: int, potential, n_starts: int, seed: int,
+                           reference=(0.0, 0.0)) -> list[np.ndarray]:
+    """Seeded starts for the multi-start search: a jittered hexagonal patch at the pair spacing
+    r*, then uniform random discs whose radius gives about the same density.
+
+    Every start is compact (disc radius ~ r* sqrt(N)/2 with r* < s_d when the pair is sensed),
+    so no robot starts isolated outside every neighbour's sensing range.
+    """
+    rng = np.random.default_rng(seed)
+    s0 = min(_reference_spacing(potential), 0.9 * potential.sensing_distance)
+    pr = np.asarray(reference, dtype=float)
+    starts = [pr + _hex_lattice(n, s0) + 0.01 * s0 * rng.standard_normal((n, 2))]
+    radius = 0.5 * s0 * math.sqrt(max(n, 2))
+    for _ in range(n_starts - 1):
+        rad = radius * np.sqrt(rng.uniform(size=n))
+        ang = rng.uniform(0, 2 * math.pi, size=n)
+        starts.append(pr + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)]))
+    return starts
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """The best local minimum of Phi found by the multi-start search, with its evidence.
+
+    Attributes
+    ----------
+    status : str
+        :data:`CONVERGED` or :data:`NOT_CONVERGED` (no start reached ||grad Phi|| <= tol).
+    message : str
+    n_robots : int
+    alpha1 : float
+        inf in the pure-potential limit.
+    sensing_distance : float
+    positions : ndarray, shape (N, 2)
+    phi : float
+    residual : float
+        ||grad Phi||_inf at ``positions``.
+    tolerance : float
+        The residual required for :data:`CONVERGED` (GRAD_RTOL * force scale).
+    spacing : SpacingStats
+    spectrum : Spectrum or None
+    stable : bool
+        Strict local minimum (modulo projected symmetries).
+    cutoff : list[CutoffPair]
+    starts : list[dict]
+        phi, residual, status of every start (evidence of how many minima were seen).
+    distinct_minima : int
+        Number of distinct converged Phi values (relative gap > 1e-9).
+    wall_time_s : float
+    """
+
+    status: str
+    message: str
+    n_robots: int
+    alpha1: float
+    sensing_distance: float
+    positions: np.ndarray
+    phi: float
+    residual: float
+    tolerance: float
+    spacing: SpacingStats
+    spectrum: Spectrum | None
+    stable: bool
+    cutoff: list[CutoffPair] = field(default_factory=list)
+    starts: list[dict] = field(default_factory=list)
+    distinct_minima: int = 0
+    wall_time_s: float = 0.0
+
+    @property
+    def success(self) -> bool:
+        return self.status == CONVERGED
+
+    def to_dict(self) -> dict:
+        return {
+            "status": self.status, "message": self.message, "n_robots": self.n_robots,
+            "alpha1": self.alpha1, "sensing_distance": self.sensing_distance,
+            "phi": self.phi, "residual": self.residual,
+            "tolerance": self.tolerance, **self.spacing.to_dict(),
+            "stable": self.stable,
+            "spectrum": self.spectrum.to_dict() if self.spectrum else None,
+            "cutoff_pairs": len(self.cutoff),
+            "max_cutoff_force_jump": max((c.force_jump for c in self.cutoff), default=0.0),
+            "starts": self.starts, "distinct_minima": self.distinct_minima,
+            "wall_time_s": self.wall_time_s,
+        }
+
+
+def solve_equilibrium(potential, n_robots: int, alpha1: float = math.inf,
+                      reference=(0.0, 0.0), *, seed: int = 0, n_starts: int | None = None,
+                      starts: list | None = None, spectrum: bool = True,
+                      rtol: float = GRAD_RTOL, max_escapes: int = 3) -> Equilibrium:
+    """Equilibrium of (eq. 10) for ``n_robots`` robots: the lowest local minimum of Phi found.
+
+    Parameters
+    ----------
+    potential : PotentialParams
+        ``sensing_distance = inf`` removes the cut-off.
+    n_robots : int
+    alpha1 : float
+        Formation gain (eq. 10); ``math.inf`` for the pure-potential limit.
+    reference : (2,)
+        Fixed reference point P_r.
+    seed : int
+        Seed of the random starts.
+    n_starts : int or None
+        Number of starts (default 4 up to N = 100, 2 up to 400, then 1).
+    starts : list of (N, 2) arrays, optional
+        Explicit starts instead of generated ones.
+    spectrum : bool
+        Compute the Hessian spectrum (and judge stability) at the result.
+    rtol : float
+        Convergence tolerance on ||grad Phi||_inf relative to the force scale.
+    max_escapes : int
+        If the best point is a saddle, push it along the most negative eigenvector and
+        minimise again, at most this many times.
+
+    Returns
+    -------
+    Equilibrium
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> eq = solve_equilibrium(DEFAULT.potential, 2, alpha1=0.5)
+    >>> eq.status, round(eq.spacing.min_spacing, 6)  # root of A(s) = 1/(4 alpha1)
+    ('converged', 0.450292)
+    """
+    t0 = time.perf_counter()
+    if n_starts is None:
+        n_starts = 4 if n_robots <= 100 else (2 if n_robots <= 400 else 1)
+    if starts is None:
+        starts = initial_configurations(n_robots, potential, n_starts, seed, reference)
+    results = [minimize_phi(s, potential, alpha1, reference, rtol=rtol) for s in starts]
+    records = [{"phi": r.phi, "residual": r.residual, "status": r.status,
+                "iterations": r.iterations, "method": r.method} for r in results]
+    good = [r for r in results if r.success]
+    phis = sorted(r.phi for r in good)
+    distinct = sum(1 for a, b in zip([None] + phis[:-1], phis)
+                   if a is None or abs(b - a) > 1e-9 * max(1.0, abs(b)))
+    best = min(good, key=lambda r: r.phi) if good else min(results, key=lambda r: r.residual)
+    spec = hessian_spectrum(best.positions, potential, alpha1, reference) if (
+        spectrum and best.success) else None
+    escapes = 0
+    while spec is not None and spec.negative > 0 and escapes < max_escapes and spec.eigenvalues is not None:
+        escapes += 1
+        t = phi_terms(best.positions, potential, alpha1, reference, sparse=False)
+        w, V = sla.eigh(t.hessian, driver="evd")
+        v = V[:, 0].reshape(-1, 2)
+        step = 0.05 * _reference_spacing(potential) / max(np.max(np.abs(v)), 1e-300)
+        cand = [minimize_phi(best.positions + sgn * step * v, potential, alpha1, reference,
+                             rtol=rtol) for sgn in (1.0, -1.0)]
+        cand = [c for c in cand if c.success and c.phi < best.phi]
+        records.extend({"phi": c.phi, "residual": c.residual, "status": c.status,
+                        "iterations": c.iterations, "method": c.method + " (saddle escape)"}
+                       for c in cand)
+        if not cand:
+            break
+        best = min(cand, key=lambda r: r.phi)
+        spec = hessian_spectrum(best.positions, potential, alpha1, reference)
+    stats = spacing_stats(best.positions)
+    stable = bool(spec is not None and spec.stable)
+    if best.success:
+        msg = (f"best of {len(records)} local minimisations: Phi = {best.phi:.12g}, "
+               f"{best.message}")
+    else:
+        msg = f"no start converged; best residual: {best.message}"
+    return Equilibrium(
+        status=best.status, message=msg, n_robots=n_robots, alpha1=alpha1,
+        sensing_distance=potential.sensing_distance, positions=best.positions, phi=best.phi,
+        residual=best.residual, tolerance=best.tolerance, spacing=stats, spectrum=spec, stable=stable,
+        cutoff=cutoff_pairs(best.positions, potential), starts=records,
+        distinct_minima=distinct, wall_time_s=time.perf_counter() - t0)

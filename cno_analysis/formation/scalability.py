@@ -1,0 +1,294 @@
+"""H-stability of the Gaussian pair potential and spacing-vs-N curves (``proofs/scalability.md``).
+
+A pair potential u is *H-stable* when the interaction energy is bounded below linearly,
+1/2 sum_{i != j} u(|x_i - x_j|) >= -B N for every N and every configuration; otherwise it is
+*catastrophic* and N robots can lower their energy per robot without bound by crowding, so the
+spacing shrinks as N grows. For u(r) = c_r e^{-r^2/l_r} - c_a e^{-r^2/l_a} in the plane the 2-D
+Fourier transform is::
+
+    u_hat(k) = pi (c_r l_r e^{-l_r k^2/4} - c_a l_a e^{-l_a k^2/4}),
+
+and (derivations in ``proofs/scalability.md``):
+
+- l_r < l_a: H-stable iff c_r l_r >= c_a l_a (then u_hat >= 0, u is positive definite and
+  E >= -N u(0)/2); catastrophic otherwise (u_hat(0) = integral of u < 0: the lattice sum
+  S(a) = sum_{x in aZ^2} u(|x|) is negative for small a, and k robots stacked on every site of a
+  large patch have energy per robot ~ k S(a)/2 -> -inf).
+- l_r > l_a: H-stable iff c_r >= c_a (then u >= 0 everywhere); catastrophic otherwise
+  (u(0) = c_r - c_a < 0: N robots on one point have energy N(N-1) u(0)/2).
+
+The classification is ``"scalable"`` (H-stable) or ``"catastrophic"``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model import numeric as num
+from . import equilibrium as eqm
+
+__all__ = [
+    "SCALABLE",
+    "CATASTROPHIC",
+    "fourier_transform",
+    "lattice_sum",
+    "HStability",
+    "h_stability",
+    "CurvePoint",
+    "SpacingCurve",
+    "spacing_curve",
+    "DEFAULT_NS",
+]
+
+SCALABLE = "scalable"
+CATASTROPHIC = "catastrophic"
+UNDETERMINED = "undetermined"
+
+#: Robot counts of the full spacing-vs-N study (issue 4: N = 2 ... 1000).
+DEFAULT_NS = (2, 3, 4, 5, 7, 10, 14, 20, 30, 50, 70, 100, 200, 500, 1000)
+
+
+def fourier_transform(k, potential):
+    """u_hat(k) = pi (c_r l_r e^{-l_r k^2/4} - c_a l_a e^{-l_a k^2/4}), the 2-D transform of u.
+
+    Closed form derived in ``proofs/scalability.md`` (each Gaussian e^{-r^2/l} transforms to
+    pi l e^{-l k^2/4}); tested against a Hankel-transform quadrature of the CasADi model.
+    """
+    k = np.asarray(k, dtype=float)
+    p = potential
+    return math.pi * (p.c_r * p.l_r * np.exp(-p.l_r * k * k / 4)
+                      - p.c_a * p.l_a * np.exp(-p.l_a * k * k / 4))
+
+
+def lattice_sum(potential, a: float, *, cutoff: bool = False) -> float:
+    """S(a) = sum over the square lattice a Z^2 of u(|x|), the origin included.
+
+    Evaluated with the CasADi pair potential on every site with |x| <= 10 sqrt(max(l_a, l_r))
+    (beyond it both Gaussians are below e^{-100}); with ``cutoff`` only sites with |x| < s_d.
+    """
+    reach = 10.0 * math.sqrt(max(potential.l_a, potential.l_r))
+    if cutoff and math.isfinite(potential.sensing_distance):
+        reach = min(reach, potential.sensing_distance)
+    m = int(math.floor(reach / a))
+    g = np.arange(-m, m + 1) * a
+    X, Y = np.meshgrid(g, g)
+    d = np.column_stack([X.ravel(), Y.ravel()])
+    r2 = np.einsum("ij,ij->i", d, d)
+    keep = r2 < reach ** 2 if cutoff else r2 <= reach ** 2
+    return float(np.sum(num.pair_potential_batch(d[keep], potential)))
+
+
+@dataclass(frozen=True)
+class HStability:
+    """H-stability of the pair potential, with the numbers behind the verdict.
+
+    Attributes
+    ----------
+    h_stable : bool
+    verdict : str
+        ``"scalable"`` or ``"catastrophic"`` (the untruncated potential of eq. 6-7).
+    case : str
+        Which branch of the theorem applies.
+    reason : str
+    integral_u : float
+        u_hat(0) = pi (c_r l_r - c_a l_a), the integral of u over the plane.
+    u_at_zero : float
+        u(0) = c_r - c_a.
+    fourier_min : float
+        min over k of u_hat(k) on a grid (>= 0 iff u is positive definite).
+    lower_bound_B : float or None
+        B with E >= -B N when H-stable.
+    witness : dict or None
+        A configuration family whose energy per robot -> -inf, when catastrophic.
+    with_cutoff : str
+        ``"scalable"``, ``"catastrophic"`` or ``"undetermined"`` for u truncated at s_d.
+    with_cutoff_reason : str
+    """
+
+    h_stable: bool
+    verdict: str
+    case: str
+    reason: str
+    integral_u: float
+    u_at_zero: float
+    fourier_min: float
+    lower_bound_B: float | None
+    witness: dict | None
+    with_cutoff: str
+    with_cutoff_reason: str
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _catastrophic_witness(potential, cutoff: bool) -> dict | None:
+    u0 = float(num.pair_potential_batch([[0.0, 0.0]], potential)[0])
+    if u0 < 0:
+        return {"kind": "all robots on one point", "u0": u0,
+                "energy": "N (N - 1) u(0) / 2", "energy_per_robot_at_N_100": 99 * u0 / 2}
+    a = 0.5 * math.sqrt(min(potential.l_a, potential.l_r))
+    for _ in range(12):
+        S = lattice_sum(potential, a, cutoff=cutoff)
+        if S < 0:
+            return {"kind": "k robots on every site of a large patch of the lattice a Z^2",
+                    "lattice_spacing": a, "lattice_sum": S,
+                    "energy_per_robot": "~ k S(a) / 2 - u(0) / 2 -> -inf as k grows",
+                    "energy_per_robot_at_k_100": 100 * S / 2 - u0 / 2}
+        a *= 0.7
+    return None
+
+
+def h_stability(potential) -> HStability:
+    """Classify the pair potential as H-stable (``"scalable"``) or ``"catastrophic"``.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> h_stability(DEFAULT.potential).verdict        # Fig. 5: c_r l_r = 0.1 < c_a l_a = 1
+    'catastrophic'
+    """
+    p = potential
+    integral = float(fourier_transform(0.0, p))
+    u0 = float(num.pair_potential_batch([[0.0, 0.0]], p)[0])
+    k = np.linspace(0.0, 40.0 / math.sqrt(min(p.l_a, p.l_r)), 4001)
+    fmin = float(np.min(fourier_transform(k, p)))
+    if p.l_r < p.l_a:
+        case = "l_r < l_a"
+        stable = p.c_r * p.l_r >= p.c_a * p.l_a
+        reason = (f"c_r l_r = {p.c_r * p.l_r:.6g} {'>=' if stable else '<'} c_a l_a = "
+                  f"{p.c_a * p.l_a:.6g}: "
+                  + ("u_hat(k) >= 0 for all k, u is positive definite"
+                     if stable else f"the integral of u is {integral:.6g} < 0"))
+    else:
+        case = "l_r > l_a"
+        stable = p.c_r >= p.c_a
+        reason = (f"c_r = {p.c_r:.6g} {'>=' if stable else '<'} c_a = {p.c_a:.6g}: "
+                  + ("u(r) >= 0 for every r" if stable else f"u(0) = {u0:.6g} < 0"))
+    B = None
+    witness = None
+    if stable:
+        B = u0 / 2 if p.l_r < p.l_a else 0.0
+    else:
+        witness = _catastrophic_witness(p, cutoff=False)
+    # Truncation at s_d.
+    s_d = p.sensing_distance
+    if not math.isfinite(s_d):
+        cut, cut_reason = (SCALABLE if stable else CATASTROPHIC), "no cut-off (s_d = inf)"
+    elif stable:
+        # u_trunc >= u wherever u <= 0 beyond s_d, so E_trunc >= E >= -B N; and u >= 0 on
+        # [0, s_d) makes u_trunc >= 0 outright.
+        r = np.linspace(s_d, s_d + 10.0 * math.sqrt(max(p.l_a, p.l_r)), 4000)
+        u_tail, _, _ = num.radial(r, p)
+        u_in, _, _ = num.radial(np.linspace(0.0, s_d, 4000), p)
+        if np.all(u_in >= 0):
+            cut, cut_reason = SCALABLE, "u >= 0 below s_d, so the truncated u is >= 0"
+        elif np.all(u_tail <= 0):
+            cut, cut_reason = SCALABLE, ("u <= 0 beyond s_d, so truncation only raises the "
+                                         "energy: still H-stable")
+        else:
+            w = _catastrophic_witness(p, cutoff=True)
+            cut = CATASTROPHIC if w else UNDETERMINED
+            cut_reason = ("truncation removes a repulsive tail; " +
+                          ("a lattice witness shows collapse" if w else
+                           "neither the comparison nor a lattice witness decides"))
+    else:
+        w = _catastrophic_witness(p, cutoff=True)
+        cut = CATASTROPHIC if w else UNDETERMINED
+        cut_reason = (f"truncated lattice sum S = {w['lattice_sum']:.6g} < 0 at spacing "
+                      f"{w['lattice_spacing']:.4g}" if w and "lattice_sum" in w else
+                      ("u(0) < 0" if w else "no witness found for the truncated potential"))
+    return HStability(stable, SCALABLE if stable else CATASTROPHIC, case, reason, integral, u0,
+                      fmin, B, witness, cut, cut_reason)
+
+
+@dataclass(frozen=True)
+class CurvePoint:
+    """One equilibrium of a spacing-vs-N curve."""
+
+    n_robots: int
+    status: str
+    min_spacing: float
+    mean_nearest_spacing: float
+    median_nearest_spacing: float
+    radius: float
+    residual: float
+    tolerance: float
+    wall_time_s: float
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class SpacingCurve:
+    """Equilibrium spacing against N for one variant (pull on/off, cut-off on/off).
+
+    ``exponent`` is the least-squares slope of log(median nearest spacing) against log N over
+    the converged points with N >= 10 (None with fewer than two): ~0 when spacing stays put,
+    negative when it shrinks (about -1/2 for a collapse into a cluster of fixed size).
+    """
+
+    pull: bool
+    cutoff: bool
+    alpha1: float
+    sensing_distance: float
+    points: list[CurvePoint] = field(default_factory=list)
+
+    @property
+    def exponent(self) -> float | None:
+        pts = [p for p in self.points if p.status == eqm.CONVERGED and p.n_robots >= 10
+               and p.median_nearest_spacing > 0]
+        if len(pts) < 2:
+            return None
+        x = np.log([p.n_robots for p in pts])
+        y = np.log([p.median_nearest_spacing for p in pts])
+        return float(np.polyfit(x, y, 1)[0])
+
+    def first_unsafe(self, min_distance: float) -> int | None:
+        """Smallest N whose converged equilibrium has a pair closer than ``min_distance``."""
+        for p in self.points:
+            if p.status == eqm.CONVERGED and p.min_spacing < min_distance:
+                return p.n_robots
+        return None
+
+    def to_dict(self) -> dict:
+        return {"pull": self.pull, "cutoff": self.cutoff, "alpha1": self.alpha1,
+                "sensing_distance": self.sensing_distance, "exponent": self.exponent,
+                "points": [p.to_dict() for p in self.points]}
+
+
+def spacing_curve(potential, alpha1: float, ns=DEFAULT_NS, *, pull: bool = True,
+                  cutoff: bool = True, reference=(0.0, 0.0), seed: int = 0,
+                  n_starts: int | None = 1, progress=None) -> SpacingCurve:
+    """Equilibrium spacing for each N in ``ns``.
+
+    Parameters
+    ----------
+    potential : PotentialParams
+    alpha1 : float
+        Formation gain of (eq. 10); ignored when ``pull`` is False (alpha1 -> inf).
+    ns : sequence of int
+    pull, cutoff : bool
+        Keep the alpha1 pull toward P_r / the sensing cut-off s_d.
+    seed, n_starts
+        Multi-start settings of :func:`~.equilibrium.solve_equilibrium`.
+    progress : callable, optional
+        Called with each finished :class:`CurvePoint`.
+    """
+    pot = potential if cutoff else dataclasses.replace(potential, sensing_distance=math.inf)
+    a1 = alpha1 if pull else math.inf
+    curve = SpacingCurve(pull, cutoff, a1, pot.sensing_distance)
+    for n in ns:
+        eq = eqm.solve_equilibrium(pot, int(n), a1, reference, seed=seed, n_starts=n_starts,
+                                   spectrum=False)
+        pt = CurvePoint(int(n), eq.status, eq.spacing.min_spacing,
+                        eq.spacing.mean_nearest_spacing, eq.spacing.median_nearest_spacing,
+                        eq.spacing.radius, eq.residual, eq.tolerance, eq.wall_time_s)
+        curve.points.append(pt)
+        if progress is not None:
+            progress(pt)
+    return curve

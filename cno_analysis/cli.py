@@ -53,6 +53,26 @@ def build_parser() -> argparse.ArgumentParser:
     p_sim.add_argument("--out", default="sim-out", metavar="DIR",
                        help="output directory (default ./sim-out)")
     p_sim.add_argument("--animate", action="store_true", help="also write trajectories.gif")
+
+    p_report = sub.add_parser(
+        "report", help="write the analysis report of a parameter set",
+        description="Run every analysis on the parameter set and write report.html "
+                    "(self-contained), report.md, report.json (the check object plus everything "
+                    "the report shows) and figures/*.png to DIR. Exit 0 = report written (whatever "
+                    "its verdict: `check` is the gate), 1 = it could not be written, 2 = unusable "
+                    "input.")
+    p_report.add_argument("file", nargs="?", metavar="FILE",
+                          help="parameter or scenario file (TOML); default: the paper's Fig. 5 set")
+    p_report.add_argument("--out", default="report", metavar="DIR",
+                          help="output directory (default ./report); replaced whole")
+
+    p_prove = sub.add_parser(
+        "prove", help="derive a verdict on every claim of the paper",
+        description="Run every claim script under proofs/ and print one verdict per claim: "
+                    "holds, holds-under (condition), refuted (counterexample) or inconclusive. "
+                    "Exit 0 when every script ran, 1 otherwise.")
+    p_prove.add_argument("--json", action="store_true",
+                         help="print exactly one JSON object (schema cno-analysis/prove/1)")
     return parser
 
 
@@ -100,7 +120,44 @@ def _cmd_simulate(args) -> int:
     return EXIT_PASS
 
 
-_COMMANDS = {"check": _cmd_check, "simulate": _cmd_simulate}
+def _progress_printer():
+    """A progress callback writing to stderr when it is a terminal, else ``None`` (silent)."""
+    if not sys.stderr.isatty():
+        return None
+
+    def show(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+    return show
+
+
+def _cmd_report(args) -> int:
+    from . import params as params_mod
+    from .report.build import build_report
+    from .status import PASS
+
+    params = params_mod.load(args.file)
+    report = build_report(params, args.out, progress=_progress_printer(),
+                          source=args.file)
+    failing = [c for c in report.check.checks if c.status != PASS]
+    print(f"verdict: {report.check.verdict} ({len(report.check.checks)} checks, "
+          f"{len(failing)} not passing); wrote {args.out}/report.html, report.md, report.json "
+          f"and {len(report.figures)} figures")
+    return EXIT_PASS
+
+
+def _cmd_prove(args) -> int:
+    from . import prove
+
+    result = prove.run_all(progress=_progress_printer())
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
+    else:
+        print(prove.format_table(result))
+    return EXIT_PASS if result.all_ran else EXIT_NOT_PASS
+
+
+_COMMANDS = {"check": _cmd_check, "simulate": _cmd_simulate, "report": _cmd_report,
+             "prove": _cmd_prove}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -34,8 +34,14 @@ SIM_SHIFT = (5.0, 2.0)
 SAME_TOL = 1e-8
 
 
+def _angle_input(offset_fn, theta):
+    """The kernel's angle input: theta itself or (cos theta, sin theta), by its input name."""
+    names = offset_fn.name_in()
+    return [math.cos(theta), math.sin(theta)] if "rot_o" in names else theta
+
+
 def _desired(P, P_r, F, theta, literal, alpha1, alpha2, offset_fn):
-    P_o = offset_fn(P, P_r, F, theta, literal, alpha1)
+    P_o = offset_fn(P, P_r, F, _angle_input(offset_fn, theta), literal, alpha1)
     return np.asarray(sym.desired_point()(P_r, F, 1.0, P_o, alpha1, alpha2)).ravel()
 
 

@@ -45,7 +45,8 @@ def _offset_norms(rng) -> dict:
             P_r = rng.uniform(-1, 1, 2)
             F = rng.uniform(-1, 1, 2)
             theta = rng.uniform(2.0, 2 * math.pi)
-            P_o = np.asarray(f(P, P_r, F, theta, 1.0, DEFAULT.formation.alpha1)).ravel()
+            angle = [math.cos(theta), math.sin(theta)] if "rot_o" in f.name_in() else theta
+            P_o = np.asarray(f(P, P_r, F, angle, 1.0, DEFAULT.formation.alpha1)).ravel()
             worst = max(worst, abs(np.linalg.norm(P_o) - np.linalg.norm(P)) / np.linalg.norm(P))
         rows.append({"position_scale": scale, "P": P.tolist(), "P_o": P_o.tolist(),
                      "norm_P": float(np.linalg.norm(P)), "norm_P_o": float(np.linalg.norm(P_o))})

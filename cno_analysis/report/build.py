@@ -1,0 +1,641 @@
+"""``cno-analysis report``: gather every analysis of a parameter set and write the report.
+
+:func:`gather` runs ``check`` and the analyses behind each section and returns a :class:`Report`:
+sections of text, tables and figures whose every number comes from a result object of the
+toolkit. :func:`build_report` writes it (CONTRACT.md s. 4) as ``report.html`` (self-contained,
+figures embedded), ``report.md``, ``report.json`` (the check object plus a ``report`` key holding
+everything the report shows) and ``figures/*.png``, atomically: into a temporary directory next
+to ``out_dir``, then renamed over it.
+
+A section whose analysis is not part of the toolkit yet, or raised, says so
+("not available: ...") and shows no numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+import os
+import shutil
+import tempfile
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any, Callable
+
+import numpy as np
+
+from .. import params as params_mod
+from ..check import CheckResult, run_check
+from ..errors import InputError
+from ..status import PASS
+
+__all__ = ["REPORT_SCHEMA", "PAPER_SCENARIOS", "Section", "Report", "gather", "build_report",
+           "write_report"]
+
+REPORT_SCHEMA = "cno-analysis/report/1"
+
+#: The paper's scenarios (examples/ files) run with the report's gains, in this order.
+PAPER_SCENARIOS = (
+    ("fig4_path", "Fig. 4: reference path P_r = (t, sin t^2)"),
+    ("fig4_leader", "Fig. 4: leader following"),
+    ("fig5_flocking", "Fig. 5: flocking of 20 robots at (0, 0)"),
+    ("fig6_tunnel", "Fig. 6: five robots through a tunnel"),
+)
+
+#: Grid of the Theorem 1 / H-stability region figure: c_r/c_a and l_r/l_a over four decades.
+REGION_GRID = np.geomspace(1e-2, 1e2, 81)
+
+
+@dataclass
+class Section:
+    """One section of the report.
+
+    Attributes
+    ----------
+    key, title : str
+    available : bool
+        False when the analysis behind it is missing or failed; ``reason`` says why.
+    reason : str
+    text : list of str
+        Paragraphs (plain text; the writers escape it).
+    table : list of (str, str)
+        Label / value rows.
+    figures : list of str
+        Figure names (keys of :attr:`Report.figures`).
+    data : dict
+        The numbers the section shows, for ``report.json``.
+    """
+
+    key: str
+    title: str
+    available: bool = True
+    reason: str = ""
+    text: list[str] = field(default_factory=list)
+    table: list[tuple[str, str]] = field(default_factory=list)
+    figures: list[str] = field(default_factory=list)
+    data: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"title": self.title, "available": self.available, "reason": self.reason,
+                "text": self.text, "table": [list(r) for r in self.table],
+                "figures": [f"figures/{f}.png" for f in self.figures], "data": self.data}
+
+
+@dataclass
+class Report:
+    """Everything a report shows: the check result, the sections and the rendered figures."""
+
+    params: Any
+    source: str | None
+    check: CheckResult
+    sections: list[Section]
+    figures: dict[str, bytes]
+    captions: dict[str, str]
+    wall_time_s: float = 0.0
+
+    @property
+    def title(self) -> str:
+        name = Path(self.source).stem if self.source else "default (paper's Fig. 5 set)"
+        return f"cno-analysis report: {name}"
+
+    def to_dict(self) -> dict:
+        """The check object (CONTRACT.md s. 2) plus a ``report`` key with every section."""
+        out = self.check.to_dict()
+        out["report"] = _json_safe({
+            "schema": REPORT_SCHEMA,
+            "source": self.source,
+            "parameters": params_mod.to_dict(self.params),
+            "sections": {s.key: s.to_dict() for s in self.sections},
+            "figures": {f"figures/{k}.png": self.captions.get(k, "") for k in self.figures},
+        })
+        return out
+
+
+def _json_safe(obj):
+    if isinstance(obj, np.ndarray):
+        return _json_safe(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _json_safe(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return "nan" if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+def _fmt(x, digits: int = 4) -> str:
+    if x is None:
+        return "n/a"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    if isinstance(x, (float, np.floating)):
+        if not math.isfinite(x):
+            return "inf" if x > 0 else ("-inf" if x < 0 else "nan")
+        return f"{x:.{digits}g}"
+    return str(x)
+
+
+def _optional(module: str, *names: str):
+    """Import ``names`` from ``module`` or return the reason they are not available."""
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as exc:
+        return None, f"{module} is not part of the toolkit yet ({exc})"
+    missing = [n for n in names if not hasattr(mod, n)]
+    if missing:
+        return None, f"{module} does not provide {', '.join(missing)} yet"
+    return tuple(getattr(mod, n) for n in names), ""
+
+
+class _Context:
+    """What the section builders share: the parameters, the check, the figures made so far."""
+
+    def __init__(self, params, check: CheckResult, progress):
+        self.params = params
+        self.check = check
+        self.checks = check.to_dict()
+        self.figures: dict[str, bytes] = {}
+        self.captions: dict[str, str] = {}
+        self.progress = progress
+        self.cache: dict[str, Any] = {}
+
+    def figure(self, name: str, fig, caption: str) -> str:
+        from . import figures as figs
+
+        self.figures[name] = figs.to_png(fig)
+        self.captions[name] = caption
+        return name
+
+    def say(self, line: str) -> None:
+        if self.progress is not None:
+            self.progress(line)
+
+
+# ----------------------------------------------------------------------------- sections
+
+
+def _section_verdict(ctx: _Context) -> Section:
+    c = ctx.check
+    failing = [x for x in c.checks if x.status != PASS]
+    s = Section("verdict", "Verdict")
+    s.text.append(f"Overall verdict of `cno-analysis check`: {c.verdict.upper()} "
+                  f"({len(c.checks)} checks, {len(failing)} not passing).")
+    if failing:
+        s.text.append("Checks that do not pass:")
+        s.table = [(x.name, f"{x.status}: {x.detail}") for x in failing]
+    else:
+        s.text.append("Every check passes.")
+    s.data = {"verdict": c.verdict, "failing": [x.to_dict() for x in failing],
+              "n_checks": len(c.checks)}
+    return s
+
+
+def _section_checks(ctx: _Context) -> Section:
+    s = Section("checks", "All checks")
+    s.table = [(x.name, f"{x.status}: {x.detail}") for x in ctx.check.checks]
+    s.data = {"checks": [x.to_dict() for x in ctx.check.checks]}
+    return s
+
+
+def _section_audit(ctx: _Context) -> Section:
+    a = ctx.checks.get("audit")
+    s = Section("audit", "Equation audit: eq. 6 against eq. 7")
+    if a is None:
+        s.available, s.reason = False, "the audit section of check is missing"
+        return s
+    s.text.append(a["explanation"])
+    s.table = [("-grad(eq. 6) equals eq. 7", _fmt(a["eq6_matches_eq7"])),
+               ("attractive term sign", a["attractive_term_sign"]),
+               ("repulsive term sign", a["repulsive_term_sign"]),
+               ("max relative error, eq. 6 as printed", _fmt(a["eq6_max_rel_error"])),
+               ("max relative error, corrected potential", _fmt(a["corrected_max_rel_error"])),
+               ("samples", _fmt(a["n_samples"])),
+               ("potential used", a["potential_used"])]
+    s.data = a
+    return s
+
+
+def _section_pair(ctx: _Context) -> Section:
+    from ..model import numeric as num
+    from . import figures as figs
+
+    p = ctx.checks.get("pair")
+    pot = ctx.params.potential
+    s = Section("pair", "Two robots: equilibrium spacing r* and its stability")
+    if p is None:
+        s.available, s.reason = False, "the pair section of check is missing"
+        return s
+    r_star = p.get("spacing")
+    s_d = pot.sensing_distance
+    r_hi = max(3.0 * (r_star or 0.0), 3.0 * math.sqrt(max(pot.l_a, pot.l_r)))
+    if math.isfinite(s_d):
+        r_hi = max(r_hi, 1.15 * s_d)
+    r = np.linspace(1e-3 * r_hi, r_hi, 400)
+    u, du, _ = num.radial(r, pot)
+    s.figures.append(ctx.figure(
+        "potential_force", figs.potential_and_force(r, u, -du, r_star=r_star, sensing_distance=s_d),
+        "Pair energy u(r) = c_r e^(-r^2/l_r) - c_a e^(-r^2/l_a) and radial force -u'(r) "
+        "(eq. 7), with the equilibrium spacing r* and the sensing distance s_d."))
+    ev = p.get("hessian_eigenvalues")
+    s.table = [("equilibrium exists", _fmt(p["exists"])),
+               ("r* (CasADi rootfinder)", _fmt(r_star, 10)),
+               ("r* (closed form)", _fmt(p.get("closed_form_spacing"), 10)),
+               ("relative difference", _fmt(p.get("spacing_rel_error"), 3)),
+               ("Hessian eigenvalues (radial, tangential)",
+                "n/a" if ev is None else f"{_fmt(ev[0])}, {_fmt(ev[1], 3)}"),
+               ("stable", _fmt(p["stable"])),
+               ("sensing distance s_d", _fmt(s_d)),
+               ("sensed at equilibrium (r* < s_d)", _fmt(p["sensed_at_equilibrium"])),
+               ("force jump at s_d", _fmt(p.get("cutoff_force_jump"))),
+               ("peak force", _fmt(p.get("max_force")))]
+    s.text.append("The tangential Hessian eigenvalue is zero: rotating the pair costs nothing, "
+                  "so the distance settles while the bearing is free.")
+    s.data = {**p, "curve": {"r": r[::8], "u": u[::8], "force": (-du)[::8]}}
+    return s
+
+
+def _h_stable_fn():
+    fns, reason = _optional("cno_analysis.formation.scalability", "h_stable")
+    return (fns[0], "") if fns else (None, reason)
+
+
+def _section_theorem1(ctx: _Context) -> Section:
+    from .. import pair
+    from . import figures as figs
+
+    t = ctx.checks.get("theorem1")
+    pot = ctx.params.potential
+    s = Section("theorem1", "Theorem 1 and H-stability")
+    if t is None:
+        s.available, s.reason = False, "the theorem1 section of check is missing"
+        return s
+    x = REGION_GRID
+    y = REGION_GRID
+    # Only Theorem 1's printed condition is read here; it depends on the potential alone.
+    stub = SimpleNamespace(exists=False, stable=False, sensed_at_equilibrium=False)
+    printed = np.zeros((len(y), len(x)), dtype=bool)
+    h_fn, h_reason = _h_stable_fn()
+    h = np.zeros_like(printed) if h_fn else None
+    base = dataclasses.replace(pot, c_a=1.0, l_a=1.0, sensing_distance=math.inf)
+    for iy, yy in enumerate(y):
+        for ix, xx in enumerate(x):
+            if yy == 1.0:
+                continue
+            q = dataclasses.replace(base, c_r=float(xx), l_r=float(yy))
+            printed[iy, ix] = pair.theorem1(q, stub).printed
+            if h_fn:
+                h[iy, ix] = bool(_h_value(h_fn(q)))
+    point = (pot.c_r / pot.c_a, pot.l_r / pot.l_a)
+    s.figures.append(ctx.figure(
+        "theorem1_region", figs.theorem1_region(x, y, printed, h, point=point),
+        "Theorem 1's condition (left) and H-stability (right, no collapse as N grows) in the "
+        "(c_r/c_a, l_r/l_a) plane; the star is this parameter set."))
+    s.table = [("c_r/c_a, l_r/l_a", f"{_fmt(point[0])}, {_fmt(point[1])}"),
+               ("printed condition", _fmt(t["printed"])),
+               ("derived condition (stable pair equilibrium)", _fmt(t["derived"])),
+               ("equivalent", t.get("equivalent", "")),
+               ("claim holds for an isolated pair (also r* < s_d)",
+                _fmt(t.get("claim_holds_for_pair")))]
+    if h_fn:
+        s.table.append(("H-stable", _fmt(bool(_h_value(h_fn(pot))))))
+    else:
+        s.text.append(f"H-stability region not available: {h_reason}.")
+    s.text.extend(t.get("caveats", []))
+    s.data = {**t, "point": point, "h_stable_available": h_fn is not None}
+    return s
+
+
+def _h_value(res):
+    """H-stability verdict from whatever the scalability analysis returns (bool or result)."""
+    for attr in ("h_stable", "stable", "holds"):
+        if hasattr(res, attr):
+            return getattr(res, attr)
+    return res
+
+
+def _section_formation(ctx: _Context) -> Section:
+    from . import figures as figs
+
+    s = Section("formation", "Formation equilibrium of N robots")
+    fns, reason = _optional("cno_analysis.formation.equilibrium", "solve_equilibrium")
+    if fns is None:
+        s.available, s.reason = False, reason
+        return s
+    (solve,) = fns
+    p = ctx.params
+    n = p.formation.n_robots
+    ctx.say(f"formation equilibrium of {n} robots")
+    eq = solve(p.potential, n, alpha1=p.formation.alpha1,
+               reference=tuple(p.reference.position) if p.reference.type == "static" else (0.0, 0.0),
+               seed=p.scenario.seed)
+    ctx.cache["equilibrium"] = eq
+    sec = ctx.checks.get("formation")
+    ev = _eigenvalues(eq)
+    if not eq.success:
+        s.text.append(f"The equilibrium solver did not converge ({eq.message}): the positions "
+                      "below are the best point found, not a certified equilibrium.")
+    s.figures.append(ctx.figure(
+        "formation_equilibrium",
+        figs.equilibrium_formation(eq.positions, ev, sensing_distance=p.potential.sensing_distance,
+                                   robot_radius=p.formation.robot_radius),
+        f"The lowest {'equilibrium' if eq.success else 'point (NOT converged)'} of (eq. 10) "
+        f"found for N = {n} robots around a fixed reference "
+        "(grey lines: sensed pairs, circles: robot radius) and the Hessian spectrum of Phi there."))
+    d = eq.to_dict()
+    s.table = [("status", f"{eq.status}: {eq.message}"),
+               ("residual ||grad Phi||_inf", _fmt(eq.residual, 3)),
+               ("minimum spacing", _fmt(eq.spacing.min_spacing)),
+               ("mean nearest-neighbour spacing", _fmt(d.get("mean_nearest_spacing"))),
+               ("2 robot_radius", _fmt(2 * p.formation.robot_radius)),
+               ("stable (strict local minimum)", _fmt(eq.stable)),
+               ("pairs near the cut-off", _fmt(len(eq.cutoff))),
+               ("distinct minima seen", _fmt(eq.distinct_minima))]
+    if eq.spectrum is not None:
+        sp = eq.spectrum.to_dict()
+        s.table.append(("Hessian eigenvalues (negative / zero / positive)",
+                        f"{sp.get('negative')} / {sp.get('zero')} / {sp.get('positive')}"))
+    if sec is None:
+        s.text.append("The formation section of check is not available yet; the equilibrium "
+                      "above comes from the formation analysis directly.")
+    data = {"equilibrium": {k: v for k, v in d.items() if k != "starts"},
+            "positions": eq.positions, "check_section": sec}
+    if ev is not None:
+        data["hessian_eigenvalues"] = ev
+    s.data = data
+    return s
+
+
+def _eigenvalues(eq):
+    sp = getattr(eq, "spectrum", None)
+    if sp is None:
+        return None
+    for attr in ("eigenvalues", "values"):
+        v = getattr(sp, attr, None)
+        if v is not None:
+            return np.asarray(v, float)
+    return None
+
+
+def _section_scalability(ctx: _Context) -> Section:
+    from . import figures as figs
+
+    s = Section("scalability", "Scalability: spacing against N")
+    fns, reason = _optional("cno_analysis.formation.scalability", "spacing_vs_n")
+    sec = ctx.checks.get("scalability")
+    if fns is None:
+        s.available, s.reason = False, reason
+        if sec is not None:
+            s.available, s.reason = True, ""
+            s.table = [(k, _fmt(v)) for k, v in sec.items() if not isinstance(v, (dict, list))]
+            s.data = {"check_section": sec}
+        return s
+    (spacing_vs_n,) = fns
+    ctx.say("spacing vs N")
+    curves = spacing_vs_n(ctx.params)
+    series = curves.series() if hasattr(curves, "series") else curves
+    s.figures.append(ctx.figure(
+        "spacing_vs_n",
+        figs.spacing_vs_n(series, robot_radius=ctx.params.formation.robot_radius,
+                          r_star=ctx.checks.get("pair", {}).get("spacing")),
+        "Equilibrium spacing (mean nearest neighbour, minimum) against the number of robots."))
+    if sec is not None:
+        s.table = [(k, _fmt(v)) for k, v in sec.items() if not isinstance(v, (dict, list))]
+    s.data = {"series": series, "check_section": sec}
+    return s
+
+
+def _section_tracking(ctx: _Context) -> Section:
+    s = Section("tracking", "Tracking loop: ultimate bounds of eq. 5")
+    sec = ctx.checks.get("tracking")
+    if sec is None:
+        s.available = False
+        s.reason = ("the tracking section of check is not part of the toolkit yet (issue 5: "
+                    "analytic, linear, LMI and SOS bounds with independent validation)")
+        return s
+    s.table = [(k, _fmt(v)) for k, v in sec.items() if not isinstance(v, (dict, list))]
+    s.data = {"check_section": sec}
+    return s
+
+
+def _scenario_key(p) -> tuple:
+    d = params_mod.to_dict(p)
+    return tuple(repr(d[k]) for k in ("scenario", "reference", "leader", "obstacles",
+                                      "obstacle_avoidance"))
+
+
+def _run_scenario(ctx: _Context, p, name: str, label: str) -> tuple[dict, list[str]]:
+    from ..simulate import simulate
+    from . import sim_figures
+
+    ctx.say(f"simulating {label} ({p.formation.n_robots} robots, {p.scenario.duration:g} s)")
+    r = simulate(p, progress=ctx.progress is not None)
+    ctx.cache.setdefault("runs", {})[name] = r
+    names = [ctx.figure(f"{name}_trajectories", sim_figures.trajectories(r),
+                        f"{label}: trajectories (initial robots grey, final black, reference "
+                        "bold, obstacles hatched)."),
+             ctx.figure(f"{name}_spacing", sim_figures.spacing(r),
+                        f"{label}: smallest pair distance and mean nearest-neighbour spacing "
+                        "over time.")]
+    return {"status": r.status, "message": r.message, "summary": r.summary}, names
+
+
+def _examples_dir() -> Path:
+    return Path(__file__).resolve().parents[2] / "examples"
+
+
+def _section_scenario(ctx: _Context) -> Section:
+    s = Section("scenario", "Simulation of this parameter set's scenario")
+    fns, reason = _optional("cno_analysis.simulate", "simulate")
+    if fns is None:
+        s.available, s.reason = False, reason
+        return s
+    try:
+        from . import sim_figures  # noqa: F401
+    except ImportError as exc:
+        s.available, s.reason = False, f"simulation figures not available ({exc})"
+        return s
+    data, names = _run_scenario(ctx, ctx.params, "scenario", "this scenario")
+    s.figures = names
+    s.table = _summary_rows(data)
+    s.data = data
+    return s
+
+
+def _summary_rows(data: dict) -> list[tuple[str, str]]:
+    sm = data["summary"]
+    return [("status", f"{data['status']}: {data['message']}"),
+            ("robots, duration", f"{sm['n_robots']}, {_fmt(sm['duration'])}"),
+            ("smallest pair distance over the run", _fmt(sm["min_distance"])),
+            ("final minimum spacing", _fmt(sm["final_min_spacing"])),
+            ("final mean nearest spacing", _fmt(sm["final_mean_nearest_spacing"])),
+            ("largest tracking error over the last 10%", _fmt(sm["max_tracking_error_final"])),
+            ("collisions (pairs closer than 2 robot_radius)", _fmt(sm["collisions"])),
+            ("obstacle intrusions", _fmt(sm["obstacle_intrusions"]))]
+
+
+def _with_gains(example, p):
+    """The example's scenario with this parameter set's potential, tracking and formation
+    gains (the example keeps its number of robots)."""
+    form = params_mod.to_dict_section(p.formation)
+    form["n_robots"] = example.formation.n_robots
+    return example.replace(potential=p.potential, tracking=p.tracking,
+                           formation=form, reference={"max_speed": p.reference.max_speed})
+
+
+def _section_paper_scenarios(ctx: _Context) -> Section:
+    s = Section("paper_scenarios", "The paper's scenarios (Fig. 4-6) with these gains")
+    fns, reason = _optional("cno_analysis.simulate", "simulate")
+    if fns is None:
+        s.available, s.reason = False, reason
+        return s
+    found = {n: _examples_dir() / f"{n}.toml" for n, _ in PAPER_SCENARIOS}
+    missing = [f"examples/{n}.toml" for n, path in found.items() if not path.exists()]
+    runs = {}
+    own = _scenario_key(ctx.params)
+    for name, label in PAPER_SCENARIOS:
+        path = found[name]
+        if not path.exists():
+            continue
+        example = params_mod.load(path)
+        p = _with_gains(example, ctx.params)
+        if _scenario_key(p) == own and p == ctx.params:
+            runs[name] = {"same_as": "scenario"}
+            s.text.append(f"{label}: this report's own scenario (above).")
+            continue
+        data, names = _run_scenario(ctx, p, name, label)
+        runs[name] = data
+        s.figures.extend(names)
+        sm = data["summary"]
+        s.table.append((label, f"{data['status']}; min distance {_fmt(sm['min_distance'])}, "
+                               f"final mean nearest {_fmt(sm['final_mean_nearest_spacing'])}, "
+                               f"collisions {sm['collisions']}, intrusions "
+                               f"{sm['obstacle_intrusions']}"))
+    if missing:
+        s.text.append("not available: " + ", ".join(missing) + " (the simulator issue's "
+                      "scenario files have not landed)")
+        if not runs:
+            s.available, s.reason = False, "no scenario file of the paper's figures exists yet"
+    s.data = {"runs": runs, "missing": missing}
+    return s
+
+
+SECTION_BUILDERS: list[tuple[str, Callable[[_Context], Section]]] = [
+    ("verdict", _section_verdict),
+    ("audit", _section_audit),
+    ("pair", _section_pair),
+    ("theorem1", _section_theorem1),
+    ("formation", _section_formation),
+    ("scalability", _section_scalability),
+    ("tracking", _section_tracking),
+    ("scenario", _section_scenario),
+    ("paper_scenarios", _section_paper_scenarios),
+    ("checks", _section_checks),
+]
+
+
+def gather(params, *, source: str | None = None,
+           progress: Callable[[str], None] | None = None) -> Report:
+    """Run ``check`` and every section's analysis; return the :class:`Report` (nothing written).
+
+    A section whose analysis raises is kept, marked not available, with the error as reason:
+    the report never shows numbers an analysis did not produce.
+    """
+    t0 = time.perf_counter()
+    if progress:
+        progress("running check")
+    check = run_check(params)
+    ctx = _Context(params, check, progress)
+    sections = []
+    for i, (key, build) in enumerate(SECTION_BUILDERS):
+        ctx.say(f"[{i + 1}/{len(SECTION_BUILDERS)}] {key}")
+        try:
+            sections.append(build(ctx))
+        except Exception as exc:  # noqa: BLE001 - a failed analysis is shown, never invented
+            last = traceback.extract_tb(exc.__traceback__)[-1]
+            sections.append(Section(key, key, available=False,
+                                    reason=f"the analysis raised {type(exc).__name__}: {exc} "
+                                           f"({last.filename.rsplit('/', 1)[-1]}:{last.lineno})"))
+    return Report(params, source, check, sections, ctx.figures, ctx.captions,
+                  time.perf_counter() - t0)
+
+
+def write_report(report: Report, out_dir) -> Path:
+    """Write ``report`` to ``out_dir`` atomically (temporary directory, then rename).
+
+    Raises
+    ------
+    InputError
+        ``out_dir`` exists and is not a directory, or its parent cannot be written.
+    """
+    import json
+
+    from . import html, markdown
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a directory")
+    parent = out.resolve().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
+    except OSError as exc:
+        raise InputError(f"{out}: cannot write the report: {exc}") from None
+    try:
+        (tmp / "figures").mkdir()
+        for name, png in report.figures.items():
+            (tmp / "figures" / f"{name}.png").write_bytes(png)
+        (tmp / "report.json").write_text(
+            json.dumps(report.to_dict(), indent=1, allow_nan=False) + "\n", encoding="utf-8")
+        (tmp / "report.md").write_text(markdown.render(report), encoding="utf-8")
+        (tmp / "report.html").write_text(html.render(report), encoding="utf-8")
+        os.chmod(tmp, 0o755)
+        old = None
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".old", dir=parent))
+            os.rmdir(old)
+            os.rename(out, old)
+        os.rename(tmp, out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def build_report(params, out_dir, *, progress: Callable[[str], None] | None = None,
+                 source: str | None = None) -> Report:
+    """Gather the report of ``params`` and write it to ``out_dir`` (CONTRACT.md s. 4).
+
+    Parameters
+    ----------
+    params : Params
+    out_dir : path
+        Replaced whole (atomically) by the new report.
+    progress : callable, optional
+        Called with one line per step (the CLI passes one only when stderr is a terminal).
+    source : str, optional
+        The parameter file's path, shown in the report.
+
+    Returns
+    -------
+    Report
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> r = build_report(DEFAULT, "/tmp/cno-report")           # doctest: +SKIP
+    >>> sorted(p.name for p in Path("/tmp/cno-report").iterdir())  # doctest: +SKIP
+    ['figures', 'report.html', 'report.json', 'report.md']
+    """
+    report = gather(params, source=source, progress=progress)
+    write_report(report, out_dir)
+    return report

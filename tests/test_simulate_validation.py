@@ -124,12 +124,16 @@ def _init(n=8, seed=11):
 
 
 def test_translation_invariance():
+    # A moving reference keeps rho ~ V/gamma away from 0; near rho = 0 the bearing itself is
+    # ill-conditioned (a position rounding eps |x| turns it by eps |x| / rho), for any method.
     q = _init()
     shift = np.array([3.0, -7.0])
-    a = simulate(_static_formation(q.tolist()), progress=False)
+    line = lambda t: (np.array([0.3 * t, 0.1 * t]), np.array([0.3, 0.1]))  # noqa: E731
+    moved_line = lambda t: (line(t)[0] + shift, line(t)[1])  # noqa: E731
+    a = simulate(_static_formation(q.tolist()), reference=line, progress=False)
     moved = q.copy()
     moved[:, :2] += shift
-    b = simulate(_static_formation(moved.tolist(), position=shift), progress=False)
+    b = simulate(_static_formation(moved.tolist()), reference=moved_line, progress=False)
     assert np.max(np.abs(b.state[..., :2] - shift - a.state[..., :2])) < tol.INVARIANCE_ABS
     assert np.max(np.abs(b.state[..., 2] - a.state[..., 2])) < tol.INVARIANCE_ABS
 
@@ -152,8 +156,9 @@ def test_rotation_invariance():
 def test_permutation_permutes_the_result():
     q = _init(12, seed=12)
     perm = np.random.default_rng(13).permutation(12)
-    a = simulate(_static_formation(q.tolist()), progress=False)
-    b = simulate(_static_formation(q[perm].tolist()), progress=False)
+    line = lambda t: (np.array([0.3 * t, 0.1 * t]), np.array([0.3, 0.1]))  # noqa: E731
+    a = simulate(_static_formation(q.tolist()), reference=line, progress=False)
+    b = simulate(_static_formation(q[perm].tolist()), reference=line, progress=False)
     assert np.max(np.abs(b.state - a.state[:, perm])) < tol.INVARIANCE_ABS
     assert a.summary["min_distance"] == pytest.approx(b.summary["min_distance"], abs=1e-12)
 

@@ -50,8 +50,12 @@ def trajectories(result, *, max_tracks: int = 200) -> Figure:
     ax = fig.add_subplot(1, 1, 1)
     _obstacles(ax, result.params)
     n = result.state.shape[1]
-    ax.plot(result.reference[:, 0], result.reference[:, 1], color="k", lw=2.5,
-            label="reference path", zorder=2)
+    ref = result.reference
+    if np.ptp(ref, axis=0).max() > 0:
+        ax.plot(ref[:, 0], ref[:, 1], color="k", lw=2.5, label="reference path", zorder=2)
+    else:
+        ax.plot(ref[:1, 0], ref[:1, 1], "+", color="k", ms=14, mew=2.5,
+                label="reference point", zorder=5)
     step = max(1, n // max_tracks)
     for i in range(0, n, step):
         ax.plot(result.state[:, i, 0], result.state[:, i, 1], color="0.55", lw=0.6, zorder=2)
@@ -60,6 +64,11 @@ def trajectories(result, *, max_tracks: int = 200) -> Figure:
             label=f"initial (t = {result.t[0]:g})", zorder=3)
     ax.plot(result.state[-1, :, 0], result.state[-1, :, 1], "o", mfc="none", mec="k", ms=ms,
             mew=1.5, label=f"final (t = {result.t[-1]:g})", zorder=4)
+    if getattr(getattr(result.params, "leader", None), "enabled", False):
+        ax.plot(result.state[:, 0, 0], result.state[:, 0, 1], color="k", lw=1.0, ls="--",
+                zorder=3)
+        ax.plot(result.state[-1, 0, 0], result.state[-1, 0, 1], "s", color="k", ms=ms + 1,
+                label="leader (robot 0)", zorder=5)
     lo, hi = _limits(result)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])

@@ -3,7 +3,9 @@
 Both follow the same sequence (driver.c documents it): pass 1 sums the pair force (eq. 7) over
 the sensed listed pairs; stage A gives P_d (eq. 10) and each robot's velocity (eq. 3, 4); pass 2
 sums dF_i/dt = sum_j J(P_i - P_j)(Pdot_i - Pdot_j); stage C applies (eq. 4) with the exact
-feed-forward and (eq. 3). In leader mode robot 0 tracks the reference with F_0 = 0 and the
+feed-forward and (eq. 3). The compiled path folds stages A and C into one evaluation of
+``stage_lin`` (w is affine in the rates; see :func:`kernels.stage_lin`), the CasADi backend
+applies ``stage_a`` and ``stage_c`` as written, so their agreement also checks that split. In leader mode robot 0 tracks the reference with F_0 = 0 and the
 others take P_0, Pdot_0 as their P_r, P_r_dot.
 
 ``CompiledBackend`` calls the C library of :mod:`cno_analysis.simulate.compiled`;
@@ -104,7 +106,7 @@ class CompiledBackend:
 
 @functools.lru_cache(maxsize=32)
 def _mapped(name: str, m: int) -> ca.Function:
-    return kernels.KERNELS[name]().map(m, "serial")
+    return kernels.CASADI_KERNELS[name]().map(m, "serial")
 
 
 class CasadiBackend:
@@ -125,7 +127,7 @@ class CasadiBackend:
         J = np.zeros((0, 2, 2))
         if np.any(m):
             M = int(np.count_nonzero(m))
-            f, jac = _mapped("cno_pair_force", M)(d[m].T, np.tile(par[:4, None], (1, M)))
+            f, jac = _mapped("pair_force", M)(d[m].T, np.tile(par[:4, None], (1, M)))
             f = np.asarray(f).T
             J = np.asarray(jac).reshape(2, M, 2).transpose(1, 0, 2)
             np.add.at(F, nl.pi[m], f)
@@ -146,7 +148,7 @@ class CasadiBackend:
         if leader:
             Pr[1:] = P[0]
         lit, alpha, gains, vmax = par[12], par[5:7], par[7:9], par[10]
-        Pd, _v, Pdot = _mapped("cno_stage_a", n)(q.T, Pr.T, F.T, so[None, :], rot.T, lit,
+        Pd, _v, Pdot = _mapped("stage_a", n)(q.T, Pr.T, F.T, so[None, :], rot.T, lit,
                                                   alpha, gains, vmax)
         Pd = np.asarray(Pd).T
         Pdot = np.asarray(Pdot).T
@@ -161,7 +163,7 @@ class CasadiBackend:
             np.add.at(dF, nl.pj[m], -t)
         if leader:
             dF[0] = 0.0
-        res = _mapped("cno_stage_c", n)(q.T, Pr.T, Prdot.T, F.T, dF.T, so[None, :], rot.T,
+        res = _mapped("stage_c", n)(q.T, Pr.T, Prdot.T, F.T, dF.T, so[None, :], rot.T,
                                          lit, alpha, gains, par[9], vmax, par[11], Pdot.T)
         qdot = np.asarray(res[0]).T
         out = np.column_stack([np.asarray(x).ravel() for x in res[1:5]])
@@ -188,7 +190,7 @@ class CasadiBackend:
 
     def hold_rk4(self, q0, dt, vw):
         """One RK4 step of (eq. 3) with held commands ``vw`` (N, 2)."""
-        f = _mapped("cno_unicycle", self.n)
+        f = _mapped("unicycle", self.n)
 
         def rhs(q):
             return np.asarray(f(q.T, vw[None, :, 0], vw[None, :, 1])).T

@@ -36,7 +36,7 @@ __all__ = ["load", "CompiledKernels", "cache_dir", "find_compiler"]
 #: parameters) and no errno from libm; NaN and inf semantics are kept (no -ffast-math), so a
 #: diverging run is still detected. Reassociation is not allowed, so sums keep their order.
 CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-fno-math-errno", "-freciprocal-math",
-          "-fno-trapping-math", "-fno-semantic-interposition")
+          "-fno-trapping-math", "-fno-semantic-interposition", "-finline-limit=4000")
 
 
 def cache_dir() -> Path:

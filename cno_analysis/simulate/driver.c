@@ -3,7 +3,7 @@
  * This file holds glue only: loops over a neighbour pair list and over robots, the leader
  * bookkeeping, the sensing cut-off test and the RK4 stages. Every formula of the paper is
  * evaluated by calling the C functions that CasADi generated from the model's Functions
- * (cno_pair_force = eq. 7, cno_stage_a / cno_stage_c = eq. 3, 4, 8, 10, cno_unicycle = eq. 3);
+ * (cno_pair_force = eq. 7, cno_stage_lin = eq. 3, 4, 8, 10, cno_unicycle = eq. 3);
  * the generated code is prepended to this file before compilation, together with the macros
  * SZ_ARG, SZ_RES, SZ_IW, SZ_W (the largest work sizes of those functions).
  *
@@ -35,11 +35,13 @@
 #define WK_PRDOT(n)  (8 * (n))
 #define WK_PDTMP(n)  (10 * (n))
 #define WK_OUTTMP(n) (12 * (n))
-#define WK_PAIR(n)   (16 * (n))
+#define WK_LIN(n)    (16 * (n))
+#define LIN_W        11
+#define WK_PAIR(n)   (27 * (n))
 /* per pair: J (4 np), slot (2 np), r2tmp (np) */
 
 CASADI_SYMBOL_EXPORT long long cno_workspace_size(long long n, long long np) {
-  return 16 * n + 7 * np;
+  return 27 * n + 7 * np;
 }
 
 CASADI_SYMBOL_EXPORT void cno_set_threads(int t) {
@@ -89,6 +91,7 @@ CASADI_SYMBOL_EXPORT int cno_rhs(long long n, long long np, const int* pi, const
   double* Prdot = wk + WK_PRDOT(n);
   double* J = wk + WK_PAIR(n);
   double* slot = J + 4 * np;
+  double* lin = wk + WK_LIN(n);
   const double sd2 = par[4];
   const int leader = par[13] != 0.0;
   int error = 0;
@@ -128,18 +131,20 @@ CASADI_SYMBOL_EXPORT int cno_rhs(long long n, long long np, const int* pi, const
     else { Pr[2 * i] = ref[0]; Pr[2 * i + 1] = ref[1]; }
   }
 
-  /* Stage A: desired point (eq. 10) and velocity (eq. 3, 4). */
+  /* Stage A: per robot, one evaluation of stage_lin: desired point (eq. 10), velocity
+   * (eq. 3, 4), and w at zero rates with its gradient over the rates (P_r_dot, F_dot). */
 #pragma omp parallel
   {
     DECLARE_WORK;
-    double vtmp;
 #pragma omp for schedule(static)
     for (i = 0; i < n; ++i) {
+      double* L = lin + LIN_W * i;
       arg[0] = q + 3 * i; arg[1] = Pr + 2 * i; arg[2] = F + 2 * i; arg[3] = so + i;
       arg[4] = rot + 2 * i; arg[5] = par + 12; arg[6] = par + 5; arg[7] = par + 7;
-      arg[8] = par + 10;
-      res[0] = Pd + 2 * i; res[1] = &vtmp; res[2] = Pdot + 2 * i;
-      if (cno_stage_a(arg, res, iw, w, 0)) error = 21;
+      arg[8] = par + 9; arg[9] = par + 10;
+      res[0] = Pd + 2 * i; res[1] = Pdot + 2 * i; res[2] = L; res[3] = L + 1; res[4] = L + 5;
+      res[5] = L + 8; res[6] = out + 4 * i + 2; res[7] = out + 4 * i + 3; res[8] = out + 4 * i;
+      if (cno_stage_lin(arg, res, iw, w, 0)) error = 21;
     }
   }
   if (error) return error;
@@ -162,22 +167,23 @@ CASADI_SYMBOL_EXPORT int cno_rhs(long long n, long long np, const int* pi, const
   gather(n, rowptr, ent, slot, dF);
   if (leader) { dF[0] = 0.0; dF[1] = 0.0; }
 
-  /* Stage C: exact feed-forward, tracking law (eq. 4), saturation, kinematics (eq. 3). */
-#pragma omp parallel
+  /* Stage C: w = w0 + (dw/drates) . (P_r_dot, F_dot), exact because w is affine in the
+   * rates; saturation; q_dot = q_dot0 + (dq_dot/dw) w, exact because eq. 3 is linear in w. */
   {
-    DECLARE_WORK;
-#pragma omp for schedule(static)
+    const double wmax = par[11];
+#pragma omp parallel for schedule(static)
     for (i = 0; i < n; ++i) {
-      arg[0] = q + 3 * i; arg[1] = Pr + 2 * i; arg[2] = Prdot + 2 * i; arg[3] = F + 2 * i;
-      arg[4] = dF + 2 * i; arg[5] = so + i; arg[6] = rot + 2 * i; arg[7] = par + 12;
-      arg[8] = par + 5; arg[9] = par + 7; arg[10] = par + 9; arg[11] = par + 10;
-      arg[12] = par + 11; arg[13] = Pdot + 2 * i;
-      res[0] = qdot + 3 * i; res[1] = out + 4 * i; res[2] = out + 4 * i + 1;
-      res[3] = out + 4 * i + 2; res[4] = out + 4 * i + 3; res[5] = 0; res[6] = 0;
-      if (cno_stage_c(arg, res, iw, w, 0)) error = 31;
+      const double* L = lin + LIN_W * i;
+      double wi = L[0] + L[1] * Prdot[2 * i] + L[2] * Prdot[2 * i + 1]
+                  + L[3] * dF[2 * i] + L[4] * dF[2 * i + 1];
+      wi = fmin(fmax(wi, -wmax), wmax);
+      out[4 * i + 1] = wi;
+      qdot[3 * i] = L[5] + L[8] * wi;
+      qdot[3 * i + 1] = L[6] + L[9] * wi;
+      qdot[3 * i + 2] = L[7] + L[10] * wi;
     }
   }
-  return error;
+  return 0;
 }
 
 static int list_invalid(long long n, const double* q, const double* Pb, double half_skin2) {

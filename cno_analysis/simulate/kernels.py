@@ -6,7 +6,8 @@ No formula of the paper is typed here: the kernels call the named Functions of
 (eq. 8) in its two readings, saturation, and the time derivative of P_d by forward-mode
 automatic differentiation.
 
-Per-robot kernels (one robot, all inputs dense column vectors):
+Per-robot kernels (one robot, all inputs dense column vectors); the compiled path uses
+:func:`stage_lin`, the CasADi backend ``stage_a`` and ``stage_c``:
 
 ``stage_a(q, P_r, F, s_o, rot_o, literal, alpha, gains, v_max) -> (P_d, v, P_dot)``
     Desired point (eq. 10) and the robot's velocity from (eq. 3) with v from (eq. 4), clipped to
@@ -34,7 +35,8 @@ import casadi as ca
 
 from ..model import symbolic as sym
 
-__all__ = ["obstacle_offset", "stage_a", "stage_c", "pair_force", "unicycle", "KERNELS"]
+__all__ = ["obstacle_offset", "stage_a", "stage_c", "stage_lin", "pair_force", "unicycle",
+           "KERNELS"]
 
 
 def _offset_expr(P, P_r, F, rot_o, literal, alpha1):
@@ -118,6 +120,51 @@ def stage_c() -> ca.Function:
                        ["q_dot", "v", "w", "rho", "dphi", "P_d", "P_d_dot"])
 
 
+STAGE_LIN_INPUTS = ("q", "P_r", "F", "s_o", "rot_o", "literal", "alpha", "gains", "feedforward",
+                    "v_max")
+STAGE_LIN_OUTPUTS = ("P_d", "P_dot", "w0", "dw_drates", "q_dot0", "dq_dot_dw", "rho", "dphi",
+                     "v")
+
+
+@functools.cache
+def stage_lin() -> ca.Function:
+    """Everything of the tracking law (eq. 4) that the compiled path needs, in one evaluation.
+
+    The feed-forward makes w depend on the neighbours' velocities through F_dot, which are
+    known only after every robot's v. But w is *affine* in the rates r = (P_r_dot, F_dot):
+    dphi_d/dt is linear in dP_d/dt (eq. 4), and dP_d/dt is linear in r (it is a Jacobian-vector
+    product). So this kernel returns w0 = w(r = 0) and the exact gradient dw/dr (CasADi AD),
+    and the second pass only forms w = w0 + (dw/dr) r; likewise q_dot = q_dot0 + (dq_dot/dw) w
+    (eq. 3 is linear in w). Saturation of w is applied after. This evaluates the model's
+    Functions once per robot and stage instead of twice; the tests check it against
+    :func:`stage_c`, which applies the law directly.
+
+    Outputs: ``P_d`` (2), ``P_dot`` (2), ``w0``, ``dw_drates`` (1x4, over P_r_dot then F_dot),
+    ``q_dot0`` (3), ``dq_dot_dw`` (3), ``rho``, ``dphi``, ``v`` (saturated).
+    """
+    x = _syms()
+    q = x["q"]
+    P_d = _desired(q, x["P_r"], x["F"], x["s_o"], x["rot_o"], x["literal"], x["alpha"])
+    zero2 = ca.SX.zeros(2, 1)
+    v = _clip(sym.tracking_law()(q, P_d, zero2, x["gains"], 0)[0], x["v_max"])
+    P_dot = sym.unicycle()(q, v, 0)[0:2]
+    rates = ca.vertcat(x["P_r_dot"], x["F_dot"])
+    args = ca.vertcat(x["P_r"], x["F"], q[0:2])
+    P_d_dot = ca.jtimes(P_d, args, ca.vertcat(rates, P_dot))
+    _v, w, rho, dphi, _phi_d, _phi_d_dot = sym.tracking_law()(q, P_d, P_d_dot, x["gains"],
+                                                              x["feedforward"])
+    zero4 = ca.SX.zeros(4, 1)
+    w0 = ca.substitute(w, rates, zero4)
+    dw = ca.substitute(ca.jacobian(w, rates), rates, zero4)
+    w_sym = ca.SX.sym("w")
+    q_dot_w = sym.unicycle()(q, v, w_sym)
+    q_dot0 = ca.substitute(q_dot_w, w_sym, 0)
+    dq_dw = ca.substitute(ca.jacobian(q_dot_w, w_sym), w_sym, 0)
+    outs = [ca.densify(e) for e in (P_d, P_dot, w0, dw, q_dot0, dq_dw, rho, dphi, v)]
+    return ca.Function("stage_lin", [x[n] for n in STAGE_LIN_INPUTS], outs,
+                       list(STAGE_LIN_INPUTS), list(STAGE_LIN_OUTPUTS))
+
+
 def pair_force() -> ca.Function:
     """The model's pair force and Jacobian (eq. 7), unchanged."""
     return sym.pair_force()
@@ -129,5 +176,9 @@ def unicycle() -> ca.Function:
 
 
 #: The Functions compiled to C, under the C names the driver calls.
-KERNELS = {"cno_pair_force": pair_force, "cno_stage_a": stage_a, "cno_stage_c": stage_c,
-           "cno_unicycle": unicycle}
+KERNELS = {"cno_pair_force": pair_force, "cno_stage_lin": stage_lin, "cno_unicycle": unicycle}
+
+#: The Functions the CasADi backend maps over pairs and robots (it applies the tracking law
+#: directly, with stage_a and stage_c, and so also checks stage_lin's affine split).
+CASADI_KERNELS = {"pair_force": pair_force, "stage_a": stage_a, "stage_c": stage_c,
+                  "unicycle": unicycle}

@@ -179,7 +179,7 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
     p_lin, p_keys = prog.free_poly("p", _trig_basis(p_degree))
     (beta,) = prog.free("beta", 1)
     pth = _p_theta_lin(p_lin)
-    eps1, eps2, eps3 = margin * rate, margin * rate * max(W, 1e-9), margin
+    eps1, eps2, eps3 = margin * rate, margin * rate * max(W, 1e-6), margin
     half = p_degree // 2
     region = c_min > -1.0
     cgeq = _poly((1.0, {"c": 1}), (-c_min, {}))
@@ -189,20 +189,23 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
                                P.lin_scale(p_lin, rate)), -1.0)
     c1 = P.lin_add(c1, P.lin_const({_mono(): -eps1}))
     deg1 = max(p_degree + max((sum(m) for m in P.padd(F1, G1)), default=0), 2)
-    b1 = P.monomials(5, (deg1 + 1) // 2, among=(S, C, T))
-    bm = P.monomials(5, max((deg1 - 2) // 2, 0), among=(S, C, T))
+    # Gram bases with c-exponent <= 1: on the circle c^2 = 1 - s^2, so a basis with higher
+    # powers of c spans nothing more (the free multipliers of s^2 + c^2 - 1 absorb the rest).
+    cap = {C: 1}
+    b1 = P.monomials(5, (deg1 + 1) // 2, among=(S, C, T), max_exp=cap)
+    bm = P.monomials(5, max((deg1 - 2) // 2, 0), among=(S, C, T), max_exp=cap)
     terms1 = [("sos", "sigma1", b1, {_mono(): 1.0})]
     terms1 += [("sos", f"tau1[{n}]", bm, g) for n, g in T_CONSTRAINTS.items()]
     terms1.append(("free", "mu1", P.monomials(5, deg1, among=(S, C, T)), CIRCLE))
     if region:
         terms1.append(("sos", "tau1[c>=c0]", P.monomials(5, max((deg1 - 1) // 2, 0),
-                                                          among=(S, C, T)), cgeq))
+                                                          among=(S, C, T), max_exp=cap), cgeq))
     prog.identity("C1_rate", c1, terms1)
 
     # (C2) on (s, c, u)
     c2 = P.lin_scale(P.lin_add(P.lin_mul(p_lin, F0), P.lin_mul(pth, G0)), -1.0)
     c2 = P.lin_add(c2, {_mono(): {beta: rate, P.ONE: -eps2}})
-    trig = P.monomials(5, half, among=(S, C))
+    trig = P.monomials(5, half, among=(S, C), max_exp=cap)
     lin_u = [_mono(), _mono(u_par=1), _mono(u_perp=1)]
     b2 = sorted({tuple(x + y for x, y in zip(m, l)) for m in trig for l in lin_u},
                 key=lambda e: (sum(e), e))
@@ -263,7 +266,7 @@ def certify_ultimate_bound(F: dict, G: dict, W: float, k: float, gamma: float, *
     else:
         c_min = -1.0 if c_min is None else c_min
         p_degree = 4 if p_degree is None else p_degree
-    rates = (14 if feedforward else 7) if rates is None else rates
+    rates = (14 if feedforward else 6) if rates is None else rates
     cache: dict = {}
 
     def run(lam):

@@ -49,8 +49,8 @@ __all__ = [
 
 #: Gram matrices are rounded to this many decimals before the checks ("after rounding").
 GRAM_DECIMALS = 10
-#: Angles sampled on [-pi, pi] (h = 2 pi / N; h^2/8 = 5e-10 at 1e5).
-N_SAMPLES = 100_001
+#: Angles sampled on [-pi, pi] (h = 2 pi / N; h^2/8 = 1.2e-8 at 2e4, against margins ~1e-3).
+N_SAMPLES = 20_001
 #: The certificate's F, G must match CasADi to this (values O(10); the fit itself is 1e-9).
 MODEL_ATOL = 1e-8
 #: The LMI must hold with this relative margin (solver accuracy ~1e-8; 1e-7 is 10x that).

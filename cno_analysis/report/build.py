@@ -14,6 +14,7 @@ A section whose analysis is not part of the toolkit yet, or raised, says so
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import math
 import os
@@ -46,7 +47,7 @@ PAPER_SCENARIOS = (
     ("fig6_tunnel", "Fig. 6: five robots through a tunnel"),
 )
 
-#: Grid of the Theorem 1 / H-stability region figure: c_r/c_a and l_r/l_a over four decades.
+#: Grid of the Theorem 1 region figure: c_r/c_a and l_r/l_a over four decades.
 REGION_GRID = np.geomspace(1e-2, 1e2, 81)
 
 
@@ -262,9 +263,27 @@ def _section_pair(ctx: _Context) -> Section:
     return s
 
 
-def _h_stable_fn():
-    fns, reason = _optional("cno_analysis.formation.scalability", "h_stable")
-    return (fns[0], "") if fns else (None, reason)
+#: Grid of the H-stability panel (each point is a full h_stability analysis, ~10 ms).
+H_GRID = np.geomspace(1e-2, 1e2, 25)
+
+
+@functools.cache
+def _h_region() -> tuple[np.ndarray, np.ndarray] | tuple[None, str]:
+    """H-stability over :data:`H_GRID` from the scalability analysis (cached: it does not
+    depend on the parameter set, only on the ratios c_r/c_a and l_r/l_a)."""
+    fns, reason = _optional("cno_analysis.formation.scalability", "h_stability")
+    if fns is None:
+        return None, reason
+    (h_stability,) = fns
+    base = params_mod.PotentialParams(c_a=1.0, l_a=1.0, sensing_distance=math.inf)
+    mask = np.zeros((len(H_GRID), len(H_GRID)), dtype=bool)
+    for iy, yy in enumerate(H_GRID):
+        for ix, xx in enumerate(H_GRID):
+            if yy == 1.0:
+                continue
+            mask[iy, ix] = h_stability(dataclasses.replace(base, c_r=float(xx),
+                                                           l_r=float(yy))).h_stable
+    return H_GRID, mask
 
 
 def _section_theorem1(ctx: _Context) -> Section:
@@ -277,26 +296,26 @@ def _section_theorem1(ctx: _Context) -> Section:
     if t is None:
         s.available, s.reason = False, "the theorem1 section of check is missing"
         return s
-    x = REGION_GRID
-    y = REGION_GRID
+    x = y = REGION_GRID
     # Only Theorem 1's printed condition is read here; it depends on the potential alone.
     stub = SimpleNamespace(exists=False, stable=False, sensed_at_equilibrium=False)
     printed = np.zeros((len(y), len(x)), dtype=bool)
-    h_fn, h_reason = _h_stable_fn()
-    h = np.zeros_like(printed) if h_fn else None
     base = dataclasses.replace(pot, c_a=1.0, l_a=1.0, sensing_distance=math.inf)
     for iy, yy in enumerate(y):
         for ix, xx in enumerate(x):
-            if yy == 1.0:
-                continue
-            q = dataclasses.replace(base, c_r=float(xx), l_r=float(yy))
-            printed[iy, ix] = pair.theorem1(q, stub).printed
-            if h_fn:
-                h[iy, ix] = bool(_h_value(h_fn(q)))
+            if yy != 1.0:
+                q = dataclasses.replace(base, c_r=float(xx), l_r=float(yy))
+                printed[iy, ix] = pair.theorem1(q, stub).printed
+    panels = [(x, y, printed, "Theorem 1's condition", "C2")]
+    ctx.say("H-stability region")
+    hx, h = _h_region()
+    if hx is not None:
+        panels.append((hx, hx, h, "H-stable (no collapse as N grows)", "C0"))
     point = (pot.c_r / pot.c_a, pot.l_r / pot.l_a)
     s.figures.append(ctx.figure(
-        "theorem1_region", figs.theorem1_region(x, y, printed, h, point=point),
-        "Theorem 1's condition (left) and H-stability (right, no collapse as N grows) in the "
+        "theorem1_region", figs.theorem1_region(panels, point=point),
+        "Theorem 1's condition (left) and H-stability of the pair energy (right: the energy is "
+        "bounded below by -B N, so the spacing does not collapse as N grows) in the "
         "(c_r/c_a, l_r/l_a) plane; the star is this parameter set."))
     s.table = [("c_r/c_a, l_r/l_a", f"{_fmt(point[0])}, {_fmt(point[1])}"),
                ("printed condition", _fmt(t["printed"])),
@@ -304,125 +323,224 @@ def _section_theorem1(ctx: _Context) -> Section:
                ("equivalent", t.get("equivalent", "")),
                ("claim holds for an isolated pair (also r* < s_d)",
                 _fmt(t.get("claim_holds_for_pair")))]
-    if h_fn:
-        s.table.append(("H-stable", _fmt(bool(_h_value(h_fn(pot))))))
-    else:
-        s.text.append(f"H-stability region not available: {h_reason}.")
+    sc = ctx.checks.get("scalability")
+    if sc is not None:
+        s.table.append(("H-stable (scalability analysis)", f"{_fmt(sc.get('h_stable'))}: "
+                                                            f"{sc.get('reason', '')}"))
+    if hx is None:
+        s.text.append(f"H-stability region not available: {h}.")
     s.text.extend(t.get("caveats", []))
-    s.data = {**t, "point": point, "h_stable_available": h_fn is not None}
+    s.data = {**t, "point": point, "h_stable_available": hx is not None}
     return s
-
-
-def _h_value(res):
-    """H-stability verdict from whatever the scalability analysis returns (bool or result)."""
-    for attr in ("h_stable", "stable", "holds"):
-        if hasattr(res, attr):
-            return getattr(res, attr)
-    return res
 
 
 def _section_formation(ctx: _Context) -> Section:
     from . import figures as figs
 
     s = Section("formation", "Formation equilibrium of N robots")
-    fns, reason = _optional("cno_analysis.formation.equilibrium", "solve_equilibrium")
-    if fns is None:
-        s.available, s.reason = False, reason
-        return s
-    (solve,) = fns
-    p = ctx.params
-    n = p.formation.n_robots
-    ctx.say(f"formation equilibrium of {n} robots")
-    eq = solve(p.potential, n, alpha1=p.formation.alpha1,
-               reference=tuple(p.reference.position) if p.reference.type == "static" else (0.0, 0.0),
-               seed=p.scenario.seed)
-    ctx.cache["equilibrium"] = eq
     sec = ctx.checks.get("formation")
-    ev = _eigenvalues(eq)
-    if not eq.success:
-        s.text.append(f"The equilibrium solver did not converge ({eq.message}): the positions "
-                      "below are the best point found, not a certified equilibrium.")
-    s.figures.append(ctx.figure(
-        "formation_equilibrium",
-        figs.equilibrium_formation(eq.positions, ev, sensing_distance=p.potential.sensing_distance,
-                                   robot_radius=p.formation.robot_radius),
-        f"The lowest {'equilibrium' if eq.success else 'point (NOT converged)'} of (eq. 10) "
-        f"found for N = {n} robots around a fixed reference "
-        "(grey lines: sensed pairs, circles: robot radius) and the Hessian spectrum of Phi there."))
-    d = eq.to_dict()
-    s.table = [("status", f"{eq.status}: {eq.message}"),
-               ("residual ||grad Phi||_inf", _fmt(eq.residual, 3)),
-               ("minimum spacing", _fmt(eq.spacing.min_spacing)),
-               ("mean nearest-neighbour spacing", _fmt(d.get("mean_nearest_spacing"))),
-               ("2 robot_radius", _fmt(2 * p.formation.robot_radius)),
-               ("stable (strict local minimum)", _fmt(eq.stable)),
-               ("pairs near the cut-off", _fmt(len(eq.cutoff))),
-               ("distinct minima seen", _fmt(eq.distinct_minima))]
-    if eq.spectrum is not None:
-        sp = eq.spectrum.to_dict()
-        s.table.append(("Hessian eigenvalues (negative / zero / positive)",
-                        f"{sp.get('negative')} / {sp.get('zero')} / {sp.get('positive')}"))
     if sec is None:
-        s.text.append("The formation section of check is not available yet; the equilibrium "
-                      "above comes from the formation analysis directly.")
-    data = {"equilibrium": {k: v for k, v in d.items() if k != "starts"},
-            "positions": eq.positions, "check_section": sec}
-    if ev is not None:
-        data["hessian_eigenvalues"] = ev
-    s.data = data
+        s.available, s.reason = False, "the formation section of check is not available"
+        return s
+    p = ctx.params
+    n = sec["n_robots"]
+    P = np.asarray(sec.get("positions", []), float).reshape(-1, 2)
+    ev, ev_note = None, ""
+    fns, reason = _optional("cno_analysis.formation.equilibrium", "hessian_spectrum")
+    if fns is not None and len(P) and sec.get("status") == "converged":
+        sp = fns[0](P, p.potential, sec["alpha1"], tuple(sec.get("reference", (0.0, 0.0))))
+        if sp.eigenvalues is not None:
+            ev = np.asarray(sp.eigenvalues, float)
+        else:
+            ev_note = f"spectrum by {sp.method}: only its extremes are known"
+    elif fns is None:
+        ev_note = reason
+    converged = sec.get("status") == "converged"
+    if not converged:
+        s.text.append(f"The equilibrium solver did not converge ({sec.get('status')}): the "
+                      "positions below are the best point found, not a certified equilibrium.")
+    if len(P):
+        s.figures.append(ctx.figure(
+            "formation_equilibrium",
+            figs.equilibrium_formation(P, ev, sensing_distance=p.potential.sensing_distance,
+                                       robot_radius=p.formation.robot_radius,
+                                       reference=tuple(sec.get("reference", (0.0, 0.0)))),
+            f"The {'equilibrium' if converged else 'best point (NOT converged)'} of (eq. 10) "
+            f"for N = {n} robots around the fixed reference P_r (grey lines: sensed pairs, "
+            "circles: robot radius) and the Hessian spectrum of Phi there (after projecting "
+            "the symmetry modes)."))
+    spec = sec.get("spectrum") or {}
+    s.table = [("status", _fmt(sec.get("status"))),
+               ("residual ||grad Phi||_inf (tolerance)",
+                f"{_fmt(sec.get('residual'), 3)} ({_fmt(sec.get('residual_tolerance'), 3)})"),
+               ("minimum spacing", _fmt(sec.get("min_spacing"))),
+               ("mean / median nearest-neighbour spacing",
+                f"{_fmt(sec.get('mean_nearest_spacing'))} / "
+                f"{_fmt(sec.get('median_nearest_spacing'))}"),
+               ("required spacing 2 robot_radius", _fmt(sec.get("required_spacing"))),
+               ("safe separation", _fmt(sec.get("safe_separation"))),
+               ("stable (strict local minimum)", _fmt(sec.get("stable"))),
+               ("Hessian eigenvalues negative / zero / positive",
+                f"{spec.get('negative')} / {spec.get('zero')} / {spec.get('positive')} "
+                f"(projected {spec.get('projected_symmetry_modes')}, smallest "
+                f"{_fmt(spec.get('min_eigenvalue'), 3)})"),
+               ("pairs within 5% of s_d", _fmt(sec.get("n_cutoff_pairs"))),
+               ("distinct minima seen", _fmt(sec.get("distinct_minima")))]
+    if ev_note:
+        s.text.append(f"Hessian spectrum figure: {ev_note}.")
+    s.data = {"check_section": {k: v for k, v in sec.items() if k != "starts"},
+              "hessian_eigenvalues": ev}
     return s
-
-
-def _eigenvalues(eq):
-    sp = getattr(eq, "spectrum", None)
-    if sp is None:
-        return None
-    for attr in ("eigenvalues", "values"):
-        v = getattr(sp, attr, None)
-        if v is not None:
-            return np.asarray(v, float)
-    return None
 
 
 def _section_scalability(ctx: _Context) -> Section:
     from . import figures as figs
 
     s = Section("scalability", "Scalability: spacing against N")
-    fns, reason = _optional("cno_analysis.formation.scalability", "spacing_vs_n")
     sec = ctx.checks.get("scalability")
-    if fns is None:
-        s.available, s.reason = False, reason
-        if sec is not None:
-            s.available, s.reason = True, ""
-            s.table = [(k, _fmt(v)) for k, v in sec.items() if not isinstance(v, (dict, list))]
-            s.data = {"check_section": sec}
+    if sec is None:
+        s.available, s.reason = False, "the scalability section of check is not available"
         return s
-    (spacing_vs_n,) = fns
-    ctx.say("spacing vs N")
-    curves = spacing_vs_n(ctx.params)
-    series = curves.series() if hasattr(curves, "series") else curves
-    s.figures.append(ctx.figure(
-        "spacing_vs_n",
-        figs.spacing_vs_n(series, robot_radius=ctx.params.formation.robot_radius,
-                          r_star=ctx.checks.get("pair", {}).get("spacing")),
-        "Equilibrium spacing (mean nearest neighbour, minimum) against the number of robots."))
-    if sec is not None:
-        s.table = [(k, _fmt(v)) for k, v in sec.items() if not isinstance(v, (dict, list))]
-    s.data = {"series": series, "check_section": sec}
+    series = []
+    curve = sec.get("curve")
+    if curve:
+        series.append(_series(curve, f"with the alpha1 = {_fmt(curve['alpha1'])} pull"))
+    fns, reason = _optional("cno_analysis.formation.scalability", "spacing_curve")
+    if fns is not None and curve:
+        ctx.say("spacing vs N without the alpha1 pull")
+        ns = [pt["n_robots"] for pt in curve["points"]]
+        free = fns[0](ctx.params.potential, ctx.params.formation.alpha1, ns, pull=False)
+        series.append(_series(free.to_dict(), "pure potential (alpha1 -> inf)"))
+    if series:
+        s.figures.append(ctx.figure(
+            "spacing_vs_n",
+            figs.spacing_vs_n(series, robot_radius=ctx.params.formation.robot_radius,
+                              r_star=ctx.checks.get("pair", {}).get("spacing")),
+            "Equilibrium spacing (mean nearest neighbour, minimum) against the number of robots, "
+            "with the pull of (eq. 10) toward a fixed reference and without it; each point is a "
+            "converged equilibrium (hollow points did not converge)."))
+    s.table = [("classification", _fmt(sec.get("verdict"))),
+               ("H-stable", _fmt(sec.get("h_stable"))),
+               ("why", _fmt(sec.get("reason"))),
+               ("integral of u over the plane", _fmt(sec.get("integral_u"))),
+               ("with the cut-off s_d", f"{_fmt(sec.get('with_cutoff'))}: "
+                                        f"{_fmt(sec.get('with_cutoff_reason'))}")]
+    for ser in series:
+        s.table.append((f"log-log slope of spacing vs N, {ser['label']}", _fmt(ser["exponent"], 3)))
+    if sec.get("witness"):
+        s.table.append(("collapse witness", str(sec["witness"].get("kind"))))
+    s.data = {"check_section": sec, "series": series}
     return s
 
 
+def _series(curve: dict, label: str) -> dict:
+    pts = curve["points"]
+    return {"label": label, "exponent": curve.get("exponent"),
+            "n": [p["n_robots"] for p in pts],
+            "min_spacing": [p["min_spacing"] for p in pts],
+            "mean_nearest_spacing": [p["mean_nearest_spacing"] for p in pts],
+            "converged": [p["status"] == "converged" for p in pts]}
+
+
+def _error_paths(run, max_paths: int = 20):
+    """(rho, dphi) of each robot over a run, from its recorded states and desired points."""
+    P, phi, Pd = run.state[:, :, :2], run.state[:, :, 2], run.desired
+    e = Pd - P
+    rho = np.hypot(e[..., 0], e[..., 1])
+    bearing = np.arctan2(e[..., 1], e[..., 0])
+    dphi = np.arctan2(np.sin(bearing - phi), np.cos(bearing - phi))
+    step = max(1, rho.shape[1] // max_paths)
+    return [np.column_stack([rho[:, i], dphi[:, i]]) for i in range(0, rho.shape[1], step)]
+
+
 def _section_tracking(ctx: _Context) -> Section:
+    from . import figures as figs
+
     s = Section("tracking", "Tracking loop: ultimate bounds of eq. 5")
     sec = ctx.checks.get("tracking")
     if sec is None:
         s.available = False
-        s.reason = ("the tracking section of check is not part of the toolkit yet (issue 5: "
-                    "analytic, linear, LMI and SOS bounds with independent validation)")
+        s.reason = "the tracking section of check is not available"
         return s
-    s.table = [(k, _fmt(v)) for k, v in sec.items() if not isinstance(v, (dict, list))]
-    s.data = {"check_section": sec}
+    an, lmi, sos = sec.get("analytic") or {}, sec.get("lmi") or {}, sec.get("sos") or {}
+    worst = sec.get("simulated_worst") or {}
+    methods = [
+        {"method": "analytic W/gamma", "d": an.get("exact_feedforward_d")
+         if sec.get("feedforward") == "exact" else None,
+         "delta": an.get("exact_feedforward_delta") if sec.get("feedforward") == "exact"
+         else None, "status": "pass" if sec.get("feedforward") == "exact" else "n/a"},
+        {"method": "LMI (linearised)", "d": lmi.get("d"), "delta": lmi.get("delta"),
+         "status": lmi.get("status")},
+        {"method": "SOS (nonlinear)", "d": sos.get("d"), "delta": sos.get("delta"),
+         "status": sos.get("status")},
+    ]
+    s.figures.append(ctx.figure(
+        "tracking_bounds",
+        figs.bounds_comparison(methods, simulated_rho=worst.get("limsup_rho"),
+                               simulated_dphi=worst.get("limsup_dphi")),
+        "Ultimate bounds d (on rho) and delta (on |dphi|) of (eq. 5) by each method (grey: not "
+        "validated), beside the worst lim sup found by simulation (lines, circles of every "
+        "Omega, an adversarial target with |u| <= W)."))
+    s.table = [("certified d (method)", f"{_fmt(sec.get('d'))} ({sec.get('method')})"),
+               ("certified delta", _fmt(sec.get("delta"))),
+               ("feed-forward, W = reference.max_speed",
+                f"{sec.get('feedforward')}, {_fmt(sec.get('W'))}")]
+    for m in methods:
+        s.table.append((m["method"], f"{m['status']}: d = {_fmt(m['d'])}, "
+                                     f"delta = {_fmt(m['delta'])}"))
+    s.table.append(("simulated worst lim sup rho / |dphi|",
+                    f"{_fmt(worst.get('limsup_rho'))} / {_fmt(worst.get('limsup_dphi'))} "
+                    f"({worst.get('where')})"))
+    s.table.append(("certified / simulated", _fmt(sec.get("ratio_certified_to_simulated"))))
+    sg = sec.get("formation_small_gain")
+    if sg:
+        s.table.append(("coupled formation loop (small gain)",
+                        f"loop gain {_fmt(sg.get('loop_gain'))} "
+                        f"({'< 1: bound d = ' + _fmt(sg.get('d')) if sg.get('holds') else '>= 1: no certified bound for the coupled loop'})"))
+    hz = sec.get("fig4_horizon")
+    if hz:
+        s.table.append(("Fig. 4 path, horizon bound",
+                        f"T = {_fmt(hz.get('T'))}: |dP_r/dt| <= {_fmt(hz.get('W_T'))}, "
+                        f"d(T) = {_fmt(hz.get('d_T'))}"))
+    lv = _lyapunov_figure(ctx)
+    if lv:
+        s.figures.append(lv)
+    s.data = {"check_section": sec, "methods": methods}
     return s
+
+
+def _lyapunov_figure(ctx: _Context) -> str | None:
+    """Level sets of the validated SOS certificate V = rho p(sin dphi, cos dphi) with the
+    scenario's simulated error paths; None when either is not available."""
+    from . import figures as figs
+
+    fns, _ = _optional("cno_analysis.tracking.checks", "certified_bound")
+    pe, _ = _optional("cno_analysis.certify.polynomial", "peval")
+    run = ctx.cache.get("scenario_run")
+    if fns is None or pe is None or run is None:
+        return None
+    cert = fns[0](ctx.params.tracking, ctx.params.reference.max_speed)
+    if cert.status != PASS or cert.beta is None:
+        return None
+    paths = _error_paths(run)
+    # Zoom on the ultimate bound: the paths enter from their (large) initial errors.
+    rho_max = 6.0 * cert.d
+    rg = np.linspace(0.0, rho_max, 160)
+    pg = np.linspace(-math.pi, math.pi, 181)
+    R, PH = np.meshgrid(rg, pg)
+    X = np.zeros((R.size, 5))
+    X[:, 0], X[:, 1] = np.sin(PH).ravel(), np.cos(PH).ravel()
+    V = R * pe[0](cert.p, X).reshape(R.shape)
+    band = math.acos(max(-1.0, min(1.0, cert.c_min))) if cert.c_min > -1 else None
+    return ctx.figure(
+        "lyapunov_levels",
+        figs.lyapunov_levels(rg, pg, V, cert.beta, paths, bound_box=(cert.d, cert.delta),
+                             band=band),
+        "Level sets of the validated Lyapunov function V = rho p(dphi) of the SOS certificate "
+        f"(bold: V = beta = {cert.beta:.4g}, the ultimate bound), with the robots' simulated "
+        "(rho, dphi) paths of this scenario, zoomed on 0 <= rho <= 6 d"
+        + (f"; the certificate holds on |dphi| <= {band:.3g} (dashed), which exact feed-forward "
+           "makes invariant" if band else "") + ".")
 
 
 def _scenario_key(p) -> tuple:
@@ -437,7 +555,7 @@ def _run_scenario(ctx: _Context, p, name: str, label: str) -> tuple[dict, list[s
 
     ctx.say(f"simulating {label} ({p.formation.n_robots} robots, {p.scenario.duration:g} s)")
     r = simulate(p, progress=ctx.progress is not None)
-    ctx.cache.setdefault("runs", {})[name] = r
+    ctx.cache[f"{name}_run"] = r
     names = [ctx.figure(f"{name}_trajectories", sim_figures.trajectories(r),
                         f"{label}: trajectories (initial robots grey, final black, reference "
                         "bold, obstacles hatched)."),
@@ -534,19 +652,22 @@ SECTION_BUILDERS: list[tuple[str, Callable[[_Context], Section]]] = [
     ("theorem1", _section_theorem1),
     ("formation", _section_formation),
     ("scalability", _section_scalability),
-    ("tracking", _section_tracking),
     ("scenario", _section_scenario),
+    ("tracking", _section_tracking),
     ("paper_scenarios", _section_paper_scenarios),
     ("checks", _section_checks),
 ]
 
 
 def gather(params, *, source: str | None = None,
-           progress: Callable[[str], None] | None = None) -> Report:
+           progress: Callable[[str], None] | None = None,
+           paper_scenarios: bool = True) -> Report:
     """Run ``check`` and every section's analysis; return the :class:`Report` (nothing written).
 
     A section whose analysis raises is kept, marked not available, with the error as reason:
-    the report never shows numbers an analysis did not produce.
+    the report never shows numbers an analysis did not produce. ``paper_scenarios=False``
+    leaves out the runs of the paper's Fig. 4-6 scenarios with these gains (the section then
+    says so).
     """
     t0 = time.perf_counter()
     if progress:
@@ -556,6 +677,11 @@ def gather(params, *, source: str | None = None,
     sections = []
     for i, (key, build) in enumerate(SECTION_BUILDERS):
         ctx.say(f"[{i + 1}/{len(SECTION_BUILDERS)}] {key}")
+        if key == "paper_scenarios" and not paper_scenarios:
+            sections.append(Section(key, "The paper's scenarios (Fig. 4-6) with these gains",
+                                    available=False, reason="left out of this report "
+                                    "(paper_scenarios=False)"))
+            continue
         try:
             sections.append(build(ctx))
         except Exception as exc:  # noqa: BLE001 - a failed analysis is shown, never invented
@@ -563,6 +689,10 @@ def gather(params, *, source: str | None = None,
             sections.append(Section(key, key, available=False,
                                     reason=f"the analysis raised {type(exc).__name__}: {exc} "
                                            f"({last.filename.rsplit('/', 1)[-1]}:{last.lineno})"))
+    missing = [f"{x.title} ({x.reason})" for x in sections if not x.available]
+    if missing and sections and sections[0].key == "verdict":
+        sections[0].text.append("Sections not available in this report: " + "; ".join(missing))
+        sections[0].data["not_available"] = missing
     return Report(params, source, check, sections, ctx.figures, ctx.captions,
                   time.perf_counter() - t0)
 
@@ -612,7 +742,7 @@ def write_report(report: Report, out_dir) -> Path:
 
 
 def build_report(params, out_dir, *, progress: Callable[[str], None] | None = None,
-                 source: str | None = None) -> Report:
+                 source: str | None = None, paper_scenarios: bool = True) -> Report:
     """Gather the report of ``params`` and write it to ``out_dir`` (CONTRACT.md s. 4).
 
     Parameters
@@ -624,6 +754,8 @@ def build_report(params, out_dir, *, progress: Callable[[str], None] | None = No
         Called with one line per step (the CLI passes one only when stderr is a terminal).
     source : str, optional
         The parameter file's path, shown in the report.
+    paper_scenarios : bool
+        Also run the paper's Fig. 4-6 scenarios (``examples/``) with these gains.
 
     Returns
     -------
@@ -636,6 +768,6 @@ def build_report(params, out_dir, *, progress: Callable[[str], None] | None = No
     >>> sorted(p.name for p in Path("/tmp/cno-report").iterdir())  # doctest: +SKIP
     ['figures', 'report.html', 'report.json', 'report.md']
     """
-    report = gather(params, source=source, progress=progress)
+    report = gather(params, source=source, progress=progress, paper_scenarios=paper_scenarios)
     write_report(report, out_dir)
     return report

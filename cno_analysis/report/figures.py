@@ -98,26 +98,20 @@ def potential_and_force(r, u, f, *, r_star=None, sensing_distance=None, title=""
     return fig
 
 
-def theorem1_region(x, y, printed, h_stable=None, *, point=None, title="") -> Figure:
-    """Theorem 1's region beside the H-stability region in the (c_r/c_a, l_r/l_a) plane.
+def theorem1_region(panels, *, point=None, title="") -> Figure:
+    """Regions in the (c_r/c_a, l_r/l_a) plane, side by side (Theorem 1's, H-stability's).
 
     Parameters
     ----------
-    x, y : array_like, shape (nx,), (ny,)
-        Grid of c_r/c_a (columns) and l_r/l_a (rows), log-spaced.
-    printed : array_like of bool, shape (ny, nx)
-        Theorem 1's printed condition at each grid point.
-    h_stable : array_like of bool, shape (ny, nx), optional
-        H-stability of the pair energy (``None``: not available).
+    panels : list of (x, y, mask, name, colour)
+        ``x`` (nx,) grid of c_r/c_a, ``y`` (ny,) grid of l_r/l_a (log-spaced), ``mask``
+        (ny, nx) bool: where the condition holds.
     point : (float, float), optional
         The parameter set, marked.
     """
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    panels = [("Theorem 1's condition", np.asarray(printed, bool), "C2")]
-    if h_stable is not None:
-        panels.append(("H-stable (no collapse as N grows)", np.asarray(h_stable, bool), "C0"))
     fig = Figure(figsize=(4.4 * len(panels) + 0.4, 3.8))
-    for k, (name, mask, colour) in enumerate(panels):
+    for k, (x, y, mask, name, colour) in enumerate(panels):
+        x, y, mask = np.asarray(x, float), np.asarray(y, float), np.asarray(mask, bool)
         ax = fig.add_subplot(1, len(panels), k + 1)
         ax.contourf(x, y, mask.astype(float), levels=[-0.5, 0.5, 1.5],
                     colors=["white", colour], alpha=0.35)
@@ -172,10 +166,11 @@ def equilibrium_formation(positions, eigenvalues, *, sensing_distance=None, robo
         ev = np.sort(np.asarray(eigenvalues, float))
         colours = np.where(ev < 0, "C3", "C0")
         ax2.scatter(np.arange(len(ev)), ev, s=8, c=colours)
-        ax2.axhline(0.0, color="k", lw=0.6)
         ax2.set(xlabel="index", ylabel="eigenvalue", title="Hessian of Phi at the equilibrium")
         if ev.size and ev.min() > 0:
             ax2.set_yscale("log")
+        else:
+            ax2.axhline(0.0, color="k", lw=0.6)
         ax2.grid(alpha=0.3)
     if title:
         fig.suptitle(title, fontsize=10)
@@ -183,7 +178,7 @@ def equilibrium_formation(positions, eigenvalues, *, sensing_distance=None, robo
     return fig
 
 
-def spacing_vs_n(series, *, robot_radius=None, r_star=None, title="") -> Figure:
+def spacing_vs_n(series, *, robot_radius=None, r_star=None, title="") -> Figure:  # noqa: C901
     """Equilibrium spacing against the number of robots.
 
     Parameters
@@ -197,15 +192,20 @@ def spacing_vs_n(series, *, robot_radius=None, r_star=None, title="") -> Figure:
     ax = fig.add_subplot(1, 1, 1)
     for k, s in enumerate(series):
         n = np.asarray(s["n"], float)
-        ax.plot(n, s["mean_nearest_spacing"], "o-", color=f"C{k}", ms=3,
-                label=f"{s['label']}: mean nearest")
-        ax.plot(n, s["min_spacing"], "s--", color=f"C{k}", ms=3, alpha=0.7,
-                label=f"{s['label']}: minimum")
+        ok = np.asarray(s.get("converged", [True] * len(n)), bool)
+        mean = np.asarray(s["mean_nearest_spacing"], float)
+        low = np.asarray(s["min_spacing"], float)
+        ax.plot(n, mean, "-", color=f"C{k}", lw=1.2, label=f"{s['label']}: mean nearest")
+        ax.plot(n, low, "--", color=f"C{k}", lw=1.0, alpha=0.7, label=f"{s['label']}: minimum")
+        for y, marker in ((mean, "o"), (low, "s")):
+            ax.plot(n[ok], y[ok], marker, color=f"C{k}", ms=4, linestyle="none")
+            ax.plot(n[~ok], y[~ok], marker, mfc="none", mec=f"C{k}", ms=5, linestyle="none")
     if robot_radius:
         ax.axhline(2 * robot_radius, color="C3", lw=1.2, ls=":", label="2 robot_radius (contact)")
     if r_star is not None:
         ax.axhline(r_star, color="C2", lw=1.0, ls="-.", label=f"pair spacing r* = {r_star:.3g}")
     ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.set(xlabel="number of robots N", ylabel="spacing", title="equilibrium spacing vs N")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="best")
@@ -216,7 +216,7 @@ def spacing_vs_n(series, *, robot_radius=None, r_star=None, title="") -> Figure:
 
 
 def lyapunov_levels(grid_x, grid_y, values, level, trajectories, *, xlabel="rho",
-                    ylabel="dphi", bound_box=None, title="") -> Figure:
+                    ylabel="dphi", bound_box=None, band=None, title="") -> Figure:
     """Level sets of a certified Lyapunov function with simulated error trajectories inside.
 
     Parameters
@@ -230,6 +230,8 @@ def lyapunov_levels(grid_x, grid_y, values, level, trajectories, *, xlabel="rho"
         Simulated (x, y) error paths.
     bound_box : (d, delta), optional
         The ultimate bounds, drawn as a box.
+    band : float, optional
+        The certificate's region |y| <= band, drawn dashed.
     """
     fig = Figure(figsize=(6.0, 4.2))
     ax = fig.add_subplot(1, 1, 1)
@@ -244,10 +246,16 @@ def lyapunov_levels(grid_x, grid_y, values, level, trajectories, *, xlabel="rho"
         ax.plot(tr[:, 0], tr[:, 1], color="C3", lw=0.8, alpha=0.8,
                 label="simulated errors" if k == 0 else None)
         ax.plot(tr[-1:, 0], tr[-1:, 1], "o", color="C3", ms=3)
+    if band is not None:
+        for sgn in (-1, 1):
+            ax.axhline(sgn * band, color="C1", lw=1.0, ls="--",
+                       label="certificate's region" if sgn > 0 else None)
     if bound_box is not None:
         d, delta = bound_box
         ax.plot([0, d, d, 0, 0], [-delta, -delta, delta, delta, -delta], color="C2", lw=1.2,
                 ls="--", label=f"d = {d:.3g}, delta = {delta:.3g}")
+    ax.set_xlim(float(np.min(grid_x)), float(np.max(grid_x)))
+    ax.set_ylim(float(np.min(grid_y)), float(np.max(grid_y)))
     ax.set(xlabel=xlabel, ylabel=ylabel, title="certified level set (bold) and simulated errors")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")

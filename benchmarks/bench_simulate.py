@@ -15,7 +15,8 @@ Baselines, measured in the same run (at the small N only, few steps):
 - ``all-pairs-numpy``: numpy over all N(N-1)/2 pairs with the CasADi Functions mapped over the
   pairs and robots (the simulator's ``backend="casadi"`` with an all-pairs list).
 
-Prints a table, the speed-up ratios against the baselines at equal N, and the cost exponent
+Prints a table (whole-run and marginal cost per step, see ``time_compiled``), the speed-up
+ratios against the baselines at equal N, and the cost exponent
 p of time-per-step ~ N^p fitted from N = 1e3 to 1e5 (goal: >= 5e5 robot-steps/s at N = 1e4
 and p <= 1.15).
 """
@@ -45,13 +46,24 @@ def scenario(n: int, steps: int):
                                      "initial_region": [-half, half, -half, half]})
 
 
-def time_compiled(n: int, steps: int, threads: int = 1) -> float:
+def _run(n: int, steps: int, threads: int) -> float:
     p = scenario(n, steps)
     t0 = time.perf_counter()
     r = simulate(p, progress=False, threads=threads)
     wall = time.perf_counter() - t0
     assert r.status == "ok", r.message
-    return wall / steps
+    return wall
+
+
+def time_compiled(n: int, steps: int, threads: int = 1) -> tuple[float, float]:
+    """(whole-run seconds per step, marginal seconds per step).
+
+    The whole-run figure divides one ``simulate()`` call of ``steps`` steps, set-up and final
+    metrics included, by ``steps``; the marginal one is (T(2 steps) - T(steps)) / steps, the
+    cost of one more step with the set-up removed (neighbour-list rebuilds stay in)."""
+    t1 = _run(n, steps, threads)
+    t2 = _run(n, 2 * steps, threads)
+    return t1 / steps, max(t2 - t1, 1e-12) / steps
 
 
 def _initial(n):
@@ -132,16 +144,17 @@ def main(argv=None) -> int:
     time_compiled(100, 5)  # compile / load the kernels outside the timings
     rows = {}
     print(f"density {DENSITY} robots/unit^2, dt = {DT}, RK4, exact feed-forward, v_max = 1")
-    print(f"{'N':>8} {'method':>16} {'steps':>6} {'s/step':>11} {'robot-steps/s':>14}")
+    print(f"{'N':>8} {'method':>16} {'steps':>6} {'s/step':>11} {'robot-steps/s':>14}"
+          f" {'marginal s/step':>16} {'marginal r-s/s':>15}")
     for n in sizes:
-        per = time_compiled(n, steps[n])
-        rows[n, "compiled"] = per
-        print(f"{n:>8} {'compiled':>16} {steps[n]:>6} {per:>11.4g} {n / per:>14.4g}", flush=True)
-        if args.threads2 and n >= 10_000:
-            per2 = time_compiled(n, steps[n], threads=2)
-            rows[n, "compiled-2thr"] = per2
-            print(f"{n:>8} {'compiled-2thr':>16} {steps[n]:>6} {per2:>11.4g} {n / per2:>14.4g}",
-                  flush=True)
+        for name, thr in (("compiled", 1), ("compiled-2thr", 2)):
+            if thr == 2 and not (args.threads2 and n >= 10_000):
+                continue
+            per, marginal = time_compiled(n, steps[n], threads=thr)
+            rows[n, name] = per
+            rows[n, name + "-marginal"] = marginal
+            print(f"{n:>8} {name:>16} {steps[n]:>6} {per:>11.4g} {n / per:>14.4g}"
+                  f" {marginal:>16.4g} {n / marginal:>15.4g}", flush=True)
     for n, k in ((100, 2), (1000, 1)):
         for name, fn in (("python-loop", time_python_loop),
                          ("all-pairs-numpy", time_all_pairs_numpy)):
@@ -155,13 +168,15 @@ def main(argv=None) -> int:
     fit = [n for n in (1000, 10_000, 100_000) if (n, "compiled") in rows]
     if len(fit) >= 2:
         x = np.log([float(n) for n in fit])
-        y = np.log([rows[n, "compiled"] for n in fit])
-        slope = np.polyfit(x, y, 1)[0]
-        print(f"\ncost exponent p (time per step ~ N^p, N = {fit[0]:g} .. {fit[-1]:g}): {slope:.3f}"
-              f"  (goal <= 1.15)")
+        for key, what in (("compiled", "whole run"), ("compiled-marginal", "marginal")):
+            y = np.log([rows[n, key] for n in fit])
+            slope = np.polyfit(x, y, 1)[0]
+            print(f"\ncost exponent p ({what}, time per step ~ N^p, N = {fit[0]:g} .. "
+                  f"{fit[-1]:g}): {slope:.3f}  (goal <= 1.15)", end="")
+        print()
     if (10_000, "compiled") in rows:
-        rate = 10_000 / rows[10_000, "compiled"]
-        print(f"robot-steps/s at N = 1e4: {rate:.3g}  (goal >= 5e5)")
+        print(f"robot-steps/s at N = 1e4: {10_000 / rows[10_000, 'compiled']:.3g} whole run, "
+              f"{10_000 / rows[10_000, 'compiled-marginal']:.3g} marginal  (goal >= 5e5)")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory: {peak:.0f} MiB")
     return 0

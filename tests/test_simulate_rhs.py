@@ -84,7 +84,7 @@ def test_rhs_matches_model_functions(feedforward, v_max):
     nl.build(q)
     want_qdot, want_Pd = reference_rhs(p, q, ref4)
     for backend in (CompiledBackend, CasadiBackend):
-        qdot, out, Pd, _r2 = backend(make_par(p), 12).rhs(q, ref4, so, rot, nl)
+        qdot, out, Pd, _r2, _near = backend(make_par(p), 12).rhs(q, ref4, so, rot, nl)
         assert _rel(qdot, want_qdot) < tol.COMPILED_VS_CASADI, backend.name
         assert _rel(Pd, want_Pd) < tol.COMPILED_VS_CASADI, backend.name
 
@@ -199,12 +199,12 @@ def test_leader_ignores_formation_and_followers_track_it():
     nl = NeighbourList(n, math.inf)
     nl.build(q)
     ref4 = np.array([3.0, 1.0, 0.5, 0.0])
-    qdot, out, Pd, _ = CompiledBackend(make_par(p), n).rhs(q, ref4, so, rot, nl)
+    qdot, out, Pd, _, _near = CompiledBackend(make_par(p), n).rhs(q, ref4, so, rot, nl)
     # robot 0 alone: the same as a one-robot swarm tracking the reference
     alone = CompiledBackend(make_par(p.replace(leader={"enabled": False})), 1)
     nl1 = NeighbourList(1, math.inf)
     nl1.build(q[:1])
-    q0dot, _o, Pd0, _r = alone.rhs(q[:1].copy(), ref4, *no_obstacle(1), nl1)
+    q0dot, _o, Pd0, _r, _near = alone.rhs(q[:1].copy(), ref4, *no_obstacle(1), nl1)
     assert np.array_equal(qdot[0], q0dot[0]) and np.array_equal(Pd[0], Pd0[0])
     # followers: P_d = P_0 + alpha1 F_i, F_i including the leader's repulsion/attraction
     F = num.n_robot_force(q[:, :2], p.potential)

@@ -54,7 +54,11 @@ class CompiledBackend:
     def __init__(self, par: np.ndarray, n: int, threads: int = 1):
         from . import compiled
         self.lib = compiled.load()
-        self.lib.set_threads(int(threads))
+        self.threads = int(threads)
+        self.lib.set_threads(self.threads)
+        self._no_rowptr = np.zeros(1, dtype=np.int64)
+        self._no_ent = np.zeros(1, dtype=np.int32)
+        self.near2 = np.zeros(n)
         self.par = np.ascontiguousarray(par, dtype=float)
         self.n = n
         self._np = -1
@@ -70,30 +74,37 @@ class CompiledBackend:
             self.k = np.zeros(4 * 3 * self.n)
             self._np = npairs
 
+    def _csr(self, nl):
+        if self.threads > 1:
+            return nl.rowptr, nl.ent
+        return self._no_rowptr, self._no_ent  # the serial loops do not read them
+
     def rhs(self, q, ref, so, rot, nl):
-        """(q_dot (N,3), out (N,4) = v, w, rho, dphi, P_d (N,2), r2 (npairs,)) at state q."""
+        """(q_dot (N,3), out (N,4) = v, w, rho, dphi, P_d (N,2), r2 (npairs,), near2 (N,))
+        at state q; near2 is each robot's smallest squared distance over the listed pairs."""
         self._ensure(nl.npairs)
         qdot = np.zeros((self.n, 3))
         out = np.zeros((self.n, 4))
         Pd = np.zeros((self.n, 2))
-        code = self.lib.rhs(self.n, nl.npairs, nl.pi, nl.pj, nl.rowptr, nl.ent,
+        near2 = np.zeros(self.n)
+        code = self.lib.rhs(self.n, nl.npairs, nl.pi, nl.pj, *self._csr(nl),
                             np.ascontiguousarray(q), np.ascontiguousarray(ref, dtype=float), so,
-                            rot, self.par, self.wk, qdot, out, Pd, self.r2)
+                            rot, self.par, self.wk, qdot, out, Pd, self.r2, near2)
         if code:
             raise _flag_error(code)
-        return qdot, out, Pd, self.r2[:nl.npairs].copy()
+        return qdot, out, Pd, self.r2[:nl.npairs].copy(), near2
 
     def rk4(self, q0, dt, ref3, so, rot, nl):
-        """One RK4 step; returns (code, q1, out, P_d, r2) with the stage-1 outputs."""
+        """One RK4 step; returns (code, q1, out, P_d, r2, near2) with the stage-1 outputs."""
         self._ensure(nl.npairs)
         q1 = np.empty((self.n, 3))
-        code = self.lib.rk4(self.n, nl.npairs, nl.pi, nl.pj, nl.rowptr, nl.ent, q0, dt, ref3, so,
+        code = self.lib.rk4(self.n, nl.npairs, nl.pi, nl.pj, *self._csr(nl), q0, dt, ref3, so,
                             rot, self.par,
                             self.wk, nl.built_at, nl.half_skin2, self.qs, self.k, q1, self.out,
-                            self.Pd, self.r2)
+                            self.Pd, self.r2, self.near2)
         if code > LIST_EXPIRED:
             raise _flag_error(code)
-        return code, q1, self.out, self.Pd, self.r2[:nl.npairs]
+        return code, q1, self.out, self.Pd, self.r2[:nl.npairs], self.near2
 
     def hold_rk4(self, q0, dt, vw):
         """One RK4 step of (eq. 3) with held commands ``vw`` (N, 2)."""
@@ -135,7 +146,7 @@ class CasadiBackend:
         return F, J, m, r2
 
     def rhs(self, q, ref, so, rot, nl):
-        """(q_dot (N,3), out (N,4) = v, w, rho, dphi, P_d (N,2), r2 (npairs,)) at state q."""
+        """(q_dot (N,3), out (N,4) = v, w, rho, dphi, P_d (N,2), r2 (npairs,), near2 (N,))."""
         par, n = self.par, self.n
         q = np.asarray(q, dtype=float)
         ref = np.asarray(ref, dtype=float)
@@ -167,26 +178,26 @@ class CasadiBackend:
                                          lit, alpha, gains, par[9], vmax, par[11], Pdot.T)
         qdot = np.asarray(res[0]).T
         out = np.column_stack([np.asarray(x).ravel() for x in res[1:5]])
-        return qdot, out, Pd, r2
+        return qdot, out, Pd, r2, nl.nearest_r2(r2)
 
     def rk4(self, q0, dt, ref3, so, rot, nl):
-        """One RK4 step; returns (code, q1, out, P_d, r2) with the stage-1 outputs."""
+        """One RK4 step; returns (code, q1, out, P_d, r2, near2) with the stage-1 outputs."""
         if not nl.valid(q0):
-            return LIST_EXPIRED, None, None, None, None
-        k1, out, Pd, r2 = self.rhs(q0, ref3[0], so, rot, nl)
+            return LIST_EXPIRED, None, None, None, None, None
+        k1, out, Pd, r2, near2 = self.rhs(q0, ref3[0], so, rot, nl)
         qs = q0 + 0.5 * dt * k1
         if not nl.valid(qs):
-            return LIST_EXPIRED, None, None, None, None
+            return LIST_EXPIRED, None, None, None, None, None
         k2 = self.rhs(qs, ref3[1], so, rot, nl)[0]
         qs = q0 + 0.5 * dt * k2
         if not nl.valid(qs):
-            return LIST_EXPIRED, None, None, None, None
+            return LIST_EXPIRED, None, None, None, None, None
         k3 = self.rhs(qs, ref3[1], so, rot, nl)[0]
         qs = q0 + dt * k3
         if not nl.valid(qs):
-            return LIST_EXPIRED, None, None, None, None
+            return LIST_EXPIRED, None, None, None, None, None
         k4 = self.rhs(qs, ref3[2], so, rot, nl)[0]
-        return 0, q0 + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), out, Pd, r2
+        return 0, q0 + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), out, Pd, r2, near2
 
     def hold_rk4(self, q0, dt, vw):
         """One RK4 step of (eq. 3) with held commands ``vw`` (N, 2)."""

@@ -138,11 +138,11 @@ class CompiledKernels:
         lib.cno_workspace_size.argtypes = [_ll, _ll]
         lib.cno_workspace_size.restype = _ll
         lib.cno_rhs.argtypes = [_ll, _ll, _int, _int, _i64, _int, _dbl, _dbl, _dbl, _dbl, _dbl,
-                                _dbl, _dbl, _dbl, _dbl, _dbl]
+                                _dbl, _dbl, _dbl, _dbl, _dbl, _dbl]
         lib.cno_rhs.restype = ctypes.c_int
         lib.cno_rk4.argtypes = [_ll, _ll, _int, _int, _i64, _int, _dbl, ctypes.c_double, _dbl, _dbl, _dbl,
                                 _dbl, _dbl, _dbl, ctypes.c_double, _dbl, _dbl, _dbl, _dbl, _dbl,
-                                _dbl]
+                                _dbl, _dbl]
         lib.cno_rk4.restype = ctypes.c_int
         lib.cno_hold_rk4.argtypes = [_ll, _dbl, ctypes.c_double, _dbl, _dbl, _dbl, _dbl]
         lib.cno_hold_rk4.restype = ctypes.c_int

@@ -44,9 +44,11 @@ CASADI_SYMBOL_EXPORT long long cno_workspace_size(long long n, long long np) {
   return 27 * n + 7 * np;
 }
 
+static int g_threads = 1;
+
 CASADI_SYMBOL_EXPORT void cno_set_threads(int t) {
 #ifdef _OPENMP
-  if (t > 0) omp_set_num_threads(t);
+  if (t > 0) { omp_set_num_threads(t); g_threads = t; }
 #else
   (void) t;
 #endif
@@ -78,12 +80,14 @@ static void gather(long long n, const long long* rowptr, const int* ent, const d
 
 /* One evaluation of the closed-loop right-hand side at state q.
  * ref = [P_r(2), P_r_dot(2)] of the scenario; so, rot = obstacle switch and rotation per robot.
- * Outputs: qdot (n,3); out (n,4) = v, w, rho, dphi; Pd (n,2); r2 (np) squared pair distances. */
+ * Outputs: qdot (n,3); out (n,4) = v, w, rho, dphi; Pd (n,2); r2 (np) squared pair distances;
+ * near2 (n, may be NULL) each robot's smallest r2 over its listed pairs (inf if none). */
 CASADI_SYMBOL_EXPORT int cno_rhs(long long n, long long np, const int* pi, const int* pj,
                                  const long long* rowptr, const int* ent,
                                  const double* q, const double* ref, const double* so,
                                  const double* rot, const double* par, double* wk,
-                                 double* qdot, double* out, double* Pd, double* r2) {
+                                 double* qdot, double* out, double* Pd, double* r2,
+                                 double* near2) {
   double* F = wk + WK_F(n);
   double* dF = wk + WK_DF(n);
   double* Pdot = wk + WK_PDOT(n);
@@ -97,32 +101,74 @@ CASADI_SYMBOL_EXPORT int cno_rhs(long long n, long long np, const int* pi, const
   int error = 0;
   long long i, p;
 
-  /* Pass 1: pair force f(P_i - P_j) of (eq. 7) and its Jacobian, for sensed pairs. */
-#pragma omp parallel
-  {
+  /* Pass 1: pair force f(P_i - P_j) of (eq. 7) and its Jacobian, for sensed pairs.
+   * One thread: scatter F_i += f, F_j -= f in pair order. Several: per-pair slots, then each
+   * robot gathers its slots in CSR order. Both add robot r's contributions in the order of the
+   * other robot's index (the pair list is sorted by (i, j)), so they are bitwise identical. */
+  if (g_threads <= 1) {
     DECLARE_WORK;
-    double d[2];
-    /* A private copy of the potential: the compiler may then hoist its loads (and, with
-     * -freciprocal-math, the reciprocals of l_a and l_r) out of the loop. */
+    double d[2], f[2];
     const double theta[4] = {par[0], par[1], par[2], par[3]};
-#pragma omp for schedule(static)
+    for (i = 0; i < 2 * n; ++i) F[i] = 0.0;
+    if (near2) for (i = 0; i < n; ++i) near2[i] = INFINITY;
+    arg[0] = d; arg[1] = theta; res[0] = f;
     for (p = 0; p < np; ++p) {
       const int a = pi[p], b = pj[p];
       const double dx = q[3 * a] - q[3 * b], dy = q[3 * a + 1] - q[3 * b + 1];
       const double rr = dx * dx + dy * dy;
       r2[p] = rr;
+      if (near2) {
+        if (rr < near2[a]) near2[a] = rr;
+        if (rr < near2[b]) near2[b] = rr;
+      }
       if (rr < sd2) {
         d[0] = dx; d[1] = dy;
-        arg[0] = d; arg[1] = theta;
-        res[0] = slot + 2 * p; res[1] = J + 4 * p;
-        if (cno_pair_force(arg, res, iw, w, 0)) error = 11;
-      } else {
-        slot[2 * p] = 0.0; slot[2 * p + 1] = 0.0;
+        res[1] = J + 4 * p;
+        if (cno_pair_force(arg, res, iw, w, 0)) return 11;
+        F[2 * a] += f[0]; F[2 * a + 1] += f[1];
+        F[2 * b] -= f[0]; F[2 * b + 1] -= f[1];
+      }
+    }
+  } else {
+#pragma omp parallel
+    {
+      DECLARE_WORK;
+      double d[2];
+      /* A private copy of the potential: the compiler may then hoist its loads (and, with
+       * -freciprocal-math, the reciprocals of l_a and l_r) out of the loop. */
+      const double theta[4] = {par[0], par[1], par[2], par[3]};
+#pragma omp for schedule(static)
+      for (p = 0; p < np; ++p) {
+        const int a = pi[p], b = pj[p];
+        const double dx = q[3 * a] - q[3 * b], dy = q[3 * a + 1] - q[3 * b + 1];
+        const double rr = dx * dx + dy * dy;
+        r2[p] = rr;
+        if (rr < sd2) {
+          d[0] = dx; d[1] = dy;
+          arg[0] = d; arg[1] = theta;
+          res[0] = slot + 2 * p; res[1] = J + 4 * p;
+          if (cno_pair_force(arg, res, iw, w, 0)) error = 11;
+        } else {
+          slot[2 * p] = 0.0; slot[2 * p + 1] = 0.0;
+        }
+      }
+    }
+    if (error) return error;
+    gather(n, rowptr, ent, slot, F);
+    if (near2) {
+#pragma omp parallel for schedule(static)
+      for (i = 0; i < n; ++i) {
+        double m = INFINITY;
+        long long e;
+        for (e = rowptr[i]; e < rowptr[i + 1]; ++e) {
+          const int s = ent[e];
+          const double rr = r2[s >= 0 ? s : -s - 1];
+          if (rr < m) m = rr;
+        }
+        near2[i] = m;
       }
     }
   }
-  if (error) return error;
-  gather(n, rowptr, ent, slot, F);
   if (leader) { F[0] = 0.0; F[1] = 0.0; }
 
   /* References: the leader (robot 0) tracks P_r; the others track the leader's position. */
@@ -153,18 +199,33 @@ CASADI_SYMBOL_EXPORT int cno_rhs(long long n, long long np, const int* pi, const
     else { Prdot[2 * i] = ref[2]; Prdot[2 * i + 1] = ref[3]; }
   }
 
-  /* Pass 2: J(P_i - P_j) (Pdot_i - Pdot_j) per sensed pair, gathered into dF_i/dt. */
-#pragma omp parallel for schedule(static)
-  for (p = 0; p < np; ++p) {
-    if (r2[p] < sd2) {
-      const int a = pi[p], b = pj[p];
-      const double u0 = Pdot[2 * a] - Pdot[2 * b], u1 = Pdot[2 * a + 1] - Pdot[2 * b + 1];
-      /* J is column-major: J[0] = J00, J[1] = J10, J[2] = J01, J[3] = J11. */
-      slot[2 * p] = J[4 * p] * u0 + J[4 * p + 2] * u1;
-      slot[2 * p + 1] = J[4 * p + 1] * u0 + J[4 * p + 3] * u1;
+  /* Pass 2: J(P_i - P_j) (Pdot_i - Pdot_j) per sensed pair, into dF_i/dt (scatter with one
+   * thread, slots and gather with several; the same order, as in pass 1). */
+  if (g_threads <= 1) {
+    for (i = 0; i < 2 * n; ++i) dF[i] = 0.0;
+    for (p = 0; p < np; ++p) {
+      if (r2[p] < sd2) {
+        const int a = pi[p], b = pj[p];
+        const double u0 = Pdot[2 * a] - Pdot[2 * b], u1 = Pdot[2 * a + 1] - Pdot[2 * b + 1];
+        const double t0 = J[4 * p] * u0 + J[4 * p + 2] * u1;
+        const double t1 = J[4 * p + 1] * u0 + J[4 * p + 3] * u1;
+        dF[2 * a] += t0; dF[2 * a + 1] += t1;
+        dF[2 * b] -= t0; dF[2 * b + 1] -= t1;
+      }
     }
+  } else {
+#pragma omp parallel for schedule(static)
+    for (p = 0; p < np; ++p) {
+      if (r2[p] < sd2) {
+        const int a = pi[p], b = pj[p];
+        const double u0 = Pdot[2 * a] - Pdot[2 * b], u1 = Pdot[2 * a + 1] - Pdot[2 * b + 1];
+        /* J is column-major: J[0] = J00, J[1] = J10, J[2] = J01, J[3] = J11. */
+        slot[2 * p] = J[4 * p] * u0 + J[4 * p + 2] * u1;
+        slot[2 * p + 1] = J[4 * p + 1] * u0 + J[4 * p + 3] * u1;
+      }
+    }
+    gather(n, rowptr, ent, slot, dF);
   }
-  gather(n, rowptr, ent, slot, dF);
   if (leader) { dF[0] = 0.0; dF[1] = 0.0; }
 
   /* Stage C: w = w0 + (dw/drates) . (P_r_dot, F_dot), exact because w is affine in the
@@ -212,14 +273,15 @@ static void rk4_combine(long long m, const double* q0, double dt, const double* 
  * t + dt/2, t + dt (4 doubles each). The obstacle switches so, rot are held over the step.
  * Pb = positions at which the neighbour list was built; the step is refused (return 1) when a
  * stage position has moved more than half the skin from them (sqrt(half_skin2)).
- * The outputs out, Pd, r2 are those of the evaluation at q0.
+ * The outputs out, Pd, r2, near2 are those of the evaluation at q0.
  * k must hold 4 * 3n doubles and qs 3n doubles. */
 CASADI_SYMBOL_EXPORT int cno_rk4(long long n, long long np, const int* pi, const int* pj,
                                  const long long* rowptr, const int* ent,
                                  const double* q0, double dt, const double* ref3,
                                  const double* so, const double* rot, const double* par,
                                  double* wk, const double* Pb, double half_skin2, double* qs,
-                                 double* k, double* q1, double* out, double* Pd, double* r2) {
+                                 double* k, double* q1, double* out, double* Pd, double* r2,
+                                 double* near2) {
   double* Pdtmp = wk + WK_PDTMP(n);
   double* outtmp = wk + WK_OUTTMP(n);
   double* r2tmp = wk + WK_PAIR(n) + 6 * np;
@@ -227,22 +289,23 @@ CASADI_SYMBOL_EXPORT int cno_rk4(long long n, long long np, const int* pi, const
   double* k1 = k; double* k2 = k + m; double* k3 = k + 2 * m; double* k4 = k + 3 * m;
   int flag;
   if (list_invalid(n, q0, Pb, half_skin2)) return 1;
-  flag = cno_rhs(n, np, pi, pj, rowptr, ent, q0, ref3, so, rot, par, wk, k1, out, Pd, r2);
+  flag = cno_rhs(n, np, pi, pj, rowptr, ent, q0, ref3, so, rot, par, wk, k1, out, Pd, r2,
+                 near2);
   if (flag) return flag;
   axpy(m, q0, 0.5 * dt, k1, qs);
   if (list_invalid(n, qs, Pb, half_skin2)) return 1;
   flag = cno_rhs(n, np, pi, pj, rowptr, ent, qs, ref3 + 4, so, rot, par, wk, k2, outtmp, Pdtmp,
-                 r2tmp);
+                 r2tmp, 0);
   if (flag) return flag;
   axpy(m, q0, 0.5 * dt, k2, qs);
   if (list_invalid(n, qs, Pb, half_skin2)) return 1;
   flag = cno_rhs(n, np, pi, pj, rowptr, ent, qs, ref3 + 4, so, rot, par, wk, k3, outtmp, Pdtmp,
-                 r2tmp);
+                 r2tmp, 0);
   if (flag) return flag;
   axpy(m, q0, dt, k3, qs);
   if (list_invalid(n, qs, Pb, half_skin2)) return 1;
   flag = cno_rhs(n, np, pi, pj, rowptr, ent, qs, ref3 + 8, so, rot, par, wk, k4, outtmp, Pdtmp,
-                 r2tmp);
+                 r2tmp, 0);
   if (flag) return flag;
   rk4_combine(m, q0, dt, k1, k2, k3, k4, q1);
   return 0;

@@ -142,7 +142,7 @@ class _Recorder:
         self.sample_t: list[float] = []
         self.min_dist: list[float] = []
 
-    def sample(self, k, t, q, Pd, ref4, smallest, r2, nl, final=False):
+    def sample(self, k, t, q, Pd, ref4, smallest, near2, nl, final=False):
         self.sample_t.append(t)
         self.min_dist.append(smallest)
         if final or k % self.stride == 0:
@@ -151,7 +151,7 @@ class _Recorder:
             self.state[i] = q
             self.desired[i] = Pd
             self.reference[i] = ref4[:2]
-            near = np.sqrt(nl.nearest_r2(r2)) if r2.size else np.full(q.shape[0], np.inf)
+            near = np.sqrt(near2)
             near = near[near < nl.covered()]
             self.mean_nearest[i] = float(np.mean(near)) if near.size else np.nan
             self.count += 1
@@ -275,9 +275,11 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
     bar = _Progress(sys.stderr.isatty() if progress is None else bool(progress), steps)
     status, message, failed_step, failed_robot = OK, "", -1, -1
 
-    def sample(k, t, q, out, Pd, r2, ref4, final=False):
+    def sample(k, t, q, out, Pd, r2, ref4, final=False, near2=None):
         smallest = metrics.observe(t, q, out[:, 2], r2, nl)
-        rec.sample(k, t, q, Pd, ref4, smallest, r2, nl, final=final)
+        if near2 is None:
+            near2 = nl.nearest_r2(r2)
+        rec.sample(k, t, q, Pd, ref4, smallest, near2, nl, final=final)
 
     def ensure_list(q):
         if not nl.valid(q):
@@ -297,16 +299,16 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
             enc.update(q[:, :2])
             if hold == 0:
                 ref3 = np.array([_pack(ref, t), _pack(ref, t + 0.5 * dt), _pack(ref, t + dt)])
-                code, q1, out, Pd, r2 = impl.rk4(q, dt, ref3, enc.s_o, enc.rot, nl)
+                code, q1, out, Pd, r2, near2 = impl.rk4(q, dt, ref3, enc.s_o, enc.rot, nl)
                 if code == LIST_EXPIRED:
-                    code, q1, out, Pd, r2 = _retry_with_fresh_list(impl, q, dt, ref3, enc, nl,
-                                                                   k)
+                    code, q1, out, Pd, r2, near2 = _retry_with_fresh_list(impl, q, dt, ref3, enc,
+                                                                          nl, k)
                 ref4 = ref3[0]
             else:
                 ref4 = _pack(ref, t)
                 ensure_list(q)
                 if k % hold == 0:
-                    _qd, out_c, Pd_c, r2 = impl.rhs(q, ref4, enc.s_o, enc.rot, nl)
+                    _qd, out_c, Pd_c, r2, _near2 = impl.rhs(q, ref4, enc.s_o, enc.rot, nl)
                     vw = np.ascontiguousarray(out_c[:, :2])
                     Pd_hold = Pd_c.copy()
                 else:
@@ -315,7 +317,8 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
                 out[:, 2] = np.hypot(*(Pd_hold - q[:, :2]).T)
                 Pd = Pd_hold
                 q1 = impl.hold_rk4(q, dt, vw)
-            sample(k, t, q, out, Pd, r2, ref4)
+                near2 = None
+            sample(k, t, q, out, Pd, r2, ref4, near2=near2)
             bad = _bad_robot(q1)
             if bad >= 0:
                 status, failed_step, failed_robot = DIVERGED, k + 1, bad
@@ -333,12 +336,12 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
         enc.update(q[:, :2])
         ensure_list(q)
         ref4 = _pack(ref, t_end)
-        _qd, out, Pd, r2 = impl.rhs(q, ref4, enc.s_o, enc.rot, nl)
+        _qd, out, Pd, r2, near2 = impl.rhs(q, ref4, enc.s_o, enc.rot, nl)
         if hold:
             out = out.copy()
             out[:, 2] = np.hypot(*(Pd_hold - q[:, :2]).T) if Pd_hold is not None else out[:, 2]
             Pd = Pd_hold if Pd_hold is not None else Pd
-        sample(k_done, t_end, q, out, Pd, r2, ref4, final=True)
+        sample(k_done, t_end, q, out, Pd, r2, ref4, final=True, near2=None if hold else near2)
     if status == OK:
         message = f"completed {k_done} steps of dt = {dt:g} ({n} robots)"
     t_arr, state, desired, reference_arr, mean_near = rec.arrays()
@@ -357,9 +360,9 @@ def _retry_with_fresh_list(impl, q, dt, ref3, enc, nl, k):
     nl.reset_skin()
     for _ in range(tol.MAX_SKIN_DOUBLINGS + 1):
         nl.build(q)
-        code, q1, out, Pd, r2 = impl.rk4(q, dt, ref3, enc.s_o, enc.rot, nl)
-        if code != LIST_EXPIRED:
-            return code, q1, out, Pd, r2
+        result = impl.rk4(q, dt, ref3, enc.s_o, enc.rot, nl)
+        if result[0] != LIST_EXPIRED:
+            return result
         nl.skin *= 2.0
     raise SimulationError(
         f"at step {k} (t = {k * dt:g}) a robot moves more than half the neighbour-list skin "
@@ -383,6 +386,6 @@ def _run_solve_ivp(impl, q0, ref, dt, steps, enc, nl, sample):
     for k in range(done):
         qk = sol.y[:, k].reshape(n, 3)
         ref4 = _pack(ref, t_eval[k])
-        _qd, out, Pd, r2 = impl.rhs(qk, ref4, enc.s_o, enc.rot, nl)
-        sample(k, t_eval[k], qk, out, Pd, r2, ref4)
+        _qd, out, Pd, r2, near2 = impl.rhs(qk, ref4, enc.s_o, enc.rot, nl)
+        sample(k, t_eval[k], qk, out, Pd, r2, ref4, near2=near2)
     return sol.y[:, done].reshape(n, 3).copy(), done

@@ -95,23 +95,33 @@ class NeighbourList:
     def _set(self, i, j) -> None:
         self.pi = np.ascontiguousarray(i, dtype=np.int32)
         self.pj = np.ascontiguousarray(j, dtype=np.int32)
-        # Segment starts for per-robot minima (nearest neighbour) over the sorted list.
-        self._by_i_start = np.flatnonzero(np.r_[True, self.pi[1:] != self.pi[:-1]]) \
-            if self.pi.size else np.zeros(0, dtype=np.int64)
-        self._order_j = np.argsort(self.pj, kind="stable")
-        pj_sorted = self.pj[self._order_j]
-        self._by_j_start = np.flatnonzero(np.r_[True, pj_sorted[1:] != pj_sorted[:-1]]) \
-            if self.pj.size else np.zeros(0, dtype=np.int64)
-        # CSR rows: robot r gathers +slot[p] for pi[p] = r and -slot[p] for pj[p] = r, in the
-        # order of the other robot's index (fixed, so sums do not depend on threads).
-        m = self.pi.size
-        rows = np.concatenate([self.pi, self.pj]).astype(np.int64)
-        other = np.concatenate([self.pj, self.pi])
-        code = np.concatenate([np.arange(m), -np.arange(m) - 1])
-        order = np.lexsort((other, rows))
-        self.ent = np.ascontiguousarray(code[order], dtype=np.int32)
-        self.rowptr = np.zeros(self.n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(rows, minlength=self.n), out=self.rowptr[1:])
+        self._csr = None
+        self._segments = None
+
+    @property
+    def rowptr(self) -> np.ndarray:
+        """CSR row starts (N+1,): robot r's entries are ``ent[rowptr[r]:rowptr[r+1]]``."""
+        return self._csr_arrays()[0]
+
+    @property
+    def ent(self) -> np.ndarray:
+        """CSR entries: p >= 0 means +(pair p's value) (r = pi[p]), -p-1 means -(pair p's value)
+        (r = pj[p]); each row ordered by the other robot's index (fixed, so the parallel
+        gather adds in the same order as the serial scatter over the sorted pair list)."""
+        return self._csr_arrays()[1]
+
+    def _csr_arrays(self):
+        if self._csr is None:
+            m = self.pi.size
+            rows = np.concatenate([self.pi, self.pj]).astype(np.int64)
+            other = np.concatenate([self.pj, self.pi])
+            code = np.concatenate([np.arange(m), -np.arange(m) - 1])
+            order = np.lexsort((other, rows))
+            ent = np.ascontiguousarray(code[order], dtype=np.int32)
+            rowptr = np.zeros(self.n + 1, dtype=np.int64)
+            np.cumsum(np.bincount(rows, minlength=self.n), out=rowptr[1:])
+            self._csr = (rowptr, ent if ent.size else np.zeros(1, dtype=np.int32))
+        return self._csr
 
     def valid(self, P: np.ndarray) -> bool:
         """True while every robot is within skin/2 of where the list was built."""
@@ -134,10 +144,14 @@ class NeighbourList:
         out = np.full(self.n, np.inf)
         if r2.size == 0:
             return out
-        a = np.minimum.reduceat(r2, self._by_i_start)
-        out[self.pi[self._by_i_start]] = a
-        rj = r2[self._order_j]
-        b = np.minimum.reduceat(rj, self._by_j_start)
-        idx = self.pj[self._order_j][self._by_j_start]
-        out[idx] = np.minimum(out[idx], b)
+        if self._segments is None:
+            by_i = np.flatnonzero(np.r_[True, self.pi[1:] != self.pi[:-1]])
+            order_j = np.argsort(self.pj, kind="stable")
+            pj_sorted = self.pj[order_j]
+            by_j = np.flatnonzero(np.r_[True, pj_sorted[1:] != pj_sorted[:-1]])
+            self._segments = (by_i, order_j, by_j)
+        by_i, order_j, by_j = self._segments
+        out[self.pi[by_i]] = np.minimum.reduceat(r2, by_i)
+        idx = self.pj[order_j][by_j]
+        out[idx] = np.minimum(out[idx], np.minimum.reduceat(r2[order_j], by_j))
         return out

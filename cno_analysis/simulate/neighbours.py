@@ -83,10 +83,11 @@ class NeighbourList:
                     f"hold {pairs.shape[0]} pairs; the robots are too dense or move too fast "
                     "per step (reduce scenario.dt or bound tracking.v_max)")
             if pairs.size:
-                i = np.minimum(pairs[:, 0], pairs[:, 1])
-                j = np.maximum(pairs[:, 0], pairs[:, 1])
-                order = np.lexsort((j, i))
-                self._set(i[order], j[order])
+                # Sorted by (i, j), i < j: one sort of the key i n + j (int64: n <= 3e9).
+                key = np.minimum(pairs[:, 0], pairs[:, 1]).astype(np.int64) * self.n \
+                    + np.maximum(pairs[:, 0], pairs[:, 1])
+                key.sort()
+                self._set(key // self.n, key % self.n)
             else:
                 self._set(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
         self.built_at = P.copy()

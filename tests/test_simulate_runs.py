@@ -233,3 +233,13 @@ def test_simulate_package_never_imports_certify():
                 assert "certify" not in (node.module or ""), f
             elif isinstance(node, ast.Import):
                 assert all("certify" not in a.name for a in node.names), f
+
+
+def test_progress_bar_goes_to_stderr_only_when_asked(capsys):
+    simulate(SHORT, progress=True)
+    err = capsys.readouterr().err
+    assert "simulate [" in err and "100.0%" in err and "(100/100 steps)" in err
+    simulate(SHORT, progress=False)
+    assert capsys.readouterr().err == ""
+    simulate(SHORT)  # None: stderr is not a terminal under pytest, so no bar
+    assert capsys.readouterr().err == ""

@@ -60,7 +60,7 @@ def solve_ellipsoid(A, B, c, alpha: float, solver: str = "CLARABEL"):
     return prob.status, np.asarray(Pv.value)
 
 
-def smallest_invariant_ellipsoid(A, B, c, n_alpha: int = 12) -> EllipsoidResult:
+def smallest_invariant_ellipsoid(A, B, c, n_alpha: int = 9) -> EllipsoidResult:
     """Smallest extent along ``c`` of an invariant ellipsoid of x' = A x + B w, |w| <= 1.
 
     Examples

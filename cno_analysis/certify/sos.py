@@ -266,7 +266,7 @@ def certify_ultimate_bound(F: dict, G: dict, W: float, k: float, gamma: float, *
     else:
         c_min = -1.0 if c_min is None else c_min
         p_degree = 4 if p_degree is None else p_degree
-    rates = (14 if feedforward else 6) if rates is None else rates
+    rates = (10 if feedforward else 6) if rates is None else rates
     cache: dict = {}
 
     def run(lam):
@@ -279,7 +279,8 @@ def certify_ultimate_bound(F: dict, G: dict, W: float, k: float, gamma: float, *
         c = run(lam)
         return c.beta if c.solver_status == "optimal" and c.beta is not None else math.inf
 
-    lo, hi = 0.02 * gamma, gamma
+    # exact ff: lam <= gamma c_min^2 is necessary ((C1) at c = 1), so search [gamma/2, gamma]
+    lo, hi = (0.5 * gamma if feedforward else 0.02 * gamma), gamma
     g = (math.sqrt(5) - 1) / 2
     x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
     f1, f2 = score(x1), score(x2)
@@ -297,7 +298,7 @@ def certify_ultimate_bound(F: dict, G: dict, W: float, k: float, gamma: float, *
     best.timings["n_solves"] = len(cache)
     if best.solver_status != "optimal":
         best.status = INCONCLUSIVE
-        best.message = (f"no rate in [{0.02 * gamma:.3g}, {gamma:.3g}] gave an optimal SOS "
+        best.message = (f"no rate in the searched range up to {gamma:.3g} gave an optimal SOS "
                         f"solution (statuses: {sorted({c.solver_status for c in cache.values()})})")
         best.d = None
         return best

@@ -12,7 +12,7 @@ horizon bound (:mod:`~cno_analysis.tracking.coupled`).
 
 from __future__ import annotations
 
-import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -35,8 +35,11 @@ SOUNDNESS_RTOL = 1e-6
 FF_TIGHTNESS = 0.10
 
 
+@functools.lru_cache(maxsize=32)
 def certified_bound(tracking, W: float) -> sos_mod.UltimateBoundCertificate:
     """The validated SOS certificate of lim sup rho <= d for |dP_d/dt| <= W (both variants).
+
+    Cached per (tracking section, W); treat the result as read-only (copy before editing).
 
     Examples
     --------

@@ -212,7 +212,7 @@ def max_stable_sample_period(lin: LinearisedLoop, h_max: float = 10.0,
                              rtol: float = 1e-6) -> float | None:
     """Largest h such that every period in (0, h] keeps the ZOH loop stable (spectral radius
     < 1), by a geometric grid from 1e-4 and bisection; ``None`` if even 1e-4 is unstable."""
-    grid = np.geomspace(1e-4, h_max, 200)
+    grid = np.geomspace(1e-4, h_max, 40)
     ok = [_radius(lin, h) < 1.0 for h in grid]
     if not ok[0]:
         return None

@@ -1,0 +1,66 @@
+"""The ``tracking`` section of ``check`` (CONTRACT.md s. 2)."""
+
+import json
+import math
+
+import pytest
+
+from cno_analysis import check
+from cno_analysis.params import DEFAULT
+from cno_analysis.status import FAIL, INCONCLUSIVE, PASS
+from cno_analysis.tracking import bounds
+from cno_analysis.tracking.checks import analyse_tracking, check_section
+
+
+@pytest.fixture(scope="module")
+def default_section():
+    return check_section(DEFAULT)
+
+
+def test_contract_keys_and_values(default_section):
+    d = default_section.data
+    assert {"d", "delta", "method"} <= set(d)
+    assert isinstance(d["d"], float) and isinstance(d["delta"], float)
+    assert isinstance(d["method"], str) and d["method"].startswith("sos")
+    # exact feed-forward (the default): d within 10 % above W/gamma, delta = 0 (s. 2)
+    ref = bounds.exact_feedforward_bound(1.0, DEFAULT.tracking.gamma)[0]
+    assert ref <= d["d"] <= 1.1 * ref
+    assert d["delta"] == 0.0
+    assert d["simulated_worst"]["limsup_rho"] <= d["d"]
+    assert d["ratio_certified_to_simulated"] == pytest.approx(
+        d["d"] / d["simulated_worst"]["limsup_rho"])
+    json.dumps(check.CheckResult("pass", [], {"tracking": d}).to_dict())   # JSON-clean
+
+
+def test_checks_of_the_default(default_section):
+    by = {c.name: c.status for c in default_section.checks}
+    assert by["tracking.certificate"] == PASS
+    assert by["tracking.analytic"] == PASS
+    assert by["tracking.simulation"] == PASS
+    # the formation small-gain condition fails by far for the defaults: not certified
+    assert by["tracking.formation_small_gain"] == INCONCLUSIVE
+    assert FAIL not in by.values()
+
+
+def test_run_check_includes_tracking():
+    names = [n for n, _ in check.PROVIDERS]
+    assert names.count("tracking") == 1
+
+
+@pytest.mark.parametrize("update", [{"sample_period": 0.05}, {"v_max": 2.0}])
+def test_no_certificate_claimed_outside_its_scope(update):
+    a = analyse_tracking(DEFAULT.replace(tracking=update), simulate=False)
+    assert a.d is None and a.delta is None
+    assert a.applicable
+
+
+def test_sampled_linear_check_flags_an_unstable_period():
+    # the largest stable period for the defaults is 0.2 (tracking.linear); 0.3 is beyond it
+    sec = check_section(DEFAULT.replace(tracking={"sample_period": 0.3},
+                                        scenario={"dt": 0.01}))
+    by = {c.name: c.status for c in sec.checks}
+    assert by["tracking.sampled_linear"] == FAIL
+    assert by["tracking.certificate"] == INCONCLUSIVE
+    assert sec.data["d"] is None
+    assert sec.data["linearisation"]["max_stable_sample_period"] == pytest.approx(0.2, rel=1e-5)
+    assert math.isfinite(sec.data["linearisation"]["sampled_spectral_radius"])

@@ -117,9 +117,10 @@ CASADI_SYMBOL_EXPORT int cno_rhs(long long n, long long np, const int* pi, const
       const double dx = q[3 * a] - q[3 * b], dy = q[3 * a + 1] - q[3 * b + 1];
       const double rr = dx * dx + dy * dy;
       r2[p] = rr;
-      if (near2) {
-        if (rr < near2[a]) near2[a] = rr;
-        if (rr < near2[b]) near2[b] = rr;
+      if (near2) {  /* branch-free minimum (minsd) */
+        const double ma = near2[a], mb = near2[b];
+        near2[a] = rr < ma ? rr : ma;
+        near2[b] = rr < mb ? rr : mb;
       }
       if (rr < sd2) {
         d[0] = dx; d[1] = dy;

@@ -15,6 +15,7 @@ from cno_analysis.errors import InputError, ParameterError, SimulationError
 from cno_analysis.params import DEFAULT, load
 from cno_analysis.simulate import metrics, simulate, write_outputs
 from cno_analysis.simulate import compiled
+from cno_analysis.simulate import tolerances as tol
 from cno_analysis.simulate.obstacles import distance
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -243,3 +244,15 @@ def test_progress_bar_goes_to_stderr_only_when_asked(capsys):
     assert capsys.readouterr().err == ""
     simulate(SHORT)  # None: stderr is not a terminal under pytest, so no bar
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("mode", ["direction", "literal"])
+def test_whole_run_compiled_matches_casadi_backend_through_encounters(mode):
+    p = OBSTACLE_RUN.replace(formation={"alpha2": 2.0}, leader={"enabled": True},
+                             obstacle_avoidance={"mode": mode},
+                             scenario={"duration": 3.5})
+    a = simulate(p, progress=False)
+    b = simulate(p, backend="casadi", progress=False)
+    assert a.encounters > 0 and a.encounters == b.encounters
+    assert np.max(np.abs(a.state - b.state)) < tol.WHOLE_RUN_BACKENDS
+    assert a.summary["obstacle_intrusions"] == b.summary["obstacle_intrusions"]

@@ -72,3 +72,8 @@ PAIR_SPACING_ABS = 1e-9
 SOLVE_IVP_METHOD = "DOP853"
 SOLVE_IVP_RTOL = 1e-12
 SOLVE_IVP_ATOL = 1e-12
+
+#: Whole runs, compiled vs CasADi backend (350 steps, six robots, obstacle encounters): the
+#: per-evaluation round-off (COMPILED_VS_CASADI) accumulates through the closed loop; measured
+#: 9.5e-14, bounded here by 1e-10 (still far below any physical scale of the run).
+WHOLE_RUN_BACKENDS = 1e-10

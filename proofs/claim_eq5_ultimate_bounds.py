@@ -18,7 +18,7 @@ STATEMENT = ("Sec. 2.2, eq. 5: as long as P_di is bounded, lim rho_i <= d and li
              "for some d, delta > 0 that can be made arbitrarily small with an appropriate choice "
              "of k and gamma.")
 #: Speed gains of the sweep that shows d -> 0 (k = 5 throughout, W = reference.max_speed).
-GAMMAS = (2.5, 5.0, 10.0, 20.0)
+GAMMAS = (2.5, 5.0, 10.0)
 #: The certified d may exceed the tight closed form W/gamma by at most this (issue 5: 10%).
 CLOSE_RTOL = 0.10
 

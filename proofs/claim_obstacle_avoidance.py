@@ -25,21 +25,37 @@ def main() -> ClaimVerdict:
     if simulate is None:
         return unavailable(ID, STATEMENT, reason)
     runs, missing = [], []
+    bases = {}
     for name in SCENARIOS:
         base = example(name)
         if base is None:
             missing.append(f"examples/{name}.toml")
-            continue
-        for mode in ("direction", "literal"):
+        else:
+            bases[name] = base
+
+    def run(name, mode, seed):
+        base = bases[name]
+        p = base.replace(scenario={"seed": base.scenario.seed + seed},
+                         obstacle_avoidance={"mode": mode})
+        r = simulate(p, progress=False)
+        runs.append({"scenario": f"examples/{name}.toml", "mode": mode,
+                     "seed": p.scenario.seed, "encounters": r.encounters,
+                     **{k: v for k, v in run_summary(r).items()
+                        if k in ("status", "obstacle_intrusions", "collisions",
+                                 "min_distance", "n_robots", "duration")}})
+        return runs[-1]
+
+    if not missing:
+        # The text's reading over every scenario and seed, stopping at the first intrusion (one
+        # counterexample refutes); eq. 8 as printed once per scenario, for comparison.
+        for name in SCENARIOS:
+            if any(r["obstacle_intrusions"] > 0 for r in runs):
+                break
             for seed in SEEDS:
-                p = base.replace(scenario={"seed": base.scenario.seed + seed},
-                                 obstacle_avoidance={"mode": mode})
-                r = simulate(p, progress=False)
-                runs.append({"scenario": f"examples/{name}.toml", "mode": mode,
-                             "seed": p.scenario.seed, "encounters": r.encounters,
-                             **{k: v for k, v in run_summary(r).items()
-                                if k in ("status", "obstacle_intrusions", "collisions",
-                                         "min_distance", "n_robots", "duration")}})
+                if run(name, "direction", seed)["obstacle_intrusions"] > 0:
+                    break
+        for name in SCENARIOS[:1]:
+            run(name, "literal", 0)
     evidence = {"runs": runs, "missing": missing}
     if missing:
         return unavailable(ID, STATEMENT, f"scenario files not available: {', '.join(missing)}",

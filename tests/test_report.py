@@ -1,0 +1,198 @@
+"""``cno-analysis report``: the files exist, the HTML is self-contained, every number it shows
+comes from the check object, and the committed reports under ``reports/`` are reproduced."""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cno_analysis import params as params_mod
+from cno_analysis.check import run_check
+from cno_analysis.report import build, regenerate
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """A quick report: the paper's Fig. 5 set, 6 robots for 1 s, no paper scenarios."""
+    p = params_mod.DEFAULT.replace(formation={"n_robots": 6}, scenario={"duration": 1.0})
+    out = tmp_path_factory.mktemp("rep") / "report"
+    rep = build.build_report(p, out, paper_scenarios=False)
+    return p, out, rep
+
+
+def test_files_exist(small):
+    _, out, rep = small
+    assert sorted(x.name for x in out.iterdir()) == ["figures", "report.html", "report.json",
+                                                     "report.md"]
+    pngs = sorted(x.stem for x in (out / "figures").glob("*.png"))
+    assert pngs == sorted(rep.figures)
+    for name in ("potential_force", "theorem1_region", "formation_equilibrium", "spacing_vs_n",
+                 "tracking_bounds", "lyapunov_levels", "scenario_trajectories"):
+        assert name in pngs
+    for png in (out / "figures").glob("*.png"):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_html_is_self_contained(small):
+    _, out, rep = small
+    html = (out / "report.html").read_text()
+    assert not re.search(r"""(src|href)\s*=\s*["']?(https?:|//|file:)""", html)
+    assert "<script" not in html and "<link" not in html
+    srcs = re.findall(r'<img[^>]*src="([^"]+)"', html)
+    assert len(srcs) == len(rep.figures)
+    embedded = {base64.b64decode(s.split(",", 1)[1]) for s in srcs}
+    for png in (out / "figures").glob("*.png"):
+        assert png.read_bytes() in embedded
+    assert rep.check.verdict.upper() in html
+
+
+def test_json_is_the_check_object_plus_the_report(small):
+    p, out, rep = small
+    d = json.loads((out / "report.json").read_text())
+    again = json.loads(json.dumps(rep.check.to_dict()))
+    assert d["schema"] == "cno-analysis/check/1"
+    assert d["verdict"] == again["verdict"]
+    assert [c["name"] for c in d["checks"]] == [c["name"] for c in again["checks"]]
+    for key in ("audit", "pair", "theorem1"):
+        assert d[key] == again[key]
+    assert d["report"]["schema"] == build.REPORT_SCHEMA
+    secs = d["report"]["sections"]
+    assert secs["verdict"]["data"]["verdict"] == d["verdict"]
+    assert secs["pair"]["data"]["spacing"] == d["pair"]["spacing"]
+    assert secs["paper_scenarios"]["available"] is False
+
+
+def test_markdown_shows_the_verdict_and_links_every_figure(small):
+    _, out, rep = small
+    md = (out / "report.md").read_text()
+    assert f"**Verdict: {rep.check.verdict.upper()}**" in md
+    for name in rep.figures:
+        assert f"(figures/{name}.png)" in md
+
+
+def test_verdict_section_lists_failing_checks(small):
+    _, _, rep = small
+    failing = [c.name for c in rep.check.checks if c.status != "pass"]
+    verdict = rep.sections[0]
+    assert verdict.key == "verdict"
+    assert [row[0] for row in verdict.table] == failing
+
+
+@pytest.fixture
+def cheap_check(monkeypatch):
+    """``check`` reduced to its pairwise analyses, for tests of the report machinery."""
+    from cno_analysis import check
+
+    monkeypatch.setattr(build, "run_check",
+                        lambda p: run_check(p, providers=check.PROVIDERS[:3]))
+
+
+def test_missing_analysis_says_not_available(tmp_path, monkeypatch, cheap_check):
+    def broken(ctx):
+        raise RuntimeError("no such analysis")
+    monkeypatch.setattr(build, "SECTION_BUILDERS",
+                        [("verdict", build._section_verdict), ("pair", broken)])
+    rep = build.gather(params_mod.DEFAULT)
+    pair = rep.sections[1]
+    assert not pair.available and "no such analysis" in pair.reason
+    assert "not available" in rep.sections[0].text[-1]
+    build.write_report(rep, tmp_path / "r")
+    assert "not available: the analysis raised RuntimeError" in (tmp_path / "r" / "report.html").read_text()
+
+
+def test_write_is_atomic_and_replaces_the_directory(tmp_path, monkeypatch, cheap_check):
+    monkeypatch.setattr(build, "SECTION_BUILDERS", [("verdict", build._section_verdict)])
+    rep = build.gather(params_mod.DEFAULT)
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "stale.txt").write_text("old")
+    build.write_report(rep, out)
+    assert not (out / "stale.txt").exists()
+    assert [x.name for x in tmp_path.iterdir()] == ["r"]  # no temporary left behind
+    bad = tmp_path / "file"
+    bad.write_text("x")
+    from cno_analysis.errors import InputError
+    with pytest.raises(InputError):
+        build.write_report(rep, bad)
+
+
+def test_cli_report_bad_input_is_one_line_exit_2(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text("[potential]\nl_r = -0.1\n")
+    r = subprocess.run([sys.executable, "-m", "cno_analysis", "report", str(f), "--out",
+                        str(tmp_path / "o")], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "potential.l_r" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+# --------------------------------------------------------------------------- committed reports
+
+
+def _numbers(obj, prefix=""):
+    """Flatten every number of a JSON value into {path: value}."""
+    out = {}
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            out.update(_numbers(v, f"{prefix}.{k}"))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            out.update(_numbers(v, f"{prefix}[{i}]"))
+    elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
+        out[prefix] = float(obj)
+    return out
+
+
+def _close(a: dict, b: dict, rtol: float):
+    assert a.keys() == b.keys()
+    bad = {k: (a[k], b[k]) for k in a
+           if not math.isclose(a[k], b[k], rel_tol=rtol, abs_tol=1e-9)}
+    assert not bad, bad
+
+
+@pytest.mark.parametrize("name", sorted(regenerate.REPORTS))
+def test_committed_report_cheap_sections_reproduce(name):
+    """audit, pair and theorem1 are recomputed for every committed report (fast); the numbers
+    must match the committed report.json (rtol 1e-9: the same code on the same inputs)."""
+    path = ROOT / "reports" / name / "report.json"
+    assert path.exists(), f"reports/{name}/ is missing: run python -m cno_analysis.report.regenerate"
+    committed = json.loads(path.read_text())
+    p = params_mod.load(ROOT / regenerate.REPORTS[name])
+    assert committed["report"]["parameters"] == build._json_safe(params_mod.to_dict(p))
+    from cno_analysis import audit, pair
+    fresh = {"audit": audit.check_section(p).data, "pair": pair.check_section(p).data,
+             "theorem1": pair.theorem1_check_section(p).data}
+    for key, data in fresh.items():
+        _close(_numbers(json.loads(json.dumps(build._json_safe(data)))),
+               _numbers(committed[key]), 1e-9)
+
+
+def test_committed_h_stable_report_regenerates(tmp_path):
+    """One committed report regenerated whole: the check object and every simulation summary
+    agree with the committed report.json (wall times aside)."""
+    name = "h_stable"
+    committed = json.loads((ROOT / "reports" / name / "report.json").read_text())
+    p = params_mod.load(ROOT / regenerate.REPORTS[name])
+    rep = build.gather(p, source=regenerate.REPORTS[name], paper_scenarios=False)
+    fresh = json.loads(json.dumps(rep.to_dict()))
+    assert fresh["verdict"] == committed["verdict"]
+    assert [c["status"] for c in fresh["checks"]] == [c["status"] for c in committed["checks"]]
+    skip = ("wall_time", "timings", "search_total")
+    for key in ("pair", "formation", "scalability"):
+        a = {k: v for k, v in _numbers(fresh[key]).items() if not any(s in k for s in skip)}
+        b = {k: v for k, v in _numbers(committed[key]).items() if not any(s in k for s in skip)}
+        _close(a, b, 1e-6)
+    a = _numbers(fresh["report"]["sections"]["scenario"]["data"]["summary"])
+    b = _numbers(committed["report"]["sections"]["scenario"]["data"]["summary"])
+    a.pop(".wall_time_s"), b.pop(".wall_time_s")
+    _close(a, b, 1e-9)

@@ -256,3 +256,26 @@ def test_whole_run_compiled_matches_casadi_backend_through_encounters(mode):
     assert a.encounters > 0 and a.encounters == b.encounters
     assert np.max(np.abs(a.state - b.state)) < tol.WHOLE_RUN_BACKENDS
     assert a.summary["obstacle_intrusions"] == b.summary["obstacle_intrusions"]
+
+
+@pytest.mark.parametrize("leader", [False, True])
+def test_spatial_reordering_of_large_swarms_is_invisible(monkeypatch, leader):
+    """A large swarm runs internally in Morton order; the caller sees its own robot order,
+    and the run equals the unsorted one up to the summation order's round-off."""
+    from cno_analysis.simulate import engine
+    n = 5000
+    half = 0.5 * math.sqrt(n / 1.25)
+    p = DEFAULT.replace(formation={"n_robots": n}, tracking={"v_max": 1.0},
+                        leader={"enabled": leader},
+                        scenario={"duration": 0.05, "initial_region": [-half, half, -half, half]})
+    assert n >= tol.REORDER_MIN_N
+    q0 = engine.initial_state(p, np.random.default_rng(np.random.SeedSequence(0).spawn(2)[0]))
+    order = engine.spatial_order(q0[:, :2], 2.0, leader)
+    assert sorted(order) == list(range(n)) and (not leader or order[0] == 0)
+    a = simulate(p, progress=False)
+    monkeypatch.setattr(tol, "REORDER_MIN_N", 10 ** 9)
+    b = simulate(p, progress=False)
+    assert np.array_equal(a.state[0], q0) and np.array_equal(b.state[0], q0)
+    assert np.max(np.abs(a.state - b.state)) < tol.WHOLE_RUN_BACKENDS
+    assert a.summary["collisions"] == b.summary["collisions"]
+    assert a.summary["min_distance"] == pytest.approx(b.summary["min_distance"], rel=1e-12)

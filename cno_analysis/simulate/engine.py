@@ -130,8 +130,9 @@ def _pack(ref: Callable, t: float) -> np.ndarray:
 class _Recorder:
     """Frames every ``stride`` steps plus the last; per-sample distances."""
 
-    def __init__(self, n: int, steps: int, stride: int):
+    def __init__(self, n: int, steps: int, stride: int, inverse=None):
         self.stride = stride
+        self.inverse = inverse
         frames = len(range(0, steps, stride)) + 1
         self.t = np.zeros(frames)
         self.state = np.zeros((frames, n, 3))
@@ -148,8 +149,12 @@ class _Recorder:
         if final or k % self.stride == 0:
             i = self.count
             self.t[i] = t
-            self.state[i] = q
-            self.desired[i] = Pd
+            if self.inverse is None:
+                self.state[i] = q
+                self.desired[i] = Pd
+            else:
+                self.state[i] = q[self.inverse]
+                self.desired[i] = Pd[self.inverse]
             self.reference[i] = ref4[:2]
             near = np.sqrt(near2)
             near = near[near < nl.covered()]
@@ -160,6 +165,31 @@ class _Recorder:
         c = self.count
         return (self.t[:c].copy(), self.state[:c].copy(), self.desired[:c].copy(),
                 self.reference[:c].copy(), self.mean_nearest[:c].copy())
+
+
+def _part1by1(x: np.ndarray) -> np.ndarray:
+    x = x.astype(np.uint64) & np.uint64(0xFFFF)
+    x = (x | (x << np.uint64(8))) & np.uint64(0x00FF00FF)
+    x = (x | (x << np.uint64(4))) & np.uint64(0x0F0F0F0F)
+    x = (x | (x << np.uint64(2))) & np.uint64(0x33333333)
+    x = (x | (x << np.uint64(1))) & np.uint64(0x55555555)
+    return x
+
+
+def spatial_order(P: np.ndarray, cell: float, keep_first: bool) -> np.ndarray:
+    """A permutation putting robots that are close in the plane close in memory (Morton order
+    of cells of size ``cell``), so the pair loops touch nearby memory; robot 0 stays first when
+    ``keep_first`` (the leader)."""
+    lo = P.min(axis=0)
+    span = max(float(np.max(P.max(axis=0) - lo)), 1e-300)
+    size = cell if math.isfinite(cell) and cell > 0 else span
+    size = max(size, span / 65535.0)
+    c = np.floor((P - lo) / size).astype(np.int64)
+    key = _part1by1(c[:, 0]) | (_part1by1(c[:, 1]) << np.uint64(1))
+    order = np.argsort(key, kind="stable")
+    if keep_first:
+        order = np.concatenate([[0], order[order != 0]])
+    return order
 
 
 def _bad_robot(q: np.ndarray) -> int:
@@ -237,6 +267,15 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
     seeds = np.random.SeedSequence(sc.seed).spawn(2)
     q = initial_state(params, np.random.default_rng(seeds[0]))
     n = q.shape[0]
+    radius = max(params.potential.sensing_distance, 2.0 * params.formation.robot_radius)
+    # Large swarms run internally in a spatial (Morton) order for memory locality; frames and
+    # indices are mapped back, so the caller never sees it (the sums' order, hence round-off,
+    # and the order of the obstacle-angle draws, differ from the unsorted run).
+    order = inverse = None
+    if n >= tol.REORDER_MIN_N and integrator == "rk4":
+        order = spatial_order(q[:, :2], radius, params.leader.enabled)
+        inverse = np.argsort(order)
+        q = q[order]
     dt = float(sc.dt)
     steps = max(1, int(round(sc.duration / dt)))
     hold = 0
@@ -264,14 +303,13 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
     if not (isinstance(threads, int) and threads >= 1):
         raise InputError(f"`threads` must be an integer >= 1, got {threads!r}")
     impl = BACKENDS[backend](make_par(params), n, threads)
-    radius = max(params.potential.sensing_distance, 2.0 * params.formation.robot_radius)
     nl = NeighbourList(n, math.inf if integrator == "solve_ivp" else radius)
     nl.build(q)
     enc = EncounterState(n, params.obstacles, params.obstacle_avoidance,
                          np.random.default_rng(seeds[1]))
     metrics = Metrics(n, params.formation.robot_radius, params.obstacles,
                       0.9 * steps * dt)
-    rec = _Recorder(n, steps, record_every)
+    rec = _Recorder(n, steps, record_every, inverse)
     bar = _Progress(sys.stderr.isatty() if progress is None else bool(progress), steps)
     status, message, failed_step, failed_robot = OK, "", -1, -1
 
@@ -321,8 +359,9 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
             sample(k, t, q, out, Pd, r2, ref4, near2=near2)
             bad = _bad_robot(q1)
             if bad >= 0:
-                status, failed_step, failed_robot = DIVERGED, k + 1, bad
-                message = (f"diverged: the state of robot {bad} became "
+                robot = int(order[bad]) if order is not None else bad
+                status, failed_step, failed_robot = DIVERGED, k + 1, robot
+                message = (f"diverged: the state of robot {robot} became "
                            f"{'non-finite' if not np.isfinite(q1[bad]).all() else 'unbounded'} "
                            f"at step {k + 1} (t = {(k + 1) * dt:g}); kept the {k + 1} steps "
                            "before it")

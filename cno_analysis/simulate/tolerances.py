@@ -24,6 +24,10 @@ MAX_SKIN_DOUBLINGS = 8
 #: k-th step instead of every step (the metrics are still computed at every step).
 RECORD_BUDGET_BYTES = 1 << 30
 
+#: Swarms of at least this many robots are integrated in a spatial (Morton) order for memory
+#: locality (below it everything fits in cache and the order does not matter).
+REORDER_MIN_N = 4096
+
 #: Largest number of interacting pairs the all-pairs list (sensing_distance = inf) may hold.
 MAX_ALL_PAIRS = 5_000_000
 

@@ -86,7 +86,9 @@ MAX_ACTIVE_SET_ROUNDS = 8
 #: Above this number of unknowns the Hessian spectrum uses a sparse Lanczos iteration.
 DENSE_SPECTRUM_MAX = 2400
 #: Above this number of unknowns the minimiser uses trust-krylov (Hessian-vector products).
-DENSE_SOLVER_MAX = 400
+DENSE_SOLVER_MAX = 1200
+#: Iteration cap of the sparse least-squares solve inside one Levenberg-Marquardt step.
+LSMR_MAXITER = 2000
 
 CONVERGED = "converged"
 NOT_CONVERGED = "not_converged"
@@ -342,7 +344,9 @@ def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), 
     max_iter : int
     method : {"trust-krylov", "trust-exact"} or None
         Trust-region stage; ``None`` is trust-krylov (Hessian-vector products with the exact,
-        sparse or dense, Hessian). A Levenberg-Marquardt polish on grad Phi = 0 follows.
+        sparse or dense, Hessian), retried with trust-exact (dense) up to
+        :data:`DENSE_SOLVER_MAX` unknowns when it does not converge. A Levenberg-Marquardt
+        polish on grad Phi = 0 follows each.
 
     Returns
     -------
@@ -356,7 +360,7 @@ def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), 
     cache: dict = {}
     count = [0]
 
-    def trust_region(x, pairs):
+    def trust_region(x, pairs, meth):
         cache: dict = {}
 
         def terms(z):
@@ -368,10 +372,16 @@ def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), 
                                        pairs=pairs)
             return cache["t"]
 
+        def dense_hessian(z):
+            H = terms(z).hessian
+            return H.toarray() if sp.issparse(H) else H
+
+        second = ({"hess": dense_hessian} if meth == "trust-exact" else
+                  {"hessp": lambda z, p: terms(z).hessian @ p})
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the status is judged below from the residual
             return so.minimize(lambda z: terms(z).value, x, jac=lambda z: terms(z).gradient,
-                               hessp=lambda z, p: terms(z).hessian @ p, method=method,
+                               method=meth, **second,
                                options={"gtol": TRUST_GTOL_FACTOR * terms(x).tolerance(rtol),
                                         "maxiter": max_iter})
 
@@ -382,29 +392,37 @@ def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), 
         return LocalMinimum(CONVERGED, "a single robot without pull is at rest anywhere",
                             P0.copy(), t.value, float(np.max(np.abs(t.gradient), initial=0.0)),
                             0, 1, "none", time.perf_counter() - t0, t.tolerance(rtol))
-    # Stage 1: trust region on Phi itself, cut-off included.
-    res = trust_region(x, None)
-    x = np.asarray(res.x, dtype=float)
-    iterations = int(res.nit)
-    # Stage 2 (active set): freeze the sensed pairs, minimise that smooth branch of Phi and
-    # polish it, re-sense; a point is a rest point of (eq. 10) only when the pairs sensed there
-    # are the frozen ones and the residual is small.
-    consistent = False
-    rounds = 0
-    for rounds in range(1, MAX_ACTIVE_SET_ROUNDS + 1):
-        frozen = sensed_pairs(x.reshape(n, 2), potential.sensing_distance)
-        tol = phi_terms(x.reshape(n, 2), potential, alpha1, reference, hessian=False,
-                        pairs=frozen).tolerance(rtol)
-        if rounds > 1:
-            res = trust_region(x, frozen)
-            x = np.asarray(res.x, dtype=float)
-            iterations += int(res.nit)
-        x, k = _newton_polish(x, n, potential, alpha1, reference, tol, pairs=frozen)
-        iterations += k
-        now = sensed_pairs(x.reshape(n, 2), potential.sensing_distance)
-        consistent = (len(now[0]) == len(frozen[0]) and np.array_equal(now[0], frozen[0])
-                      and np.array_equal(now[1], frozen[1]))
-        if consistent:
+    methods = [method] + (["trust-exact"] if method != "trust-exact"
+                          and 2 * n <= DENSE_SOLVER_MAX else [])
+    iterations = 0
+    for meth in methods:
+        # Stage 1: trust region on Phi itself, cut-off included.
+        res = trust_region(x, None, meth)
+        x = np.asarray(res.x, dtype=float)
+        iterations += int(res.nit)
+        # Stage 2 (active set): freeze the sensed pairs, minimise that smooth branch of Phi and
+        # polish it, re-sense; a point is a rest point of (eq. 10) only when the pairs sensed
+        # there are the frozen ones and the residual is small.
+        consistent = False
+        rounds = 0
+        for rounds in range(1, MAX_ACTIVE_SET_ROUNDS + 1):
+            frozen = sensed_pairs(x.reshape(n, 2), potential.sensing_distance)
+            tol = phi_terms(x.reshape(n, 2), potential, alpha1, reference, hessian=False,
+                            pairs=frozen).tolerance(rtol)
+            if rounds > 1:
+                res = trust_region(x, frozen, meth)
+                x = np.asarray(res.x, dtype=float)
+                iterations += int(res.nit)
+            x, k = _newton_polish(x, n, potential, alpha1, reference, tol, pairs=frozen)
+            iterations += k
+            now = sensed_pairs(x.reshape(n, 2), potential.sensing_distance)
+            consistent = (len(now[0]) == len(frozen[0]) and np.array_equal(now[0], frozen[0])
+                          and np.array_equal(now[1], frozen[1]))
+            if consistent:
+                break
+        t = phi_terms(x.reshape(n, 2), potential, alpha1, reference, hessian=False)
+        if consistent and float(np.max(np.abs(t.gradient))) <= t.tolerance(rtol):
+            method = meth
             break
     final = phi_terms(x.reshape(n, 2), potential, alpha1, reference, hessian=False)
     residual = float(np.max(np.abs(final.gradient)))
@@ -440,16 +458,18 @@ def _newton_polish(x, n, potential, alpha1, reference, tol, max_iter: int = 30, 
         if float(np.max(np.abs(g))) <= tol:
             break
         H = t.hessian
-        if sp.issparse(H) or H.shape[0] > DENSE_SOLVER_MAX:
-            norm2 = spla.norm(H, 1) ** 2 if sp.issparse(H) else float(np.max(np.sum(np.abs(H), 1))) ** 2
+        dense = not sp.issparse(H) and H.shape[0] <= DENSE_SPECTRUM_MAX
+        if not dense:
+            norm2 = (spla.norm(H, 1) if sp.issparse(H) else
+                     float(np.max(np.sum(np.abs(H), 1)))) ** 2
         else:
             lam, V = sla.eigh(H, driver="evd")
             norm2 = float(np.max(lam ** 2))
         if mu is None:
             mu = 1e-10 * norm2
-        if sp.issparse(H) or H.shape[0] > DENSE_SOLVER_MAX:
+        if not dense:
             step = -spla.lsmr(spla.aslinearoperator(H), g, damp=math.sqrt(mu), atol=1e-15,
-                              btol=1e-15, maxiter=10 * H.shape[0])[0]
+                              btol=1e-15, maxiter=LSMR_MAXITER)[0]
         else:
             step = -V @ ((lam / (lam ** 2 + mu)) * (V.T @ g))
         xn = x + step

@@ -74,9 +74,10 @@ def main() -> ClaimVerdict:
                                       "components_final": comps_final,
                                       "rerun": "cno-analysis simulate examples/fig6_tunnel.toml"}
         return ClaimVerdict(ID, STATEMENT, REFUTED, None, evidence,
-                            summary=(f"passed: {passed}, intrusions "
-                                     f"{r.summary['obstacle_intrusions']}, groups at the end "
-                                     f"{comps_final}"))
+                            summary=(f"{r.summary['obstacle_intrusions']} samples with a robot "
+                                     f"inside the tunnel's walls; every robot past the tunnel: "
+                                     f"{passed}; groups at the end: {comps_final}; aspect ratio "
+                                     f"{aspect_before:.2g} before, up to {aspect_in:.2g} inside"))
     if aspect_in <= aspect_before:
         return unavailable(ID, STATEMENT, "the formation did not elongate in the tunnel "
                            f"(aspect {aspect_in:.3g} <= {aspect_before:.3g} before)", **evidence)

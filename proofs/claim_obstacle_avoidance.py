@@ -71,9 +71,10 @@ def main() -> ClaimVerdict:
         evidence["counterexample"] = {**bad[0], "rerun": f"cno-analysis simulate "
                                       f"{bad[0]['scenario']} (scenario.seed = {bad[0]['seed']})"}
         return ClaimVerdict(ID, STATEMENT, REFUTED, None, evidence,
-                            summary=(f"{len(bad)} of {len(text)} runs enter an obstacle, e.g. "
-                                     f"{bad[0]['scenario']} seed {bad[0]['seed']}: "
-                                     f"{bad[0]['obstacle_intrusions']} intrusions"))
+                            summary=(f"{bad[0]['scenario']} seed {bad[0]['seed']}: "
+                                     f"{bad[0]['obstacle_intrusions']} samples with a robot inside "
+                                     f"an obstacle (text's reading of eq. 8); eq. 8 as printed: "
+                                     f"{sum(r['obstacle_intrusions'] for r in literal)}"))
     if met == 0:
         return unavailable(ID, STATEMENT, "no robot met an obstacle in the simulated runs",
                            **evidence)

@@ -23,17 +23,23 @@ and p <= 1.15).
 
 from __future__ import annotations
 
-import argparse
-import math
-import resource
-import time
+import os
 
-import numpy as np
+# numpy's BLAS threads spin after each call and would be charged to this process's CPU time;
+# the simulator's numpy glue does not need them.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from cno_analysis.params import DEFAULT
-from cno_analysis.simulate import kernels, simulate
-from cno_analysis.simulate.backends import CasadiBackend, make_par
-from cno_analysis.simulate.neighbours import NeighbourList
+import argparse  # noqa: E402
+import math  # noqa: E402
+import resource  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from cno_analysis.params import DEFAULT  # noqa: E402
+from cno_analysis.simulate import kernels, simulate  # noqa: E402
+from cno_analysis.simulate.backends import CasadiBackend, make_par  # noqa: E402
+from cno_analysis.simulate.neighbours import NeighbourList  # noqa: E402
 
 DENSITY = 1.25
 DT = 0.01
@@ -46,12 +52,16 @@ def scenario(n: int, steps: int):
                                      "initial_region": [-half, half, -half, half]})
 
 
+CPU = {}
+
+
 def _run(n: int, steps: int, threads: int) -> float:
     p = scenario(n, steps)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     r = simulate(p, progress=False, threads=threads)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     assert r.status == "ok", r.message
+    CPU[n, steps, threads] = cpu
     return wall
 
 
@@ -145,7 +155,7 @@ def main(argv=None) -> int:
     rows = {}
     print(f"density {DENSITY} robots/unit^2, dt = {DT}, RK4, exact feed-forward, v_max = 1")
     print(f"{'N':>8} {'method':>16} {'steps':>6} {'s/step':>11} {'robot-steps/s':>14}"
-          f" {'marginal s/step':>16} {'marginal r-s/s':>15}")
+          f" {'marginal s/step':>16} {'marginal r-s/s':>15} {'r-s per CPU-s':>14}")
     for n in sizes:
         for name, thr in (("compiled", 1), ("compiled-2thr", 2)):
             if thr == 2 and not (args.threads2 and n >= 10_000):
@@ -153,8 +163,9 @@ def main(argv=None) -> int:
             per, marginal = time_compiled(n, steps[n], threads=thr)
             rows[n, name] = per
             rows[n, name + "-marginal"] = marginal
+            cpu_rate = n * steps[n] / CPU[n, steps[n], thr]
             print(f"{n:>8} {name:>16} {steps[n]:>6} {per:>11.4g} {n / per:>14.4g}"
-                  f" {marginal:>16.4g} {n / marginal:>15.4g}", flush=True)
+                  f" {marginal:>16.4g} {n / marginal:>15.4g} {cpu_rate:>14.4g}", flush=True)
     for n, k in ((100, 2), (1000, 1)):
         for name, fn in (("python-loop", time_python_loop),
                          ("all-pairs-numpy", time_all_pairs_numpy)):
@@ -174,6 +185,8 @@ def main(argv=None) -> int:
             print(f"\ncost exponent p ({what}, time per step ~ N^p, N = {fit[0]:g} .. "
                   f"{fit[-1]:g}): {slope:.3f}  (goal <= 1.15)", end="")
         print()
+    print("(r-s per CPU-s: robot-steps per second of this process's CPU time, whole run; on a "
+          "machine shared with other jobs it is closer to what an idle core gives)")
     if (10_000, "compiled") in rows:
         print(f"robot-steps/s at N = 1e4: {10_000 / rows[10_000, 'compiled']:.3g} whole run, "
               f"{10_000 / rows[10_000, 'compiled-marginal']:.3g} marginal  (goal >= 5e5)")

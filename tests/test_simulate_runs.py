@@ -279,3 +279,15 @@ def test_spatial_reordering_of_large_swarms_is_invisible(monkeypatch, leader):
     assert np.max(np.abs(a.state - b.state)) < tol.WHOLE_RUN_BACKENDS
     assert a.summary["collisions"] == b.summary["collisions"]
     assert a.summary["min_distance"] == pytest.approx(b.summary["min_distance"], rel=1e-12)
+
+
+def test_benchmark_script_runs_at_tiny_sizes():
+    """benchmarks/bench_simulate.py cannot rot: its three methods run (timings not checked)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("bench_simulate",
+                                                  ROOT / "benchmarks" / "bench_simulate.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    assert all(x > 0 for x in bench.time_compiled(30, 2))
+    assert bench.time_python_loop(8, 1) > 0
+    assert bench.time_all_pairs_numpy(8, 1) > 0

@@ -196,7 +196,10 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
     bm = P.monomials(5, max((deg1 - 2) // 2, 0), among=(S, C, T), max_exp=cap)
     terms1 = [("sos", "sigma1", b1, {_mono(): 1.0})]
     terms1 += [("sos", f"tau1[{n}]", bm, g) for n, g in T_CONSTRAINTS.items()]
-    terms1.append(("free", "mu1", P.monomials(5, deg1, among=(S, C, T)), CIRCLE))
+    # multipliers of s^2 + c^2 - 1 of degree (identity degree - 2): higher terms would have
+    # to cancel among themselves
+    top1 = 2 * ((deg1 + 1) // 2)
+    terms1.append(("free", "mu1", P.monomials(5, top1 - 2, among=(S, C, T)), CIRCLE))
     if region:
         terms1.append(("sos", "tau1[c>=c0]", P.monomials(5, max((deg1 - 1) // 2, 0),
                                                           among=(S, C, T), max_exp=cap), cgeq))
@@ -212,7 +215,7 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
     disk = _poly((W * W, {}), (-1.0, {"u_par": 2}), (-1.0, {"u_perp": 2}))
     terms2 = [("sos", "sigma2", b2, {_mono(): 1.0}),
               ("sos", "tau2[|u|<=W]", trig, disk),
-              ("free", "mu2", P.monomials(5, p_degree + 2, among=(S, C, A, B),
+              ("free", "mu2", P.monomials(5, 2 * half + 2, among=(S, C, A, B),
                                           max_exp={A: 2, B: 2}), CIRCLE)]
     if region:
         terms2.append(("sos", "tau2[c>=c0]", b2 if p_degree >= 2 else lin_u, cgeq))
@@ -221,7 +224,8 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
     # (C3) p >= 1 + eps3 on the circle
     c3 = P.lin_add(p_lin, P.lin_const({_mono(): -1.0 - eps3}))
     prog.identity("C3_positive", c3, [("sos", "sigma3", trig, {_mono(): 1.0}),
-                                      ("free", "mu3", P.monomials(5, p_degree, among=(S, C)),
+                                      ("free", "mu3", P.monomials(5, max(p_degree - 2, 0),
+                                                                  among=(S, C)),
                                        CIRCLE)])
     sol = prog.solve({beta: 1.0})
     ok = sol.status == "optimal"

@@ -78,10 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _cmd_check(args) -> int:
     from . import params as params_mod
+
+    params = params_mod.load(args.file)  # refuse bad input before the heavy imports
     from .check import run_check
     from .status import PASS
 
-    params = params_mod.load(args.file)
     result = run_check(params)
     if args.json:
         print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
@@ -104,9 +105,10 @@ def format_check_table(result) -> str:
 
 def _cmd_simulate(args) -> int:
     from . import params as params_mod
+
+    params = params_mod.load(args.scenario)  # refuse bad input before the heavy imports
     from .simulate import simulate, write_outputs
 
-    params = params_mod.load(args.scenario)
     result = simulate(params)
     write_outputs(result, args.out, animate=args.animate)
     s = result.summary
@@ -132,10 +134,11 @@ def _progress_printer():
 
 def _cmd_report(args) -> int:
     from . import params as params_mod
+
+    params = params_mod.load(args.file)  # refuse bad input before the heavy imports
     from .report.build import build_report
     from .status import PASS
 
-    params = params_mod.load(args.file)
     report = build_report(params, args.out, progress=_progress_printer(),
                           source=args.file)
     failing = [c for c in report.check.checks if c.status != PASS]

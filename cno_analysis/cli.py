@@ -112,10 +112,15 @@ def _cmd_simulate(args) -> int:
     result = simulate(params)
     write_outputs(result, args.out, animate=args.animate)
     s = result.summary
+
+    def fmt(x):  # pair metrics are null for a single robot
+        return "n/a" if x is None else f"{x:.4g}"
+
     print(f"{s['n_robots']} robots, {s['steps']} steps in {s['wall_time_s']:.2f} s; "
-          f"min distance {s['min_distance']:.4g}, final min spacing {s['final_min_spacing']:.4g}, "
-          f"collisions {s['collisions']}, obstacle intrusions {s['obstacle_intrusions']}; "
-          f"wrote {args.out}/")
+          f"min distance {fmt(s['min_distance'])}, final min spacing "
+          f"{fmt(s['final_min_spacing'])}, max final tracking error "
+          f"{fmt(s['max_tracking_error_final'])}, collisions {s['collisions']}, obstacle "
+          f"intrusions {s['obstacle_intrusions']}; wrote {args.out}/")
     if result.status != "ok":
         print(f"simulation stopped early: {result.message}", file=sys.stderr)
         return EXIT_NOT_PASS

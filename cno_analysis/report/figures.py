@@ -206,6 +206,13 @@ def spacing_vs_n(series, *, robot_radius=None, r_star=None, title="") -> Figure:
         ax.axhline(r_star, color="C2", lw=1.0, ls="-.", label=f"pair spacing r* = {r_star:.3g}")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ns = sorted({int(n) for s in series for n in s["n"]})
+    if ns:
+        from matplotlib.ticker import FixedLocator, NullLocator
+
+        ax.xaxis.set_major_locator(FixedLocator(ns))
+        ax.xaxis.set_minor_locator(NullLocator())
+        ax.set_xticklabels([str(n) for n in ns])
     ax.set(xlabel="number of robots N", ylabel="spacing", title="equilibrium spacing vs N")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="best")

@@ -22,7 +22,7 @@ from . import scalability as scl
 __all__ = ["CHECK_NS", "formation_section", "scalability_section", "check_section"]
 
 #: Robot counts of the curve ``check`` computes (kept short: ``check`` must stay quick).
-CHECK_NS = (2, 5, 10, 20, 50)
+CHECK_NS = (2, 5, 10, 20, 30, 50)
 
 
 def _reference(params):

@@ -1,0 +1,84 @@
+"""The `formation` and `scalability` sections of `check` (CONTRACT.md s. 2).
+
+Expected verdicts come from proofs/scalability.md (Fig. 5 set: c_r l_r = 0.1 < c_a l_a = 1,
+catastrophic) and from the equilibrium spacing at N = 20 (0.1491, tests/test_formation.py).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from cno_analysis.check import run_check
+from cno_analysis.formation import checks as C
+from cno_analysis.formation import equilibrium as E
+from cno_analysis.params import DEFAULT
+
+SCALABLE = DEFAULT.replace(potential={"c_a": 1.0, "l_a": 0.2, "c_r": 10.0, "l_r": 0.05})
+
+
+def by_name(section):
+    return {c.name: c for c in section.checks}
+
+
+@pytest.fixture(scope="module")
+def fig5_sections():
+    return C.check_section(DEFAULT)
+
+
+def test_contract_keys(fig5_sections):
+    f, s = fig5_sections
+    assert f.key == "formation" and s.key == "scalability"
+    for k, t in [("n_robots", int), ("min_spacing", float), ("mean_nearest_spacing", float),
+                 ("stable", bool), ("safe_separation", bool)]:
+        assert isinstance(f.data[k], t), k
+    assert isinstance(s.data["h_stable"], bool)
+    assert s.data["verdict"] in ("scalable", "catastrophic")
+    json.dumps(f.data), json.dumps(s.data)   # JSON-ready
+
+
+def test_fig5_safe_at_20_but_catastrophic(fig5_sections):
+    f, s = fig5_sections
+    assert f.data["n_robots"] == 20 and f.data["safe_separation"] and f.data["stable"]
+    assert f.data["min_spacing"] == pytest.approx(0.14913, abs=1e-4)
+    assert by_name(f)["formation.safe_separation"].status == "pass"
+    assert s.data["verdict"] == "catastrophic" and not s.data["h_stable"]
+    chk = by_name(s)["scalability.h_stability"]
+    assert chk.status == "fail" and "c_r l_r = 0.1 < c_a l_a = 1" in chk.detail
+    assert s.data["first_unsafe_n"] == 30      # min spacing 0.0979 < 0.1 (proofs/scalability.md)
+
+
+def test_unsafe_separation_fails_with_numbers():
+    p = DEFAULT.replace(formation={"robot_radius": 0.1})    # needs 0.2 > 0.149
+    f = C.formation_section(p)
+    chk = by_name(f)["formation.safe_separation"]
+    assert chk.status == "fail" and "0.1491" in chk.detail and "0.2" in chk.detail
+    assert f.data["safe_separation"] is False
+
+
+def test_scalable_set_passes():
+    s = C.scalability_section(SCALABLE)
+    assert s.data["verdict"] == "scalable"
+    assert by_name(s)["scalability.h_stability"].status == "pass"
+
+
+def test_unconverged_solve_is_inconclusive_never_pass(monkeypatch):
+    real = E.solve_equilibrium
+
+    def starved(*a, **k):
+        eq = real(*a, **k)
+        return E.Equilibrium(**{**eq.__dict__, "status": E.NOT_CONVERGED,
+                                "message": "forced for the test"})
+
+    monkeypatch.setattr(E, "solve_equilibrium", starved)
+    f = C.formation_section(DEFAULT)
+    assert [c.status for c in f.checks] == ["inconclusive"]
+    s = C.scalability_section(DEFAULT)
+    assert by_name(s)["scalability.curve"].status == "inconclusive"
+
+
+def test_provider_is_registered():
+    res = run_check(DEFAULT, providers=[("formation", C.check_section)])
+    assert set(res.sections) == {"formation", "scalability"}
+    assert res.verdict == "fail"      # catastrophic

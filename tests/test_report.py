@@ -196,3 +196,7 @@ def test_committed_h_stable_report_regenerates(tmp_path):
     b = _numbers(committed["report"]["sections"]["scenario"]["data"]["summary"])
     a.pop(".wall_time_s"), b.pop(".wall_time_s")
     _close(a, b, 1e-9)
+
+
+def test_reports_index_is_up_to_date():
+    assert (ROOT / "reports" / "README.md").read_text() == regenerate.render_index()

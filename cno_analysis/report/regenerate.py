@@ -4,7 +4,8 @@
     python -m cno_analysis.report.regenerate fig5_flocking   # just one
 
 Each entry of :data:`REPORTS` names a parameter file (the paper's scenario files under
-``examples/`` and our own set under ``reports/sources/``) and writes ``reports/<name>/``.
+``examples/`` and our own set under ``reports/sources/``) and writes ``reports/<name>/``; the
+index ``reports/README.md`` is rewritten from the reports' ``report.json`` files.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 from .. import params as params_mod
 from .build import build_report
 
-__all__ = ["ROOT", "REPORTS", "regenerate", "main"]
+__all__ = ["ROOT", "REPORTS", "regenerate", "write_index", "render_index", "main"]
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -26,6 +27,42 @@ REPORTS: dict[str, str] = {
     "fig6_tunnel": "examples/fig6_tunnel.toml",
     "h_stable": "reports/sources/h_stable.toml",
 }
+
+
+def write_index(out_root: Path | None = None) -> Path:
+    """Write ``reports/README.md`` (:func:`render_index`)."""
+    out_root = out_root or ROOT / "reports"
+    index = out_root / "README.md"
+    index.write_text(render_index(out_root), encoding="utf-8")
+    return index
+
+
+def render_index(out_root: Path | None = None) -> str:
+    """The index of the reports: each one's source and verdict, the checks that do not pass
+    (read from its ``report.json``), and the command that regenerates them."""
+    import json
+
+    out_root = out_root or ROOT / "reports"
+    lines = ["# Generated reports", "",
+             "Regenerated, never edited, by one command (from the repository root):", "",
+             "    python -m cno_analysis.report.regenerate", "",
+             "Each directory holds `report.html` (self-contained), `report.md`, `report.json` and "
+             "`figures/`, as written by `cno-analysis report FILE --out reports/NAME`.", "",
+             "| report | parameter file | verdict | checks not passing |", "|---|---|---|---|"]
+    for name, src in REPORTS.items():
+        path = out_root / name / "report.json"
+        if not path.exists():
+            lines.append(f"| {name} | `{src}` | not generated | |")
+            continue
+        d = json.loads(path.read_text(encoding="utf-8"))
+        bad = ", ".join(f"`{c['name']}` ({c['status']})" for c in d["checks"]
+                        if c["status"] != "pass") or "none"
+        lines.append(f"| [{name}]({name}/report.md) | `{src}` | {d['verdict']} | {bad} |")
+    lines += ["", "`h_stable` is our own set (`reports/sources/h_stable.toml`): it passes every "
+              "check except `tracking.formation_small_gain`, which no set with two or more "
+              "robots can pass together with `formation.safe_separation` (proofs/claims.md, "
+              "Notes).", ""]
+    return "\n".join(lines)
 
 
 def regenerate(names=None, *, out_root: Path | None = None, progress=None) -> dict:
@@ -49,6 +86,7 @@ def regenerate(names=None, *, out_root: Path | None = None, progress=None) -> di
         params = params_mod.load(src)
         done[name] = build_report(params, out_root / name, progress=progress,
                                   source=REPORTS[name])
+    write_index(out_root)
     return done
 
 

@@ -148,6 +148,33 @@ def _trig_basis(deg: int) -> list:
     return P.monomials(5, deg, among=(S, C), max_exp={C: 1})
 
 
+def _parity(m) -> int:
+    """Parity under the symmetry (s, t, u_perp) -> -(s, t, u_perp) (dphi -> -dphi)."""
+    return (m[S] + m[T] + m[B]) % 2
+
+
+def _is_symmetric(F: dict, G: dict) -> bool:
+    """rho' even and rho dphi' odd under dphi -> -dphi, u_perp -> -u_perp (mirror image)."""
+    return (all(_parity(m[1:]) == 0 for m in F) and all(_parity(m[1:]) == 1 for m in G))
+
+
+def _reduce_by_symmetry(terms):
+    """Symmetry reduction: when the problem is invariant under the mirror (s, t, u_perp) ->
+    -(s, t, u_perp), the average of a solution and its mirror image is a solution, so invariant
+    multipliers suffice: SOS Gram matrices are block diagonal by parity (two smaller blocks)
+    and free multipliers keep only even monomials."""
+    out = []
+    for kind, name, basis, factor in terms:
+        if kind == "sos":
+            for par, tag in ((0, "even"), (1, "odd")):
+                part = [m for m in basis if _parity(m) == par]
+                if part:
+                    out.append(("sos", f"{name}[{tag}]", part, factor))
+        else:
+            out.append((kind, name, [m for m in basis if _parity(m) == 0], factor))
+    return out
+
+
 def _p_theta_lin(p_lin: dict) -> dict:
     """p_th = c dp/ds - s dp/dc on a linear polynomial."""
     return P.lin_add(P.lin_mul(P.lin_deriv(p_lin, S), _poly((1.0, {"c": 1}))),
@@ -156,7 +183,8 @@ def _p_theta_lin(p_lin: dict) -> dict:
 
 def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: int = 4,
                          c_min: float = -1.0, margin: float = MARGIN,
-                         feedforward: float = 0.0) -> UltimateBoundCertificate:
+                         feedforward: float = 0.0, symmetric: bool = True
+                         ) -> UltimateBoundCertificate:
     """One SOS solve of (C1)-(C3) at a fixed rate ``lam``; minimises beta. Not validated.
 
     Parameters
@@ -171,12 +199,18 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
         Degree of p(s, c) (even).
     c_min : float
         Restrict to c >= c_min (an invariant region; -1 = none).
+    symmetric : bool
+        Use the mirror symmetry dphi -> -dphi when the data have it (checked): block-diagonal
+        Gram matrices, even p (:func:`_reduce_by_symmetry`). Exact, only faster.
     """
     t0 = time.perf_counter()
     F1, F0 = split_rho(F)
     G1, G0 = split_rho(G)
     prog = P.SOSProgram(VARS)
-    p_lin, p_keys = prog.free_poly("p", _trig_basis(p_degree))
+    sym = symmetric and _is_symmetric(F, G)
+    reduce = _reduce_by_symmetry if sym else (lambda terms: terms)
+    p_basis = [m for m in _trig_basis(p_degree) if not sym or _parity(m) == 0]
+    p_lin, p_keys = prog.free_poly("p", p_basis)
     (beta,) = prog.free("beta", 1)
     pth = _p_theta_lin(p_lin)
     eps1, eps2, eps3 = margin * rate, margin * rate * max(W, 1e-6), margin
@@ -203,7 +237,7 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
     if region:
         terms1.append(("sos", "tau1[c>=c0]", P.monomials(5, max((deg1 - 1) // 2, 0),
                                                           among=(S, C, T), max_exp=cap), cgeq))
-    prog.identity("C1_rate", c1, terms1)
+    prog.identity("C1_rate", c1, reduce(terms1))
 
     # (C2) on (s, c, u)
     c2 = P.lin_scale(P.lin_add(P.lin_mul(p_lin, F0), P.lin_mul(pth, G0)), -1.0)
@@ -219,17 +253,17 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
                                           max_exp={A: 2, B: 2}), CIRCLE)]
     if region:
         terms2.append(("sos", "tau2[c>=c0]", b2 if p_degree >= 2 else lin_u, cgeq))
-    prog.identity("C2_input", c2, terms2)
+    prog.identity("C2_input", c2, reduce(terms2))
 
     # (C3) p >= 1 + eps3 on the circle
     c3 = P.lin_add(p_lin, P.lin_const({_mono(): -1.0 - eps3}))
-    prog.identity("C3_positive", c3, [("sos", "sigma3", trig, {_mono(): 1.0}),
-                                      ("free", "mu3", P.monomials(5, max(p_degree - 2, 0),
-                                                                  among=(S, C)),
-                                       CIRCLE)])
+    prog.identity("C3_positive", c3, reduce([("sos", "sigma3", trig, {_mono(): 1.0}),
+                                             ("free", "mu3", P.monomials(5, max(p_degree - 2, 0),
+                                                                         among=(S, C)),
+                                              CIRCLE)]))
     sol = prog.solve({beta: 1.0})
     ok = sol.status == "optimal"
-    p_num = {m: sol.values[k] for m, k in zip(_trig_basis(p_degree), p_keys)} if ok else {}
+    p_num = {m: sol.values[k] for m, k in zip(p_basis, p_keys)} if ok else {}
     b_val = sol.values.get(beta) if ok else None
     return UltimateBoundCertificate(
         status=INCONCLUSIVE, solver_status=sol.status,

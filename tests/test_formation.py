@@ -274,7 +274,8 @@ def test_cutoff_pairs_report_the_force_jump():
 
 
 #: H-stable (c_r l_r = 0.5 >= c_a l_a = 0.2) and short-ranged: at N = 300 the formation spans
-#: more than s_d, so only ~1/3 of the pairs are sensed and the Hessian is assembled sparse.
+#: more than s_d, so only ~1/3 of the pairs are sensed and the Hessian is assembled sparse
+#: (sparse below half of the pairs, see phi_terms).
 SHORT_RANGE = PotentialParams(c_a=1.0, l_a=0.2, c_r=10.0, l_r=0.05, sensing_distance=2.0)
 
 
@@ -282,6 +283,6 @@ def test_sparse_path_converges():
     eq = E.solve_equilibrium(SHORT_RANGE, 300, 0.5, n_starts=1, spectrum=False)
     assert eq.success, eq.message
     t = E.phi_terms(eq.positions, SHORT_RANGE, 0.5)
-    assert t.n_pairs < 300 * 299 / 2 / 8
+    assert t.n_pairs < 300 * 299 / 2 / 2
     assert hasattr(t.hessian, "tocsr")
     assert eq.residual <= eq.tolerance

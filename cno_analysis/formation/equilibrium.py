@@ -221,7 +221,8 @@ def phi_terms(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
     hessian : bool
         Also assemble the Hessian.
     sparse : bool or None
-        Hessian format; ``None`` picks sparse when fewer than N^2/8 pairs are sensed.
+        Hessian format; ``None`` picks sparse when fewer than half of the N(N-1)/2 pairs are
+        sensed (then the csr matrix has fewer stored entries than the dense one).
     pairs : (i, j) index arrays, optional
         Use this frozen set of interacting pairs instead of the sensed ones (the smooth
         branch of Phi on which the polish works; see :func:`minimize_phi`).
@@ -267,7 +268,7 @@ def phi_terms(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
     H = None
     if hessian:
         if sparse is None:
-            sparse = len(i) < n * n / 8
+            sparse = len(i) < n * (n - 1) / 4
         H = _assemble_hessian(n, i, j, jac, pull, sparse)
     return PhiTerms(value, grad.ravel(), H, interaction, len(i),
                     float(mag.max()) if n else 0.0)

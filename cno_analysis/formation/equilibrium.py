@@ -241,7 +241,7 @@ def phi_terms(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
     >>> from cno_analysis.params import DEFAULT
     >>> t = phi_terms([[0.0, 0.0], [0.5, 0.0]], DEFAULT.potential)
     >>> round(t.value, 6)  # u(0.5) = e^{-2.5} - e^{-0.25}
-    -0.696715
+    -0.696716
     """
     P = np.asarray(P, dtype=float)
     if P.ndim != 2 or P.shape[1] != 2:

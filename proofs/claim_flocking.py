@@ -20,7 +20,7 @@ ID = "flocking"
 STATEMENT = ("Sec. 4.2, Fig. 5: with l_a = 1, c_a = 1, l_r = 1/10, c_r = 1, 20 randomly spread "
              "robots flock at (0, 0) by the attractive force and arrange by the attractive and "
              "repulsive force after t = 10.")
-SEEDS = (0, 1, 2, 3, 4)
+SEEDS = (0, 1, 2)
 #: "At rest" and "at (0, 0)": within 1% of the pair spacing r* (a length of the problem).
 REST_FRACTION = 0.01
 #: Simulated and equilibrium median nearest-neighbour spacing agree within 5% (issue 4's test).

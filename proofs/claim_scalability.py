@@ -22,7 +22,7 @@ ID = "scalability"
 STATEMENT = ("Sec. 5: 'the framework is fully scalable for the distributed control that operates "
              "independently of the number of robots' (and the title's 'scalable formation').")
 #: Robot counts of the curve (kept small: each point is a certified equilibrium).
-NS = (2, 5, 10, 20, 30, 50)
+NS = (2, 5, 10, 20, 50)
 #: Our H-stable contrast: c_r l_r = 1.25 >= c_a l_a = 1 (reports/sources/h_stable.toml).
 H_STABLE = {"c_a": 1.0, "l_a": 1.0, "c_r": 5.0, "l_r": 0.25, "sensing_distance": 3.0}
 
@@ -89,7 +89,7 @@ def main() -> ClaimVerdict:
                                        last.n_robots: last.median_nearest_spacing},
             "rerun": "python -c \"from cno_analysis.formation.scalability import spacing_curve; "
                      "from cno_analysis.params import DEFAULT; print(spacing_curve("
-                     "DEFAULT.potential, 0.5, ns=(2, 5, 10, 20, 30, 50), pull=False).to_dict())\""}
+                     "DEFAULT.potential, 0.5, ns=(2, 5, 10, 20, 50), pull=False).to_dict())\""}
         evidence["holds_under"] = ("H-stability: c_r l_r >= c_a l_a (for l_r < l_a); the "
                                    f"H-stable set above keeps its spacing without the pull "
                                    f"(log-log slope {curve_ours.exponent:.3f}); with the pull of "

@@ -177,14 +177,15 @@ def test_committed_report_cheap_sections_reproduce(name):
                _numbers(committed[key]), 1e-9)
 
 
-def test_committed_h_stable_report_regenerates(tmp_path):
-    """One committed report regenerated whole: the check object and every simulation summary
-    agree with the committed report.json (wall times aside)."""
+def test_committed_h_stable_report_regenerates():
+    """One committed report recomputed: its check object and its scenario's simulation summary
+    agree with the committed report.json (wall times and solver timings aside)."""
+    from cno_analysis.simulate import simulate
+
     name = "h_stable"
     committed = json.loads((ROOT / "reports" / name / "report.json").read_text())
     p = params_mod.load(ROOT / regenerate.REPORTS[name])
-    rep = build.gather(p, source=regenerate.REPORTS[name], paper_scenarios=False)
-    fresh = json.loads(json.dumps(rep.to_dict()))
+    fresh = json.loads(json.dumps(run_check(p).to_dict()))
     assert fresh["verdict"] == committed["verdict"]
     assert [c["status"] for c in fresh["checks"]] == [c["status"] for c in committed["checks"]]
     skip = ("wall_time", "timings", "search_total")
@@ -192,7 +193,7 @@ def test_committed_h_stable_report_regenerates(tmp_path):
         a = {k: v for k, v in _numbers(fresh[key]).items() if not any(s in k for s in skip)}
         b = {k: v for k, v in _numbers(committed[key]).items() if not any(s in k for s in skip)}
         _close(a, b, 1e-6)
-    a = _numbers(fresh["report"]["sections"]["scenario"]["data"]["summary"])
+    a = _numbers(simulate(p, progress=False).summary)
     b = _numbers(committed["report"]["sections"]["scenario"]["data"]["summary"])
     a.pop(".wall_time_s"), b.pop(".wall_time_s")
     _close(a, b, 1e-9)

@@ -263,8 +263,9 @@ def _section_pair(ctx: _Context) -> Section:
     return s
 
 
-#: Grid of the H-stability panel (each point is a full h_stability analysis, ~10 ms).
-H_GRID = np.geomspace(1e-2, 1e2, 25)
+#: Grid of the H-stability panel (each point is a full h_stability analysis, ~10 ms); an even
+#: count keeps l_r = l_a (where the potential degenerates) off the grid.
+H_GRID = np.geomspace(1e-2, 1e2, 20)
 
 
 @functools.cache

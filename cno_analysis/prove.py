@@ -181,9 +181,22 @@ _ID_LINE = re.compile(r"^##+\s+`([a-z0-9_]+)`", re.MULTILINE)
 
 
 def claim_ids(directory: Path | None = None) -> list[str]:
-    """Claim ids in the order ``claims.md`` lists them (headings ``## `id` ...``)."""
+    """Claim ids in the order ``claims.md`` lists them (headings ``## `id` ...``).
+
+    Raises
+    ------
+    InputError
+        There is no ``claims.md`` (``prove`` runs from a source checkout, where ``proofs/``
+        sits beside the package).
+    """
+    from .errors import InputError
+
     d = directory or proofs_dir()
-    text = (d / "claims.md").read_text(encoding="utf-8")
+    try:
+        text = (d / "claims.md").read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"{d}/claims.md: cannot read the list of claims ({exc.strerror}); "
+                         "prove runs from a source checkout of cno-analysis") from None
     return _ID_LINE.findall(text)
 
 

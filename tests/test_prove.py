@@ -265,3 +265,10 @@ def test_cli_prove_json_and_exit_code(tmp_path, monkeypatch):
     (tmp_path / "claims.md").write_text("## `good` a claim\n\n## `bad` x\n")
     (tmp_path / "claim_bad.py").write_text("import sys; sys.exit(3)\n")
     assert cli.main(["prove"]) == 1
+
+
+def test_missing_proofs_directory_is_bad_input(tmp_path, monkeypatch):
+    from cno_analysis import cli
+
+    monkeypatch.setattr(prove, "proofs_dir", lambda: tmp_path / "nowhere")
+    assert cli.main(["prove"]) == 2

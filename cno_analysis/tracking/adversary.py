@@ -107,9 +107,10 @@ def _adversary_velocity(q, P, tracking, W, theta_star, kappa):
     th = math.atan2(math.sin(bearing - q[2]), math.cos(bearing - q[2]))
     k, g = tracking.k, tracking.gamma
     ff = feedforward_flag(tracking)
-    # without feed-forward dphi' = -k th + g s c + u_perp / rho; hold th at theta_star
+    # without feed-forward dphi' = -k th + g s c + u_perp / rho; hold th at theta_star.
+    # (With exact feed-forward dphi' = -k th ignores u: the worst target is then the line.)
     u_perp = rho * (k * th - (1 - ff) * g * math.sin(th) * math.cos(th)
-                    + kappa * (theta_star - th)) if not ff else W * math.copysign(1, theta_star)
+                    + kappa * (theta_star - th))
     u_perp = float(np.clip(u_perp, -W, W))
     u_par = math.sqrt(max(W * W - u_perp * u_perp, 0.0))
     return u_par * eh + u_perp * ep

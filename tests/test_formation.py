@@ -35,8 +35,10 @@ FD_ATOL = 1e-6
 #: position error is residual / stiffness <= 1e-6 * 1 / 2 ~ 1e-7 in the worst case allowed by
 #: GRAD_RTOL; observed ~1e-13.
 CLOSED_FORM_ATOL = 1e-7
-#: scipy L-BFGS-B with gtol 1e-12 on a smooth problem reaches ~1e-8 in positions.
-LBFGS_ATOL = 1e-6
+#: Two solvers stopping at residuals g1, g2 near a minimum whose smallest (non-symmetry)
+#: curvature is lambda_min agree in positions to ~(g1 + g2) / lambda_min; the test uses
+#: LBFGS_FACTOR times that bound (soft modes make it ~1e-5 for the scalable set at N = 9).
+LBFGS_FACTOR = 10.0
 
 FIG5 = DEFAULT.potential
 NO_CUTOFF = dataclasses.replace(FIG5, sensing_distance=math.inf)
@@ -214,7 +216,11 @@ def test_minimum_matches_scipy_lbfgs(pot, n):
     d_m = np.sort(np.linalg.norm(mine.positions[:, None] - mine.positions[None], axis=-1).ravel())
     Pr = ref.x.reshape(-1, 2)
     d_r = np.sort(np.linalg.norm(Pr[:, None] - Pr[None], axis=-1).ravel())
-    np.testing.assert_allclose(d_m, d_r, atol=LBFGS_ATOL)
+    g_ref = float(np.max(np.abs(phi_numpy(ref.x, 0.5, pot)[1])))
+    lam = E.hessian_spectrum(mine.positions, pot, 0.5).min_eigenvalue
+    assert lam > 0
+    bound = LBFGS_FACTOR * 2 * (mine.residual + g_ref) * math.sqrt(2 * n) / lam
+    np.testing.assert_allclose(d_m, d_r, atol=max(bound, 1e-9))
 
 
 def test_residual_is_recomputed_and_decides_status():

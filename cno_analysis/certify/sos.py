@@ -292,8 +292,8 @@ def certify_ultimate_bound(F: dict, G: dict, W: float, k: float, gamma: float, *
     >>> from cno_analysis.tracking.error_dynamics import polar_polynomial_data
     >>> data = polar_polynomial_data(5.0, 5.0, 1.0)
     >>> cert = certify_ultimate_bound(data.F, data.G, 1.0, 5.0, 5.0, feedforward=1.0)
-    >>> cert.status, round(cert.d, 3)       # W / (gamma cos^2 0.1) = 0.2020
-    ('pass', 0.202)
+    >>> cert.status, round(cert.d, 3)   # W / (gamma cos^2 0.1) = 0.2020, plus margins and search
+    ('pass', 0.204)
     """
     from .validate import validate_ultimate_bound
 

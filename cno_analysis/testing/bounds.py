@@ -1,7 +1,9 @@
 """Test helpers for users' own pytest suites: does a simulation respect the certified bound?
 
->>> from cno_analysis.testing.bounds import assert_tracking_bound_holds   # doctest: +SKIP
->>> assert_tracking_bound_holds(my_params)                                  # doctest: +SKIP
+::
+
+    from cno_analysis.testing.bounds import assert_tracking_bound_holds
+    assert_tracking_bound_holds(my_params)      # raises AssertionError with the numbers
 
 The bound is the SOS-certified ultimate bound of (eq. 5) for |dP_r/dt| <= reference.max_speed
 (:func:`cno_analysis.tracking.certified_bound`); for more than one robot it is the formation

@@ -103,3 +103,23 @@ def test_fig4_chirp_error_against_d_of_T():
     # measured 0.988 against d(T) = 4.005 at T = 10 (proofs/tracking.md s. 8): the speed
     # peaks of the chirp are too brief for rho to reach |dP_r/dt| / gamma; not off by 10x
     assert dT / late.max() < 10
+
+
+@pytest.mark.parametrize("ff,h_star", [("exact", 0.2), ("none", 0.4)])
+def test_simulator_sampled_data_confirms_the_largest_stable_period(ff, h_star):
+    # tracking.linear predicts h* = 0.2000 (exact ff) and 0.4000 (no ff) for the defaults
+    from cno_analysis.tracking import linear
+
+    lin = linear.linearise(DEFAULT.tracking.__class__(
+        **{**DEFAULT.tracking.__dict__, "feedforward": ff}), 1.0)
+    assert linear.max_stable_sample_period(lin) == pytest.approx(h_star, rel=1e-5)
+    out = []
+    for h in (round(0.9 * h_star, 2), round(1.1 * h_star, 2)):
+        p = single(ff, {"type": "line", "velocity": [1.0, 0.0]}, duration=20.0,
+                   q0=(-0.21, 0.01, 0.02)).replace(tracking={"sample_period": h})
+        res = simulate(p, progress=False)
+        # the simulator records the held P_d in sampled mode; use the true P_r (= P_d, N = 1)
+        rho = np.linalg.norm(res.reference - res.state[:, 0, :2], axis=1)[res.t > 15]
+        out.append(np.ptp(rho) + abs(rho.mean() - 0.2))
+    assert out[0] < 1e-5          # below h*: settles on the trailing motion rho = V / gamma
+    assert out[1] > 1e-2          # above h*: does not

@@ -65,3 +65,18 @@ def principal_extents(P: np.ndarray) -> tuple[float, float]:
 def run_summary(result) -> dict:
     """The run's summary.json plus status, for evidence."""
     return {"status": result.status, "message": result.message, **result.summary}
+
+
+def max_penetration(P: np.ndarray, obstacles) -> float:
+    """Deepest point of any recorded position inside an obstacle (0 when none is inside):
+    the distance from the position to the obstacle's boundary. ``P`` has shape (..., 2)."""
+    X = np.asarray(P, float).reshape(-1, 2)
+    depth = np.zeros(len(X))
+    for ob in obstacles:
+        if ob.type == "circle":
+            d = ob.radius - np.linalg.norm(X - np.asarray(ob.center), axis=1)
+        else:
+            lo, hi = np.asarray(ob.min), np.asarray(ob.max)
+            d = np.min(np.column_stack([X - lo, hi - X]), axis=1)
+        depth = np.maximum(depth, d)
+    return float(depth.max()) if len(depth) else 0.0

@@ -9,7 +9,8 @@ and inside the tunnel, and connectivity and spacing after it.
 from __future__ import annotations
 
 import numpy as np
-from _scenarios import components, example, principal_extents, run_summary, simulator
+from _scenarios import (components, example, max_penetration, principal_extents, run_summary,
+                        simulator)
 
 from cno_analysis.prove import HOLDS_UNDER, REFUTED, ClaimVerdict, emit, unavailable
 
@@ -50,9 +51,12 @@ def main() -> ClaimVerdict:
     before = np.nonzero((xs < x0).all(axis=1))[0]
     inside = np.nonzero(((xs >= x0) & (xs <= x1)).sum(axis=1) >= max(2, P.shape[1] // 2))[0]
     passed = bool((xs[-1] > x1).all())
+    depth = max_penetration(P, p.obstacles)
     evidence = {"scenario": "examples/fig6_tunnel.toml", "run": run_summary(r),
                 "tunnel_x": [x0, x1], "all_passed": passed,
-                "intrusions": r.summary["obstacle_intrusions"]}
+                "intrusions": r.summary["obstacle_intrusions"],
+                "max_penetration_into_walls": depth,
+                "robot_radius": p.formation.robot_radius}
     if len(before) == 0 or len(inside) == 0:
         return unavailable(ID, STATEMENT, "the run has no frame with the group before, or half "
                            "of it inside, the tunnel", **evidence)
@@ -71,11 +75,14 @@ def main() -> ClaimVerdict:
         evidence["counterexample"] = {"scenario": "examples/fig6_tunnel.toml",
                                       "seed": p.scenario.seed, "all_passed": passed,
                                       "intrusions": r.summary["obstacle_intrusions"],
+                                      "max_penetration_into_walls": depth,
                                       "components_final": comps_final,
                                       "rerun": "cno-analysis simulate examples/fig6_tunnel.toml"}
         return ClaimVerdict(ID, STATEMENT, REFUTED, None, evidence,
                             summary=(f"{r.summary['obstacle_intrusions']} samples with a robot "
-                                     f"inside the tunnel's walls; every robot past the tunnel: "
+                                     f"centre inside the tunnel's walls, up to {depth:.3g} deep "
+                                     f"(robot radius {p.formation.robot_radius:g}); every robot "
+                                     f"past the tunnel: "
                                      f"{passed}; groups at the end: {comps_final}; aspect ratio "
                                      f"{aspect_before:.2g} before, up to {aspect_in:.2g} inside"))
     if aspect_in <= aspect_before:

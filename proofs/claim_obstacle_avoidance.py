@@ -8,7 +8,7 @@ for eq. 8 as printed ("literal").
 
 from __future__ import annotations
 
-from _scenarios import example, run_summary, simulator
+from _scenarios import example, max_penetration, run_summary, simulator
 
 from cno_analysis.prove import HOLDS_UNDER, REFUTED, ClaimVerdict, emit, unavailable
 
@@ -40,6 +40,7 @@ def main() -> ClaimVerdict:
         r = simulate(p, progress=False)
         runs.append({"scenario": f"examples/{name}.toml", "mode": mode,
                      "seed": p.scenario.seed, "encounters": r.encounters,
+                     "max_penetration": max_penetration(r.state[:, :, :2], p.obstacles),
                      **{k: v for k, v in run_summary(r).items()
                         if k in ("status", "obstacle_intrusions", "collisions",
                                  "min_distance", "n_robots", "duration")}})
@@ -72,8 +73,9 @@ def main() -> ClaimVerdict:
                                       f"{bad[0]['scenario']} (scenario.seed = {bad[0]['seed']})"}
         return ClaimVerdict(ID, STATEMENT, REFUTED, None, evidence,
                             summary=(f"{bad[0]['scenario']} seed {bad[0]['seed']}: "
-                                     f"{bad[0]['obstacle_intrusions']} samples with a robot inside "
-                                     f"an obstacle (text's reading of eq. 8); eq. 8 as printed: "
+                                     f"{bad[0]['obstacle_intrusions']} samples with a robot centre "
+                                     f"inside an obstacle, up to {bad[0]['max_penetration']:.3g} "
+                                     f"deep (text's reading of eq. 8); eq. 8 as printed: "
                                      f"{sum(r['obstacle_intrusions'] for r in literal)}"))
     if met == 0:
         return unavailable(ID, STATEMENT, "no robot met an obstacle in the simulated runs",

@@ -317,7 +317,8 @@ def _section_theorem1(ctx: _Context) -> Section:
         "theorem1_region", figs.theorem1_region(panels, point=point),
         "Theorem 1's condition (left) and H-stability of the pair energy (right: the energy is "
         "bounded below by -B N, so the spacing does not collapse as N grows) in the "
-        "(c_r/c_a, l_r/l_a) plane; the star is this parameter set."))
+        "(c_r/c_a, l_r/l_a) plane, each cell one parameter set analysed by the toolkit; the star "
+        "is this parameter set."))
     s.table = [("c_r/c_a, l_r/l_a", f"{_fmt(point[0])}, {_fmt(point[1])}"),
                ("printed condition", _fmt(t["printed"])),
                ("derived condition (stable pair equilibrium)", _fmt(t["derived"])),

@@ -105,7 +105,7 @@ def theorem1_region(panels, *, point=None, title="") -> Figure:
     ----------
     panels : list of (x, y, mask, name, colour)
         ``x`` (nx,) grid of c_r/c_a, ``y`` (ny,) grid of l_r/l_a (log-spaced), ``mask``
-        (ny, nx) bool: where the condition holds.
+        (ny, nx) bool: where the condition holds. Each grid point is drawn as one cell.
     point : (float, float), optional
         The parameter set, marked.
     """
@@ -113,9 +113,12 @@ def theorem1_region(panels, *, point=None, title="") -> Figure:
     for k, (x, y, mask, name, colour) in enumerate(panels):
         x, y, mask = np.asarray(x, float), np.asarray(y, float), np.asarray(mask, bool)
         ax = fig.add_subplot(1, len(panels), k + 1)
-        ax.contourf(x, y, mask.astype(float), levels=[-0.5, 0.5, 1.5],
-                    colors=["white", colour], alpha=0.35)
-        ax.contour(x, y, mask.astype(float), levels=[0.5], colors=[colour], linewidths=1.2)
+        # One cell per analysed parameter set: the resolution of the map is visible, nothing
+        # between the samples is interpolated.
+        from matplotlib.colors import ListedColormap
+
+        ax.pcolormesh(x, y, mask.astype(float), shading="nearest", vmin=0.0, vmax=1.0,
+                      cmap=ListedColormap(["white", colour]), alpha=0.45)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set(xlabel="c_r / c_a", ylabel="l_r / l_a", title=name)

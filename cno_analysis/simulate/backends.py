@@ -56,8 +56,6 @@ class CompiledBackend:
         self.lib = compiled.load()
         self.threads = int(threads)
         self.lib.set_threads(self.threads)
-        self._no_rowptr = np.zeros(1, dtype=np.int64)
-        self._no_ent = np.zeros(1, dtype=np.int32)
         self.near2 = np.zeros(n)
         self.par = np.ascontiguousarray(par, dtype=float)
         self.n = n
@@ -75,9 +73,8 @@ class CompiledBackend:
             self._np = npairs
 
     def _csr(self, nl):
-        if self.threads > 1:
-            return nl.rowptr, nl.ent
-        return self._no_rowptr, self._no_ent  # the serial loops do not read them
+        # every per-robot sum gathers along the CSR rows
+        return nl.rowptr, nl.csr_pair, nl.csr_other, nl.csr_sign
 
     def rhs(self, q, ref, so, rot, nl):
         """(q_dot (N,3), out (N,4) = v, w, rho, dphi, P_d (N,2), r2 (npairs,), near2 (N,))

@@ -133,14 +133,21 @@ class CompiledKernels:
 
     def __init__(self, path: Path):
         self.path = path
+        # libgomp reads its wait policy when it is loaded. Its default spins at every barrier,
+        # which on a machine shared with other jobs burns this process's CPU share while a
+        # descheduled thread holds the barrier (measured: 2 threads 3.7x the CPU time of 1 per
+        # step, and slower in wall time); passive waiting sleeps instead. The caller's own
+        # $OMP_WAIT_POLICY wins. Results do not depend on it.
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
         lib = ctypes.CDLL(str(path))
         self._lib = lib
         lib.cno_workspace_size.argtypes = [_ll, _ll]
         lib.cno_workspace_size.restype = _ll
-        lib.cno_rhs.argtypes = [_ll, _ll, _int, _int, _i64, _int, _dbl, _dbl, _dbl, _dbl, _dbl,
+        lib.cno_rhs.argtypes = [_ll, _ll, _int, _int, _i64, _int, _int, _dbl, _dbl, _dbl, _dbl, _dbl, _dbl,
                                 _dbl, _dbl, _dbl, _dbl, _dbl, _dbl]
         lib.cno_rhs.restype = ctypes.c_int
-        lib.cno_rk4.argtypes = [_ll, _ll, _int, _int, _i64, _int, _dbl, ctypes.c_double, _dbl, _dbl, _dbl,
+        lib.cno_rk4.argtypes = [_ll, _ll, _int, _int, _i64, _int, _int, _dbl, _dbl,
+                                ctypes.c_double, _dbl, _dbl, _dbl,
                                 _dbl, _dbl, _dbl, ctypes.c_double, _dbl, _dbl, _dbl, _dbl, _dbl,
                                 _dbl, _dbl]
         lib.cno_rk4.restype = ctypes.c_int

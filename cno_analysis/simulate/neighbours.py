@@ -111,6 +111,22 @@ class NeighbourList:
         gather adds in the same order as the serial scatter over the sorted pair list)."""
         return self._csr_arrays()[1]
 
+    @property
+    def csr_pair(self) -> np.ndarray:
+        """CSR entries as pair indices p >= 0 (int32), aligned with :attr:`ent`."""
+        return self._csr_arrays()[2]
+
+    @property
+    def csr_other(self) -> np.ndarray:
+        """CSR entries as the other robot's index (int32), aligned with :attr:`ent`."""
+        return self._csr_arrays()[3]
+
+    @property
+    def csr_sign(self) -> np.ndarray:
+        """CSR entries' sign (float64): +1 where the row's robot is ``pi[p]``, -1 where it is
+        ``pj[p]`` (f is odd in d = P_i - P_j, so robot pj[p] adds -f)."""
+        return self._csr_arrays()[4]
+
     def _csr_arrays(self):
         if self._csr is None:
             m = self.pi.size
@@ -121,7 +137,13 @@ class NeighbourList:
             ent = np.ascontiguousarray(code[order], dtype=np.int32)
             rowptr = np.zeros(self.n + 1, dtype=np.int64)
             np.cumsum(np.bincount(rows, minlength=self.n), out=rowptr[1:])
-            self._csr = (rowptr, ent if ent.size else np.zeros(1, dtype=np.int32))
+            pair = np.ascontiguousarray(np.where(ent >= 0, ent, -ent - 1), dtype=np.int32)
+            oth = np.ascontiguousarray(other[order], dtype=np.int32)
+            sign = np.where(ent >= 0, 1.0, -1.0)
+
+            def nonempty(x):
+                return x if x.size else np.zeros(1, dtype=x.dtype)
+            self._csr = (rowptr, nonempty(ent), nonempty(pair), nonempty(oth), nonempty(sign))
         return self._csr
 
     def valid(self, P: np.ndarray) -> bool:

@@ -14,8 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from . import audit, pair
-from . import tracking
-from . import formation
+from . import closed_loop, tracking
 from .params import Params
 from .status import INCONCLUSIVE, Check, CheckSection, combine
 
@@ -29,8 +28,7 @@ PROVIDERS: list[tuple[str, Callable[[Params], Any]]] = [
     ("pair", pair.check_section),
     ("theorem1", pair.theorem1_check_section),
     ("tracking", tracking.check_section),
-    ("formation", formation.check_section),
-    # formation, scalability and tracking providers are appended by their modules' issues.
+    ("formation", closed_loop.check_section),  # formation + scalability + formation.closed_loop
 ]
 
 

@@ -218,14 +218,9 @@ def check_section(params) -> CheckSection:
                             f"worst simulated lim sup rho = {sim:.6g} ({a.worst.where}) "
                             f"{'<=' if ok else '>'} certified d = {a.d:.6g}; ratio "
                             f"{a.d / sim:.3g}" if sim > 0 else f"simulated 0, d = {a.d:.6g}"))
-    sg = a.small_gain
-    if sg is not None:
-        checks.append(Check("tracking.formation_small_gain", PASS if sg.holds else INCONCLUSIVE,
-                            f"loop gain 2 alpha1 L n_nb gamma kappa = {sg.loop_gain:.4g} "
-                            f"(L = {sg.L:.4g} at r = {sg.r_at:.3g}, n_nb = {sg.n_neighbours}); "
-                            + (f"formation bound d = {sg.d:.4g}" if sg.holds else
-                               "sufficient condition not met: no certified bound for the "
-                               "coupled formation loop")))
+    # The coupled formation loop is judged by ``formation.closed_loop`` (cno_analysis/
+    # closed_loop.py), which tries a local certificate first and this small-gain condition
+    # second; the small-gain numbers stay in this section's data.
     if params.tracking.sample_period > 0 and "sampled_spectral_radius" in a.linearisation:
         rad = a.linearisation["sampled_spectral_radius"]
         checks.append(Check("tracking.sampled_linear", PASS if rad < 1 else FAIL,

@@ -37,8 +37,10 @@ def test_checks_of_the_default(default_section):
     assert by["tracking.certificate"] == PASS
     assert by["tracking.analytic"] == PASS
     assert by["tracking.simulation"] == PASS
-    # the formation small-gain condition fails by far for the defaults: not certified
-    assert by["tracking.formation_small_gain"] == INCONCLUSIVE
+    # the coupled formation loop is judged by formation.closed_loop (tests/test_closed_loop.py);
+    # the small-gain numbers stay in the data, and fail by far for the defaults
+    assert "tracking.formation_small_gain" not in by
+    assert default_section.data["formation_small_gain"]["holds"] is False
     assert FAIL not in by.values()
 
 

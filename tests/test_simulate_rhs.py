@@ -222,3 +222,51 @@ def test_thread_count_does_not_change_the_result():
     b = CompiledBackend(make_par(p), n, threads=2).rhs(q, np.zeros(4), so, rot, nl)
     for x, y in zip(a, b):
         assert np.array_equal(x, y)
+
+
+def test_pair_kernel_of_the_pair_loop_matches_the_model_and_ignores_its_lane_partner():
+    """The pair loop evaluates the generated pair kernel two pairs at a time (libmvec's exp when
+    available): its f and J equal the model's ``pair_force`` evaluated by CasADi, and a pair's
+    bits do not depend on which pair shares its vector (so not on the thread's share either)."""
+    from cno_analysis.simulate import compiled
+
+    lib = compiled.load()
+    rng = np.random.default_rng(12)
+    d = rng.uniform(-2.0, 2.0, (257, 2))  # odd: the last pair fills both lanes
+    theta = sym.potential_vector(DEFAULT.potential)
+    f, J, _two_lane = lib.pair_values(d, theta)
+    m = d.shape[0]
+    fm, Jm = sym.pair_force().map(m)(d.T, np.tile(np.array(theta)[:, None], (1, m)))
+    fm = np.asarray(fm).T
+    Jm = np.asarray(Jm).reshape(2, m, 2).transpose(1, 0, 2)
+    assert _rel(f, fm) < tol.COMPILED_VS_CASADI
+    assert _rel(J, Jm) < tol.COMPILED_VS_CASADI
+    fr, Jr, _ = lib.pair_values(d[::-1], theta)
+    assert np.array_equal(fr[::-1], f) and np.array_equal(Jr[::-1], J)
+    for i in (0, 1, 100, m - 1):
+        fi, Ji, _ = lib.pair_values(d[i:i + 1], theta)
+        assert np.array_equal(fi[0], f[i]) and np.array_equal(Ji[0], J[i])
+
+
+def test_rk4_step_is_bitwise_the_same_for_any_thread_count_and_skin():
+    """The fused RK4 step: per-robot gathers in CSR order for every thread count, exact zeros
+    from listed pairs beyond the cut-off, so neither the thread count (odd shares included) nor
+    the neighbour list's skin changes a bit of the step."""
+    p = DEFAULT
+    n = 301
+    q = random_state(n, 6.0, seed=10)
+    so, rot = no_obstacle(n)
+    ref3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
+    got = []
+    # robots up to ~8 from the reference move up to gamma * 8 * dt ~ 0.4 per step: skins of 3
+    # and more keep the list valid over the step
+    for threads, skin in ((1, 3.0), (2, 3.0), (3, 3.0), (1, 4.5)):
+        nl = NeighbourList(n, p.potential.sensing_distance, skin=skin)
+        nl.build(q)
+        be = CompiledBackend(make_par(p), n, threads=threads)
+        code, q1, out, Pd, _r2, _near2 = be.rk4(q, 0.01, ref3, so, rot, nl)
+        assert code == 0
+        got.append((q1.copy(), out.copy(), Pd.copy()))
+    for other in got[1:]:
+        for x, y in zip(got[0], other):
+            assert np.array_equal(x, y)

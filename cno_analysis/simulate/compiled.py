@@ -83,7 +83,55 @@ def generate_source() -> str:
         sizes["SZ_W"] = max(sizes["SZ_W"], renamed.sz_w())
     macros = "".join(f"#define {k} {v}\n" for k, v in sizes.items())
     driver = (Path(__file__).with_name("driver.c")).read_text(encoding="utf-8")
-    return cg.dump() + "\n" + macros + "\n" + driver
+    return cg.dump() + "\n" + macros + "\n" + pair_kernel_v2() + "\n" + driver
+
+
+#: The pair kernel on two pairs at once (SSE2 vectors, glibc's libmvec exp): CasADi's generated
+#: code for ``pair_force`` with ``double`` replaced by a two-lane vector type, so the arithmetic
+#: is the generated code's, operation for operation. Every lane's result depends only on that
+#: lane's input (libmvec computes lanes independently), so a pair's f and J do not depend on
+#: which pair shares its vector; they may differ from the scalar kernel by an ulp of exp.
+V2_PRELUDE = """typedef double cno_v2d __attribute__((vector_size(16)));
+extern cno_v2d _ZGVbN2v_exp(cno_v2d);
+static inline cno_v2d cno_vexp(cno_v2d x) { return _ZGVbN2v_exp(x); }
+static inline cno_v2d cno_vsq(cno_v2d x) { return x * x; }
+"""
+
+
+def pair_kernel_v2() -> str:
+    """C source of ``cno_pair_force_v2(d0, d1, theta, out)`` (see :data:`V2_PRELUDE`), and
+    ``#define CNO_PAIR_V2 1``; or ``#define CNO_PAIR_V2 0`` when the generated code has a form
+    this mechanical rewrite does not know (then the driver calls the scalar kernel)."""
+    import re
+
+    f = kernels.pair_force()
+    cg = ca.CodeGenerator("cno_pair_v2.c", {"with_header": False, "casadi_int": "long long",
+                                           "casadi_real": "double"})
+    cg.add(ca.Function("cno_pair_v2", f.sx_in(), f.call(f.sx_in()), {"cse": True}))
+    src = cg.dump()
+    head = "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, " \
+           "casadi_real* w, int mem) {\n"
+    try:
+        body = src[src.index(head) + len(head):]
+        body = body[:body.index("\n}\n")]
+    except ValueError:
+        return "#define CNO_PAIR_V2 0\n"
+    body = body.replace("casadi_real a", "cno_v2d a").replace("  return 0;", "")
+    body = re.sub(r"arg\[0\]\? arg\[0\]\[([01])\] : 0", r"d\1[0]", body)
+    body = re.sub(r"arg\[1\]\? arg\[1\]\[([0-3])\] : 0", r"((cno_v2d){th[\1], th[\1]})", body)
+    body = re.sub(r"if \(res\[0\]!=0\) res\[0\]\[([01])\]=", r"out[\1]=", body)
+    body = re.sub(r"if \(res\[1\]!=0\) res\[1\]\[([0-3])\]=",
+                  lambda m: f"out[{2 + int(m.group(1))}]=", body)
+    body = body.replace("casadi_sq(", "cno_vsq(").replace("exp(", "cno_vexp(")
+    # Only locals, the inputs d0, d1, th, the outputs out[0..5], arithmetic and the two helpers
+    # may remain; anything else (a new CasADi idiom) falls back to the scalar kernel.
+    rest = re.sub(r"\b(a\d+|d[01]|th|out|cno_v2d|cno_vexp|cno_vsq)\b", "", body)
+    if re.search(r"[A-Za-z_]", rest.replace("e", "").replace("E", "")) or \
+            len(set(re.findall(r"out\[(\d)\]=", body))) != 6:
+        return "#define CNO_PAIR_V2 0\n"
+    return (V2_PRELUDE + "static inline void cno_pair_force_v2(const cno_v2d* d0, "
+            "const cno_v2d* d1, const double* th, cno_v2d* out) {\n" + body + "\n}\n"
+            "#define CNO_PAIR_V2 1\n")
 
 
 #: OpenMP parallelises the loops over pairs and robots; ``simulate(..., threads=...)`` sets the
@@ -94,15 +142,26 @@ OPENMP = ("-fopenmp",)
 
 
 def _build(source: str, compiler: str) -> Path:
-    try:
-        return _build_with(source, compiler, CFLAGS + OPENMP)
-    except SimulationError:
-        # A compiler without OpenMP support still builds the serial library (same results).
-        return _build_with(source, compiler, CFLAGS)
+    attempts = [(CFLAGS + OPENMP, LIBMVEC), (CFLAGS + OPENMP, ()), (CFLAGS, ())]
+    for i, (flags, libs) in enumerate(attempts):
+        src = source if libs else source.replace("#define CNO_PAIR_V2 1", "#define CNO_PAIR_V2 0")
+        try:
+            return _build_with(src, compiler, flags, libs)
+        except SimulationError:
+            # No libmvec: the scalar pair kernel; no OpenMP: the serial library (the same
+            # results for any thread count either way).
+            if i == len(attempts) - 1:
+                raise
+    raise AssertionError("unreachable")
 
 
-def _build_with(source: str, compiler: str, flags: tuple[str, ...]) -> Path:
-    key = hashlib.sha256("\0".join([source, compiler, *flags, platform.machine(),
+#: glibc's vector math library (the pair kernel's two-lane exp).
+LIBMVEC = ("-lmvec",)
+
+
+def _build_with(source: str, compiler: str, flags: tuple[str, ...],
+                libs: tuple[str, ...] = ()) -> Path:
+    key = hashlib.sha256("\0".join([source, compiler, *flags, *libs, platform.machine(),
                                     platform.system()]).encode()).hexdigest()[:20]
     out_dir = cache_dir()
     lib = out_dir / f"cno_kernels_{key}.so"
@@ -113,7 +172,7 @@ def _build_with(source: str, compiler: str, flags: tuple[str, ...]) -> Path:
         src = Path(tmp) / "cno_kernels.c"
         src.write_text(source, encoding="utf-8")
         tmp_lib = Path(tmp) / lib.name
-        proc = subprocess.run([compiler, *flags, "-o", str(tmp_lib), str(src), "-lm"],
+        proc = subprocess.run([compiler, *flags, "-o", str(tmp_lib), str(src), *libs, "-lm"],
                               capture_output=True, text=True)
         if proc.returncode != 0:
             raise SimulationError(f"compiling the simulator kernels with {compiler} failed "
@@ -163,6 +222,25 @@ class CompiledKernels:
         lib.cno_set_threads.argtypes = [ctypes.c_int]
         lib.cno_set_threads.restype = None
         self.set_threads = lib.cno_set_threads
+        lib.cno_pair_values.argtypes = [_ll, _dbl, _dbl, _dbl, _dbl]
+        lib.cno_pair_values.restype = ctypes.c_int
+        self._pair_values = lib.cno_pair_values
+
+    def pair_values(self, d: np.ndarray, potential) -> tuple[np.ndarray, np.ndarray, bool]:
+        """The pair kernel exactly as the pair loop evaluates it (a test hook).
+
+        ``d`` (m, 2) relative positions, ``potential`` [c_a, l_a, c_r, l_r]. Returns
+        ``f`` (m, 2), ``J`` (m, 2, 2) and whether the two-lane kernel was used."""
+        d = np.ascontiguousarray(d, dtype=float).reshape(-1, 2)
+        m = d.shape[0]
+        out = np.zeros((max(m, 1), 6))
+        code = self._pair_values(m, d, np.ascontiguousarray(potential, dtype=float), out,
+                                 np.zeros(3 * max(m, 1)))
+        if code < 0:
+            raise SimulationError(f"the pair kernel returned error flag {-code}")
+        out = out[:m]
+        return out[:, :2].copy(), out[:, 2:].reshape(m, 2, 2).transpose(0, 2, 1).copy(), \
+            bool(code)
 
 
 @functools.cache

@@ -100,6 +100,51 @@ static void thread_range(long long m, long long* lo, long long* hi) {
   *hi = m * (t + 1) / nt;
 }
 
+/* The pair kernel on the compacted entries e = lo .. hi-1 of cd = (dx, dy, p): f and J of pair p
+ * into fJ + FJ_W p. Returns a kernel error flag (0). */
+static int eval_sensed(const double* cd, long long lo, long long hi, const double* theta,
+                       double* fJ) {
+  long long e;
+#if CNO_PAIR_V2
+  /* Two pairs per call (an odd last pair fills both lanes); a lane's values depend only on its
+   * own d, so the pairing (which follows the thread's share) does not change any result. */
+  for (e = lo; e < hi; e += 2) {
+    const long long e2 = e + 1 < hi ? e + 1 : e;
+    const cno_v2d d0 = {cd[3 * e], cd[3 * e2]}, d1 = {cd[3 * e + 1], cd[3 * e2 + 1]};
+    cno_v2d o[FJ_W];
+    double* oa = fJ + FJ_W * (long long) cd[3 * e + 2];
+    double* ob = fJ + FJ_W * (long long) cd[3 * e2 + 2];
+    int l;
+    cno_pair_force_v2(&d0, &d1, theta, o);
+    for (l = 0; l < FJ_W; ++l) { oa[l] = o[l][0]; ob[l] = o[l][1]; }
+  }
+  return 0;
+#else
+  DECLARE_WORK;
+  double d[2];
+  arg[0] = d; arg[1] = theta;
+  for (e = lo; e < hi; ++e) {
+    double* out = fJ + FJ_W * (long long) cd[3 * e + 2];
+    d[0] = cd[3 * e]; d[1] = cd[3 * e + 1];
+    res[0] = out; res[1] = out + 2;
+    if (cno_pair_force(arg, res, iw, w, 0)) return 11;
+  }
+  return 0;
+#endif
+}
+
+/* Test hook: the pair kernel as the pair phase evaluates it, on m relative positions d (m, 2)
+ * with the potential par[0..3]; out (m, 6) = f0, f1, J00, J10, J01, J11; cd: 3 m doubles.
+ * Returns 1 when the two-lane kernel is compiled in, 0 for the scalar one, < 0 on error. */
+CASADI_SYMBOL_EXPORT int cno_pair_values(long long m, const double* d, const double* par,
+                                         double* out, double* cd) {
+  long long e;
+  const double theta[4] = {par[0], par[1], par[2], par[3]};
+  for (e = 0; e < m; ++e) { cd[3 * e] = d[2 * e]; cd[3 * e + 1] = d[2 * e + 1]; cd[3 * e + 2] = (double) e; }
+  if (eval_sensed(cd, 0, m, theta, out)) return -11;
+  return CNO_PAIR_V2;
+}
+
 /* Phase 1 (each thread its share of the pairs, then a barrier; call from inside a parallel
  * region or serially): r2[p] = |P_a - P_b|^2 and, for sensed pairs, f(P_a - P_b) and J (zeros
  * otherwise). A first loop writes r2, zeros and d, and compacts the sensed pairs' indices
@@ -111,12 +156,8 @@ static void phase_pairs(rhs_ctx* c, const double* q, double* r2, volatile int* e
   const int* pi = c->pi;
   const int* pj = c->pj;
   const double sd2 = c->par[4];
-  long long p, lo, hi, cnt = 0, e;
-  DECLARE_WORK;
-  double d[2];
-  /* A private copy of the potential: the compiler may then hoist its loads out of the loop. */
+  long long p, lo, hi, cnt = 0;
   const double theta[4] = {c->par[0], c->par[1], c->par[2], c->par[3]};
-  arg[0] = d; arg[1] = theta;
   thread_range(c->np, &lo, &hi);
   for (p = lo; p < hi; ++p) {
     const int a = pi[p], b = pj[p];
@@ -128,12 +169,7 @@ static void phase_pairs(rhs_ctx* c, const double* q, double* r2, volatile int* e
     cd[3 * (lo + cnt)] = dx; cd[3 * (lo + cnt) + 1] = dy; cd[3 * (lo + cnt) + 2] = (double) p;
     cnt += rr < sd2;  /* an unsensed pair's entry is overwritten by the next pair's */
   }
-  for (e = lo; e < lo + cnt; ++e) {
-    double* out = fJ + FJ_W * (long long) cd[3 * e + 2];
-    d[0] = cd[3 * e]; d[1] = cd[3 * e + 1];
-    res[0] = out; res[1] = out + 2;
-    if (cno_pair_force(arg, res, iw, w, 0)) *err = 11;
-  }
+  if (eval_sensed(cd, lo, lo + cnt, theta, fJ)) *err = 11;
 #pragma omp barrier
 }
 

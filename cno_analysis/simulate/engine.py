@@ -193,6 +193,11 @@ def spatial_order(P: np.ndarray, cell: float, keep_first: bool) -> np.ndarray:
 
 
 def _bad_robot(q: np.ndarray) -> int:
+    """Index of the first robot whose state is non-finite or beyond DIVERGENCE_BOUND, else -1."""
+    # Fast path (one reduction per column group; NaN fails the <= test): nothing is bad.
+    if np.max(np.abs(q[:, :2]), initial=0.0) <= tol.DIVERGENCE_BOUND \
+            and np.isfinite(np.sum(q[:, 2])):
+        return -1
     bad = ~np.isfinite(q).all(axis=1) | (np.abs(q[:, :2]) > tol.DIVERGENCE_BOUND).any(axis=1)
     idx = np.flatnonzero(bad)
     return int(idx[0]) if idx.size else -1

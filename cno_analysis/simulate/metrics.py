@@ -53,9 +53,10 @@ class Metrics:
                 smallest2 = float(np.min(exact_nearest(q))) ** 2
             smallest = math.sqrt(smallest2)
             self.min_r2 = min(self.min_r2, smallest2)
-            hit = np.flatnonzero(r2 < self.collide2)
-            for p in hit:
-                self.colliding.add((int(nl.pi[p]), int(nl.pj[p])))
+            if smallest2 < self.collide2:  # else no listed pair is closer (skip the scan)
+                hit = np.flatnonzero(r2 < self.collide2)
+                for p in hit:
+                    self.colliding.add((int(nl.pi[p]), int(nl.pj[p])))
         if self.obstacles:
             self.intrusions += int(np.count_nonzero(obst.inside(q[:, :2], self.obstacles)))
         if t >= self.window_start - 1e-12 * max(1.0, abs(t)):

@@ -133,7 +133,9 @@ class NeighbourList:
             rows = np.concatenate([self.pi, self.pj]).astype(np.int64)
             other = np.concatenate([self.pj, self.pi])
             code = np.concatenate([np.arange(m), -np.arange(m) - 1])
-            order = np.lexsort((other, rows))
+            # Row-major, each row by the other robot's index: one sort of the unique key
+            # row n + other (a lexsort of the two keys is twice the work).
+            order = np.argsort(rows * self.n + other)
             ent = np.ascontiguousarray(code[order], dtype=np.int32)
             rowptr = np.zeros(self.n + 1, dtype=np.int64)
             np.cumsum(np.bincount(rows, minlength=self.n), out=rowptr[1:])

@@ -24,7 +24,7 @@ STATEMENT = ("Sec. 5: 'the framework is fully scalable for the distributed contr
 #: Robot counts of the curve (kept small: each point is a certified equilibrium).
 NS = (2, 5, 10, 20, 50)
 #: Our H-stable contrast: c_r l_r = 1.25 >= c_a l_a = 1 (reports/sources/h_stable.toml).
-H_STABLE = {"c_a": 1.0, "l_a": 1.0, "c_r": 5.0, "l_r": 0.25, "sensing_distance": 3.0}
+H_STABLE = {"c_a": 1.0, "l_a": 1.0, "c_r": 5.0, "l_r": 0.25, "sensing_distance": 4.0}
 
 
 def _integral_of_u(pot) -> float:

@@ -388,6 +388,15 @@ def _section_formation(ctx: _Context) -> Section:
                 f"{_fmt(spec.get('min_eigenvalue'), 3)})"),
                ("pairs within 5% of s_d", _fmt(sec.get("n_cutoff_pairs"))),
                ("distinct minima seen", _fmt(sec.get("distinct_minima")))]
+    cl = sec.get("closed_loop")
+    if isinstance(cl, dict):
+        unmet = cl.get("local_conditions_unmet") or []
+        s.table.append(("coupled loop (formation.closed_loop)",
+                        f"{cl.get('method')}; tracking bound {_fmt(cl.get('tracking_bound'))}; "
+                        f"transverse rate {_fmt(cl.get('transverse_rate'))}; RK4 step limit "
+                        f"{_fmt(cl.get('rk4_dt_limit'))}"
+                        + (f"; local conditions not met: {'; '.join(map(str, unmet))}"
+                           if unmet else "")))
     if ev_note:
         s.text.append(f"Hessian spectrum figure: {ev_note}.")
     s.data = {"check_section": {k: v for k, v in sec.items() if k != "starts"},
@@ -496,7 +505,7 @@ def _section_tracking(ctx: _Context) -> Section:
     s.table.append(("certified / simulated", _fmt(sec.get("ratio_certified_to_simulated"))))
     sg = sec.get("formation_small_gain")
     if sg:
-        s.table.append(("coupled formation loop (small gain)",
+        s.table.append(("coupled formation loop, small-gain test (fallback of formation.closed_loop)",
                         f"loop gain {_fmt(sg.get('loop_gain'))} "
                         f"({'< 1: bound d = ' + _fmt(sg.get('d')) if sg.get('holds') else '>= 1: no certified bound for the coupled loop'})"))
     hz = sec.get("fig4_horizon")

@@ -58,10 +58,9 @@ def render_index(out_root: Path | None = None) -> str:
         bad = ", ".join(f"`{c['name']}` ({c['status']})" for c in d["checks"]
                         if c["status"] != "pass") or "none"
         lines.append(f"| [{name}]({name}/report.md) | `{src}` | {d['verdict']} | {bad} |")
-    lines += ["", "`h_stable` is our own set (`reports/sources/h_stable.toml`): it passes every "
-              "check except `tracking.formation_small_gain`, which no set with two or more "
-              "robots can pass together with `formation.safe_separation` (proofs/claims.md, "
-              "Notes).", ""]
+    lines += ["", "`h_stable` is our own set (`reports/sources/h_stable.toml`, chosen to be H-stable "
+              "with r* well inside s_d and far above the robots' size; its comments say why).",
+              ""]
     return "\n".join(lines)
 
 

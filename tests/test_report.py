@@ -153,11 +153,15 @@ def _numbers(obj, prefix=""):
     return out
 
 
+_REGEN = ("if the analyses changed on purpose, regenerate the committed reports: "
+          "python -m cno_analysis.report.regenerate")
+
+
 def _close(a: dict, b: dict, rtol: float):
-    assert a.keys() == b.keys()
+    assert a.keys() == b.keys(), f"{sorted(set(a) ^ set(b))[:10]}; {_REGEN}"
     bad = {k: (a[k], b[k]) for k in a
            if not math.isclose(a[k], b[k], rel_tol=rtol, abs_tol=1e-9)}
-    assert not bad, bad
+    assert not bad, f"{bad}; {_REGEN}"
 
 
 @pytest.mark.parametrize("name", sorted(regenerate.REPORTS))

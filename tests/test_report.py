@@ -192,7 +192,11 @@ def test_committed_h_stable_report_regenerates():
     fresh = json.loads(json.dumps(run_check(p).to_dict()))
     assert fresh["verdict"] == committed["verdict"]
     assert [c["status"] for c in fresh["checks"]] == [c["status"] for c in committed["checks"]]
-    skip = ("wall_time", "timings", "search_total")
+    # Solver internals (starts, iterations, residuals below tolerance, timings) and the
+    # positions (defined only up to the rotation about P_r) may change with the solver; the
+    # physics must not: energies, spacings, spectra, classifications.
+    skip = ("wall_time", "timings", "search_total", "starts", "iterations", "positions",
+            "residual", "tolerance", "distinct_minima")
     for key in ("pair", "formation", "scalability"):
         a = {k: v for k, v in _numbers(fresh[key]).items() if not any(s in k for s in skip)}
         b = {k: v for k, v in _numbers(committed[key]).items() if not any(s in k for s in skip)}

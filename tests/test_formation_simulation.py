@@ -56,13 +56,20 @@ def rms_radius(P, ref=(0.0, 0.0)):
 #: inertia, so the RMS radius is pinned where the nearest spacing is not; 2% covers the
 #: spread seen across local minima (~0.5%).
 RMS_RTOL = 0.02
+#: Spread of Phi over the local minima of that family. 1e-5 (the bound first written here) was
+#: the spread of the minima one solver happened to reach (trust-krylov: 7e-6), not a property
+#: of Phi: from the second start of this test the Newton solver reaches Phi = -662.91396 against
+#: -662.93907, 3.8e-5 relative, at a point whose projected Hessian has no negative eigenvalue
+#: (a genuine local minimum; hessian_spectrum: 0 negative, smallest |lambda| 4e-8 of 250).
+FAMILY_PHI_RTOL = 1e-4
 
 
 def test_catastrophic_n50_equilibria_are_a_degenerate_family():
     """Fig. 5 set, N = 50: the collapsed cluster has a near-degenerate family of local minima
-    (Phi equal to ~1e-5 relative, median nearest spacing 0.050-0.070 across starts), so the
+    (Phi equal to ~1e-4 relative, median nearest spacing 0.050-0.070 across starts), so the
     median is not a well-posed target there and the simulation drifts along the family. What is
-    asserted: the simulation ends at the equilibria's energy (1e-5 relative) and RMS radius."""
+    asserted: the simulation ends at the lowest equilibrium's energy (1e-5 relative), the
+    minima found lie within FAMILY_PHI_RTOL of each other, and share the RMS radius."""
     from cno_analysis.formation import equilibrium as E
     from cno_analysis.simulate import simulate
     p = CATASTROPHIC.replace(formation={"n_robots": 50})
@@ -77,7 +84,7 @@ def test_catastrophic_n50_equilibria_are_a_degenerate_family():
         radii.append(rms_radius(m.positions))
         phis.append(m.phi)
     assert phi_sim == pytest.approx(min(phis), rel=1e-5)
-    assert max(phis) - min(phis) < 1e-5 * abs(min(phis))      # the family is flat ...
+    assert max(phis) - min(phis) < FAMILY_PHI_RTOL * abs(min(phis))   # the family is flat ...
     assert max(medians) / min(medians) > 1.05                  # ... but its spacing is not
     for r in radii:
         assert rms_radius(P) == pytest.approx(r, rel=RMS_RTOL)

@@ -359,3 +359,19 @@ def test_newton_and_trust_region_reach_the_same_minimum():
     assert new.phi == pytest.approx(old.phi, rel=1e-10)
     np.testing.assert_allclose(np.sort(E.spacing_stats(new.positions).nearest),
                                np.sort(E.spacing_stats(old.positions).nearest), atol=1e-6)
+
+
+def test_sparse_factorisation_path(monkeypatch):
+    """Above DENSE_FACTOR_MAX unknowns the Newton systems go through SuperLU with diagonal
+    pivots: it solves (H + tau I) x = b like the dense Cholesky, and refuses an indefinite H."""
+    P = rand_positions(120, 6, scale=3.0)
+    t = E.phi_terms(P, SHORT_RANGE, 0.5, sparse=True)
+    H = t.hessian
+    tau = 1.0 + float(np.abs(H).sum(axis=1).max())        # Gershgorin: H + tau I is SPD
+    b = np.random.default_rng(1).normal(size=H.shape[0])
+    dense = E._cholesky(H.toarray(), tau)
+    monkeypatch.setattr(E, "DENSE_FACTOR_MAX", 0)
+    sparse = E._cholesky(H, tau)
+    assert dense is not None and sparse is not None
+    np.testing.assert_allclose(sparse(b), dense(b), rtol=1e-10, atol=1e-14)
+    assert E._cholesky(H, -tau) is None                     # negative definite: refused

@@ -730,8 +730,9 @@ def _newton(x, evaluate, rtol, max_iter, step_cap):
     """Line-search Newton on Phi with a positive-definite shift; returns (x, accepted steps).
 
     Each iteration factors H + tau I by :func:`_cholesky`, trying tau = max(tau_prev / 10,
-    NEWTON_TAU_FLOOR h) first and multiplying it by 10 (starting from NEWTON_TAU_START h,
-    h = max |H_kk|) until the factorisation succeeds: at a minimum the shift is the floor,
+    NEWTON_TAU_FLOOR h) first (tau_prev itself when that needed a second try) and multiplying
+    it by 10 (starting from NEWTON_TAU_START h, h = max |H_kk|) until the factorisation
+    succeeds: at a minimum the shift is the floor,
     so the steps are Newton's and convergence is quadratic (up to the exact rotation zero mode,
     along which grad Phi has no component). The step is capped at ``step_cap`` per robot and
     then backtracked (Armijo) on Phi. Once the decrease of Phi drowns in its rounding
@@ -741,6 +742,7 @@ def _newton(x, evaluate, rtol, max_iter, step_cap):
     """
     t = evaluate(x)
     tau = 0.0
+    failed_first = False
     accepted = 0
     for _ in range(max_iter):
         g = t.gradient
@@ -749,12 +751,16 @@ def _newton(x, evaluate, rtol, max_iter, step_cap):
         H = t.hessian
         hdiag = H.diagonal() if sp.issparse(H) else np.diag(H)
         h = max(float(np.max(np.abs(hdiag), initial=0.0)), 1e-300)
-        tau = max(tau / 10.0, NEWTON_TAU_FLOOR * h)
+        # Lower the last working shift only after it worked at the first try (else retry it):
+        # a shift that keeps being needed then costs one factorisation per iteration, not two.
+        tau = max(tau if failed_first else tau / 10.0, NEWTON_TAU_FLOOR * h)
+        failed_first = False
         moved = False
         gnorm2 = float(g @ g)
         for _shift in range(NEWTON_MAX_SHIFTS):
             solve = _cholesky(H, tau)
             if solve is None:
+                failed_first = True
                 tau = max(10.0 * tau, NEWTON_TAU_START * h)
                 continue
             p = -solve(g)

@@ -375,3 +375,12 @@ def test_sparse_factorisation_path(monkeypatch):
     assert dense is not None and sparse is not None
     np.testing.assert_allclose(sparse(b), dense(b), rtol=1e-10, atol=1e-14)
     assert E._cholesky(H, -tau) is None                     # negative definite: refused
+
+
+def test_blas_thread_limit_is_restored():
+    from cno_analysis.formation import _blas
+    controls = _blas._controls()
+    before = [get() for get, _ in controls]
+    with _blas.limited(1):
+        assert all(get() == 1 for get, _ in controls)
+    assert [get() for get, _ in controls] == before

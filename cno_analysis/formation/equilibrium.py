@@ -51,6 +51,7 @@ __all__ = [
     "CONVERGED",
     "NOT_CONVERGED",
     "BACKENDS",
+    "METHODS",
     "pair_terms",
     "sensed_pairs",
     "PhiTerms",

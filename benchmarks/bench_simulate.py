@@ -76,6 +76,32 @@ def time_compiled(n: int, steps: int, threads: int = 1) -> tuple[float, float]:
     return t1 / steps, max(t2 - t1, 1e-12) / steps
 
 
+def time_step_only(n: int, reps: int, threads: int = 1) -> tuple[float, float]:
+    """(wall, CPU) seconds of one compiled RK4 step on the fixed initial state (Morton order,
+    neighbour list built once): the C step alone, without set-up and Python glue; best of 5
+    rounds of ``reps`` steps."""
+    from cno_analysis.simulate.backends import CompiledBackend
+    from cno_analysis.simulate.engine import spatial_order
+    p, q = _initial(n)
+    q = np.ascontiguousarray(q[spatial_order(q[:, :2], p.potential.sensing_distance, False)])
+    be = CompiledBackend(make_par(p), n, threads)
+    nl = NeighbourList(n, p.potential.sensing_distance)
+    nl.build(q)
+    so = np.zeros(n)
+    rot = np.column_stack([np.ones(n), np.zeros(n)])
+    ref3 = np.zeros((3, 4))
+    be.rk4(q, DT, ref3, so, rot, nl)
+    wall = cpu = math.inf
+    for _ in range(5):
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(reps):
+            code = be.rk4(q, DT, ref3, so, rot, nl)[0]
+            assert code == 0
+        wall = min(wall, (time.perf_counter() - t0) / reps)
+        cpu = min(cpu, (time.process_time() - c0) / reps)
+    return wall, cpu
+
+
 def _initial(n):
     from cno_analysis.simulate.engine import initial_state
     p = scenario(n, 1)
@@ -166,6 +192,13 @@ def main(argv=None) -> int:
             cpu_rate = n * steps[n] / CPU[n, steps[n], thr]
             print(f"{n:>8} {name:>16} {steps[n]:>6} {per:>11.4g} {n / per:>14.4g}"
                   f" {marginal:>16.4g} {n / marginal:>15.4g} {cpu_rate:>14.4g}", flush=True)
+    print("\nthe compiled RK4 step alone (fixed state, no set-up or Python glue; best of 5):")
+    for n in [n for n in (10_000, 100_000) if n in sizes]:
+        for thr in (1, 2) if args.threads2 else (1,):
+            wall, cpu = time_step_only(n, max(2, 200_000 // n), thr)
+            print(f"{n:>8} {'step-only-' + str(thr) + 'thr':>16} {wall:>11.4g} s/step wall"
+                  f" {n / wall:>11.4g} r-s/s   {cpu:>9.4g} s/step CPU {n / cpu:>11.4g} r-s per"
+                  " CPU-s", flush=True)
     for n, k in ((100, 2), (1000, 1)):
         for name, fn in (("python-loop", time_python_loop),
                          ("all-pairs-numpy", time_all_pairs_numpy)):

@@ -291,3 +291,4 @@ def test_benchmark_script_runs_at_tiny_sizes():
     assert all(x > 0 for x in bench.time_compiled(30, 2))
     assert bench.time_python_loop(8, 1) > 0
     assert bench.time_all_pairs_numpy(8, 1) > 0
+    assert all(x > 0 for x in bench.time_step_only(30, 1))

@@ -4,7 +4,9 @@
 :class:`casadi.CodeGenerator`, prepends it to ``driver.c`` (loops over pairs and robots, RK4
 stages; no formula), compiles the result once with the system C compiler into a per-user cache
 directory keyed by a hash of the source and the compiler command, and loads it with
-:mod:`ctypes`. numpy buffers are passed directly, without copies.
+:mod:`ctypes`. numpy buffers are passed directly, without copies. The pair kernel is also
+emitted on two-lane vectors (:func:`pair_kernel_v2`, linked with glibc's libmvec for ``exp``);
+without libmvec the scalar kernel is used.
 
 Cache directory: ``$CNO_ANALYSIS_CACHE`` if set, else ``$XDG_CACHE_HOME/cno-analysis`` or
 ``~/.cache/cno-analysis``. Compiler: ``$CC`` if set, else ``cc``, ``gcc`` or ``clang`` on PATH.

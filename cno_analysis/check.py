@@ -58,15 +58,19 @@ def _json_safe(obj):
     return obj
 
 
-def run_check(params: Params, providers=None) -> CheckResult:
+def run_check(params: Params, providers=None, progress=None) -> CheckResult:
     """Run every provider on ``params`` and combine the checks into one verdict.
 
     A provider that raises contributes an ``inconclusive`` check named after it, with the error
-    in its detail, so an internal failure can never turn into ``pass``.
+    in its detail, so an internal failure can never turn into ``pass``. ``progress``, when
+    given, is called with one line before each analysis.
     """
     checks: list[Check] = []
     sections: dict[str, dict] = {}
-    for name, provider in (PROVIDERS if providers is None else providers):
+    todo = PROVIDERS if providers is None else providers
+    for i, (name, provider) in enumerate(todo, start=1):
+        if progress is not None:
+            progress(f"[{i}/{len(todo)}] {name} ...")
         try:
             produced = provider(params)
         except Exception as exc:  # noqa: BLE001 - any failure must surface as inconclusive

@@ -83,7 +83,7 @@ def _cmd_check(args) -> int:
     from .check import run_check
     from .status import PASS
 
-    result = run_check(params)
+    result = run_check(params, progress=_progress_printer())
     if args.json:
         print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
     else:

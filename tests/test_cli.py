@@ -66,3 +66,15 @@ def test_missing_file_and_bad_usage(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr
     r = run()
     assert r.returncode == 2
+
+
+def test_check_progress_lines_only_when_asked():
+    from cno_analysis import check, params
+
+    lines = []
+    quick = [("audit", check.audit.check_section), ("pair", check.pair.check_section)]
+    check.run_check(params.DEFAULT, providers=quick, progress=lines.append)
+    assert lines == ["[1/2] audit ...", "[2/2] pair ..."]
+    # Through a pipe (not a terminal) stderr stays silent.
+    r = run("check", "--json")
+    assert r.stderr == ""

@@ -113,8 +113,17 @@ NEWTON_MAX_BACKTRACKS = 30
 #: force scale of the start, at most DESCENT_MAX_ITER iterations.
 DESCENT_RTOL = 1e-3
 DESCENT_MAX_ITER = 3000
+#: Restarts of L-BFGS with the target re-set from the current force scale.
+DESCENT_ROUNDS = 6
 #: Skin of the L-BFGS stage's neighbour list, in units of s_d (:class:`_NeighbourList`).
 NEIGHBOUR_SKIN = 0.1
+#: Stage 1 alternates L-BFGS and Newton at most HYBRID_ROUNDS times: Newton hands back to
+#: L-BFGS after NEWTON_BAIL_COUNT consecutive steps with shift tau > NEWTON_BAIL_TAU max|H_kk|
+#: (measured, short-range set, N = 1000 from a random disc: 177 Newton steps at tau ~ 0.01-0.1
+#: max|H_kk|, 21 s, where L-BFGS steps cost 5 ms).
+HYBRID_ROUNDS = 4
+NEWTON_BAIL_TAU = 1e-3
+NEWTON_BAIL_COUNT = 3
 #: Sufficient-decrease constant of the Armijo test.
 NEWTON_ARMIJO = 1e-4
 #: Largest displacement of one robot in one Newton step, in units of the pair spacing r*.
@@ -595,9 +604,22 @@ def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), 
             nl = (_NeighbourList(potential.sensing_distance,
                                  NEIGHBOUR_SKIN * potential.sensing_distance)
                   if backend == "compiled" and math.isfinite(potential.sensing_distance) else None)
-            x, k = _descend(x, lambda z: count_eval(z, nl), max_iter)
-            iterations += k
-            x, k = _newton(x, lambda z, h=True: evaluate(z, None, h), rtol, max_iter, step_cap)
+            # L-BFGS, then Newton; where Newton needs a large shift (strongly indefinite
+            # Hessian: its steps are gradient steps at the price of a factorisation), back to
+            # L-BFGS with a 10x tighter target.
+            drtol = DESCENT_RTOL
+            for _hybrid in range(HYBRID_ROUNDS):
+                x, k = _descend(x, lambda z: count_eval(z, nl), max_iter, drtol)
+                iterations += k
+                x, k, bailed = _newton(x, lambda z, h=True: evaluate(z, None, h), rtol,
+                                       max_iter, step_cap,
+                                       bail_tau=NEWTON_BAIL_TAU if _hybrid < HYBRID_ROUNDS - 1
+                                       else None)
+                iterations += k
+                if not bailed:
+                    break
+                drtol *= 0.1
+            k = 0
         else:
             res = trust_region(x, None, meth)
             x, k = np.asarray(res.x, dtype=float), int(res.nit)
@@ -610,8 +632,8 @@ def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), 
         for rounds in range(1, MAX_ACTIVE_SET_ROUNDS + 1):
             frozen = sensed_pairs(x.reshape(n, 2), potential.sensing_distance)
             if meth == "newton":
-                x, k = _newton(x, lambda z, h=True, fz=frozen: evaluate(z, fz, h), rtol,
-                               max_iter, step_cap)
+                x, k, _ = _newton(x, lambda z, h=True, fz=frozen: evaluate(z, fz, h), rtol,
+                                  max_iter, step_cap)
             else:
                 tol = phi_terms(x.reshape(n, 2), potential, alpha1, reference, hessian=False,
                                 pairs=frozen, backend=backend).tolerance(rtol)
@@ -700,8 +722,9 @@ class _NeighbourList:
         return self.pairs
 
 
-def _descend(x, evaluate, max_iter):
-    """L-BFGS on Phi (gradient only) until ||grad Phi||_inf <= DESCENT_RTOL * force scale.
+def _descend(x, evaluate, max_iter, descent_rtol=None):
+    """L-BFGS on Phi (gradient only) until ||grad Phi||_inf <= DESCENT_RTOL * force scale
+    (of the current point).
 
     Far from a minimum the Hessian is indefinite and a Newton iteration, which costs a
     factorisation, is little better than a gradient step; L-BFGS steps cost one evaluation of
@@ -716,18 +739,28 @@ def _descend(x, evaluate, max_iter):
             cache["t"] = evaluate(z)
         return cache["t"]
 
-    t0 = terms(x)
-    gtol = DESCENT_RTOL * t0.force_scale
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        res = so.minimize(lambda z: terms(z).value, x, jac=lambda z: terms(z).gradient,
-                          method="L-BFGS-B",
-                          options={"gtol": gtol, "ftol": 0.0, "maxiter": DESCENT_MAX_ITER,
-                                   "maxcor": 20})
-    return np.asarray(res.x, dtype=float), int(res.nit)
+    # The force scale of a random start (close pairs) is far above the equilibrium's, so the
+    # target is re-set from the current point and L-BFGS restarted until it is met there.
+    nit = 0
+    for _round in range(DESCENT_ROUNDS):
+        t = terms(x)
+        gtol = (DESCENT_RTOL if descent_rtol is None else descent_rtol) * t.force_scale
+        if float(np.max(np.abs(t.gradient), initial=0.0)) <= gtol or nit >= DESCENT_MAX_ITER:
+            break
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = so.minimize(lambda z: terms(z).value, x, jac=lambda z: terms(z).gradient,
+                              method="L-BFGS-B",
+                              options={"gtol": gtol, "ftol": 0.0,
+                                       "maxiter": DESCENT_MAX_ITER - nit, "maxcor": 20})
+        nit += int(res.nit)
+        if int(res.nit) == 0:
+            break
+        x = np.asarray(res.x, dtype=float)
+    return x, nit
 
 
-def _newton(x, evaluate, rtol, max_iter, step_cap):
+def _newton(x, evaluate, rtol, max_iter, step_cap, bail_tau=None):
     """Line-search Newton on Phi with a positive-definite shift; returns (x, accepted steps).
 
     Each iteration factors H + tau I by :func:`_cholesky`, trying tau = max(tau_prev / 10,
@@ -739,12 +772,15 @@ def _newton(x, evaluate, rtol, max_iter, step_cap):
     then backtracked (Armijo) on Phi. Once the decrease of Phi drowns in its rounding
     (``PhiTerms.value_noise``), a step is accepted when ||grad Phi||_2 decreases and Phi rises
     by no more than that rounding, so the last digits of the residual are won too.
-    Stops when ||grad Phi||_inf <= tolerance or no step is accepted.
+    Stops when ||grad Phi||_inf <= tolerance or no step is accepted, or (``bail_tau`` given)
+    after NEWTON_BAIL_COUNT consecutive steps that needed tau > bail_tau h; returns
+    (x, accepted steps, bailed).
     """
     t = evaluate(x)
     tau = 0.0
     failed_first = False
     accepted = 0
+    big = 0
     for _ in range(max_iter):
         g = t.gradient
         if float(np.max(np.abs(g), initial=0.0)) <= t.tolerance(rtol):
@@ -787,7 +823,10 @@ def _newton(x, evaluate, rtol, max_iter, step_cap):
             break
         x, t = xn, tn
         accepted += 1
-    return x, accepted
+        big = big + 1 if bail_tau is not None and tau > bail_tau * h else 0
+        if big >= NEWTON_BAIL_COUNT:
+            return x, accepted, True
+    return x, accepted, False
 
 
 def _newton_polish(x, n, potential, alpha1, reference, tol, max_iter: int = 30, pairs=None,

@@ -28,6 +28,9 @@ from .references import checked, from_params
 
 __all__ = ["simulate", "SimulationResult", "OK", "DIVERGED", "initial_state"]
 
+#: Swarm size from which the compiled backend uses two threads by default.
+PARALLEL_FROM_N = 4096
+
 OK = "ok"
 DIVERGED = "diverged"
 BACKENDS = {"compiled": CompiledBackend, "casadi": CasadiBackend}
@@ -234,7 +237,8 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
         Record every k-th step (the metrics still see every step). Default 1, raised
         automatically when the frames would exceed ``tolerances.RECORD_BUDGET_BYTES``.
     threads : int, optional
-        OpenMP threads of the compiled backend; default ``$CNO_ANALYSIS_THREADS`` or 1. The
+        OpenMP threads of the compiled backend; default ``$CNO_ANALYSIS_THREADS``, else 2 (or
+        the core count if smaller) from :data:`PARALLEL_FROM_N` robots on and 1 below. The
         result does not depend on it.
 
     Returns
@@ -299,7 +303,11 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
         raise InputError(f"`record_every` must be an integer >= 1, got {record_every!r}")
 
     if threads is None:
-        env = os.environ.get("CNO_ANALYSIS_THREADS", "1")
+        # Results are bitwise identical for any thread count (docs/simulator.md), so large swarms
+        # use both cores by default: measured 5.8e5 vs 3.5e5 robot-steps/s at N = 1e4 on an idle
+        # 2-core machine (benchmarks/bench_simulate.py --threads2).
+        default = min(2, os.cpu_count() or 1) if n >= PARALLEL_FROM_N else 1
+        env = os.environ.get("CNO_ANALYSIS_THREADS", str(default))
         try:
             threads = int(env)
         except ValueError:

@@ -35,18 +35,13 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
-import os
-import platform
-import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from ..errors import CnoError
+from . import cbuild
 from . import symbolic as sym
 
 __all__ = ["pair_terms", "load", "CompiledPairTerms", "CompilerUnavailable", "cache_dir",
@@ -78,28 +73,12 @@ def pair_terms() -> ca.Function:
                        ["u", "f", "jacobian"])
 
 
-def cache_dir() -> Path:
-    """Per-user cache directory for compiled code (shared with the simulator's)."""
-    env = os.environ.get("CNO_ANALYSIS_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "cno-analysis"
+cache_dir = cbuild.cache_dir
 
 
 def find_compiler() -> str:
     """The C compiler to use; raises :class:`CompilerUnavailable` when there is none."""
-    cc = os.environ.get("CC")
-    if cc:
-        found = shutil.which(cc)
-        if not found:
-            raise CompilerUnavailable(f"$CC = {cc!r} is not an executable on PATH")
-        return found
-    for name in ("cc", "gcc", "clang"):
-        found = shutil.which(name)
-        if found:
-            return found
-    raise CompilerUnavailable("no C compiler found (looked for $CC, cc, gcc, clang)")
+    return cbuild.find_compiler(CompilerUnavailable)
 
 
 _DRIVER = r"""
@@ -233,24 +212,8 @@ def generate_source() -> str:
 
 
 def _build(source: str, compiler: str) -> Path:
-    key = hashlib.sha256("\0".join([source, compiler, *CFLAGS, platform.machine(),
-                                    platform.system()]).encode()).hexdigest()[:20]
-    out_dir = cache_dir()
-    lib = out_dir / f"cno_pair_terms_{key}.so"
-    if lib.exists():
-        return lib
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out_dir, prefix=".build-") as tmp:
-        src = Path(tmp) / "cno_pair_terms.c"
-        src.write_text(source, encoding="utf-8")
-        tmp_lib = Path(tmp) / lib.name
-        proc = subprocess.run([compiler, *CFLAGS, "-o", str(tmp_lib), str(src), "-lm"],
-                              capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise CompilerUnavailable(f"compiling the pair terms with {compiler} failed "
-                                      f"(exit {proc.returncode}):\n{proc.stderr.strip()[:2000]}")
-        os.replace(tmp_lib, lib)  # atomic: concurrent builders produce the same file
-    return lib
+    return cbuild.build_shared(source, compiler, CFLAGS, stem="cno_pair_terms",
+                               error=CompilerUnavailable)
 
 
 _dbl = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")

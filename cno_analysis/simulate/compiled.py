@@ -18,18 +18,14 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
 import os
-import platform
-import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from ..errors import SimulationError
+from ..model import cbuild
 from . import kernels
 
 __all__ = ["load", "CompiledKernels", "cache_dir", "find_compiler"]
@@ -41,32 +37,15 @@ CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-fno-math-errno", "-freciproca
           "-fno-trapping-math", "-fno-semantic-interposition", "-finline-limit=4000")
 
 
-def cache_dir() -> Path:
-    """Per-user cache directory for compiled kernels."""
-    env = os.environ.get("CNO_ANALYSIS_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "cno-analysis"
+cache_dir = cbuild.cache_dir
+
+_NO_COMPILER_HINT = ("the compiled simulator backend needs a C compiler to build its kernels "
+                     "(or use backend=\"casadi\", slower but compiler-free)")
 
 
 def find_compiler() -> str:
     """The C compiler to use; raises SimulationError when there is none."""
-    cc = os.environ.get("CC")
-    if cc:
-        found = shutil.which(cc)
-        if not found:
-            raise SimulationError(f"$CC = {cc!r} is not an executable on PATH; the compiled "
-                                  "simulator backend needs a C compiler (or use "
-                                  "backend=\"casadi\", slower but compiler-free)")
-        return found
-    for name in ("cc", "gcc", "clang"):
-        found = shutil.which(name)
-        if found:
-            return found
-    raise SimulationError("no C compiler found (looked for $CC, cc, gcc, clang); the compiled "
-                          "simulator backend needs one to build its kernels (or use "
-                          "backend=\"casadi\", slower but compiler-free)")
+    return cbuild.find_compiler(SimulationError, _NO_COMPILER_HINT)
 
 
 def generate_source() -> str:
@@ -163,24 +142,8 @@ LIBMVEC = ("-lmvec",)
 
 def _build_with(source: str, compiler: str, flags: tuple[str, ...],
                 libs: tuple[str, ...] = ()) -> Path:
-    key = hashlib.sha256("\0".join([source, compiler, *flags, *libs, platform.machine(),
-                                    platform.system()]).encode()).hexdigest()[:20]
-    out_dir = cache_dir()
-    lib = out_dir / f"cno_kernels_{key}.so"
-    if lib.exists():
-        return lib
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out_dir, prefix=".build-") as tmp:
-        src = Path(tmp) / "cno_kernels.c"
-        src.write_text(source, encoding="utf-8")
-        tmp_lib = Path(tmp) / lib.name
-        proc = subprocess.run([compiler, *flags, "-o", str(tmp_lib), str(src), *libs, "-lm"],
-                              capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise SimulationError(f"compiling the simulator kernels with {compiler} failed "
-                                  f"(exit {proc.returncode}):\n{proc.stderr.strip()[:2000]}")
-        os.replace(tmp_lib, lib)  # atomic: concurrent builders produce the same file
-    return lib
+    return cbuild.build_shared(source, compiler, flags, stem="cno_kernels", libs=libs,
+                               error=SimulationError)
 
 
 _dbl = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")

@@ -41,16 +41,27 @@ class EllipsoidResult:
     evidence: dict = field(default_factory=dict)
 
 
-def solve_ellipsoid(A, B, c, alpha: float, solver: str = "CLARABEL"):
+def _ellipsoid_problem(A, B, c):
+    """The LMI of the module docstring with alpha as a cvxpy Parameter (DPP: alpha P is
+    parameter times variable), so the golden-section search re-solves without rebuilding."""
+    import cvxpy as cp
+
+    n, m = B.shape
+    Pv = cp.Variable((n, n), symmetric=True, name="P")
+    alpha = cp.Parameter(nonneg=True, name="alpha")
+    M = cp.bmat([[A @ Pv + Pv @ A.T + alpha * Pv, B], [B.T, -alpha * np.eye(m)]])
+    cons = [Pv >> 1e-9 * np.eye(n), 0.5 * (M + M.T) << 0]
+    prob = cp.Problem(cp.Minimize(cp.trace(c @ Pv @ c.T) + 1e-9 * cp.trace(Pv)), cons)
+    return prob, Pv, alpha
+
+
+def solve_ellipsoid(A, B, c, alpha: float, solver: str = "CLARABEL", _problem=None):
     """One LMI solve at fixed alpha: minimise c P c^T. Returns (status, P or None)."""
     import cvxpy as cp
 
     A, B, c = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (A, B, c))
-    n, m = B.shape
-    Pv = cp.Variable((n, n), symmetric=True, name="P")
-    M = cp.bmat([[A @ Pv + Pv @ A.T + alpha * Pv, B], [B.T, -alpha * np.eye(m)]])
-    cons = [Pv >> 1e-9 * np.eye(n), 0.5 * (M + M.T) << 0]
-    prob = cp.Problem(cp.Minimize(cp.trace(c @ Pv @ c.T) + 1e-9 * cp.trace(Pv)), cons)
+    prob, Pv, alpha_par = _problem if _problem is not None else _ellipsoid_problem(A, B, c)
+    alpha_par.value = float(alpha)
     try:
         prob.solve(solver=solver)
     except cp.error.SolverError as exc:
@@ -83,10 +94,12 @@ def smallest_invariant_ellipsoid(A, B, c, n_alpha: int = 9) -> EllipsoidResult:
                                time=time.perf_counter() - t0)
     top = 2.0 * float(np.min(-eig.real))
     cache: dict = {}
+    Bm, cm = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (B, c))
+    problem = _ellipsoid_problem(A, Bm, cm)
 
     def f(al):
         if al not in cache:
-            cache[al] = solve_ellipsoid(A, B, c, al)
+            cache[al] = solve_ellipsoid(A, Bm, cm, al, _problem=problem)
         st, P = cache[al]
         cc = np.atleast_2d(np.asarray(c, dtype=float))
         return math.inf if P is None else float((cc @ P @ cc.T)[0, 0])

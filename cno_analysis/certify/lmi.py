@@ -22,7 +22,8 @@ import numpy as np
 
 from ..status import INCONCLUSIVE, PASS
 
-__all__ = ["EllipsoidResult", "solve_ellipsoid", "smallest_invariant_ellipsoid"]
+__all__ = ["EllipsoidResult", "solve_ellipsoid", "smallest_invariant_ellipsoid",
+           "revalidate_ellipsoid"]
 
 
 @dataclass
@@ -123,9 +124,21 @@ def smallest_invariant_ellipsoid(A, B, c, n_alpha: int = 9) -> EllipsoidResult:
         return EllipsoidResult(INCONCLUSIVE, st, f"no alpha gave an optimal LMI solution "
                                f"(last status {st!r})", None, None, None,
                                time=time.perf_counter() - t0)
-    v = validate_invariant_ellipsoid(A, B, P, al, 1.0)
+    return revalidate_ellipsoid(A, B, c, P, al, st, t0=t0)
+
+
+def revalidate_ellipsoid(A, B, c, P, alpha: float, solver_status: str = "optimal", *,
+                         t0: float | None = None) -> EllipsoidResult:
+    """The :class:`EllipsoidResult` of a proposed (P, alpha), ``pass`` only if
+    :func:`~cno_analysis.certify.validate.validate_invariant_ellipsoid` accepts it. Used on new
+    solver answers and on proposals read back from :mod:`cno_analysis.certify.store` alike."""
+    from .validate import validate_invariant_ellipsoid
+
+    t0 = time.perf_counter() if t0 is None else t0
+    A, B, P = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (A, B, P))
+    v = validate_invariant_ellipsoid(A, B, P, alpha, 1.0)
     cc = np.atleast_2d(np.asarray(c, dtype=float))
     extent = float(np.sqrt(max(float((cc @ (0.5 * (P + P.T)) @ cc.T)[0, 0]), 0.0)))
     status = PASS if v.status == PASS else INCONCLUSIVE
-    return EllipsoidResult(status, st, v.message, extent if status == PASS else None, P, al, v,
-                           time.perf_counter() - t0)
+    return EllipsoidResult(status, solver_status, v.message, extent if status == PASS else None,
+                           P, alpha, v, time.perf_counter() - t0)

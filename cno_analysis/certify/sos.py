@@ -295,8 +295,6 @@ def certify_ultimate_bound(F: dict, G: dict, W: float, k: float, gamma: float, *
     >>> cert.status, round(cert.d, 3)   # W / (gamma cos^2 0.1) = 0.2020, plus margins and search
     ('pass', 0.204)
     """
-    from .validate import validate_ultimate_bound
-
     t0 = time.perf_counter()
     if feedforward:
         c_min = math.cos(0.1) if c_min is None else c_min
@@ -341,15 +339,26 @@ def certify_ultimate_bound(F: dict, G: dict, W: float, k: float, gamma: float, *
         best.d = None
         return best
     if validate:
-        v = validate_ultimate_bound(best, k=k, gamma=gamma)
-        best.validation = v
-        best.timings["validate"] = v.time
-        if v.status == PASS:
-            best.status = PASS
-            best.message = (f"V = rho p(dphi), V' <= -{best.rate:.4g} (V - {best.beta:.6g}); "
-                            f"validated: {v.message}")
-        else:
-            best.status = INCONCLUSIVE
-            best.message = f"solver proposed d = {best.beta:.6g} but validation failed: {v.message}"
-            best.d = None
+        revalidate(best, k=k, gamma=gamma)
     return best
+
+
+def revalidate(cert: UltimateBoundCertificate, *, k: float, gamma: float) -> UltimateBoundCertificate:
+    """Set ``cert.status`` from a fresh :func:`~cno_analysis.certify.validate.validate_ultimate_bound`
+    (``pass`` only if it accepts; ``d`` is then beta). Used on new solver answers and on
+    proposals read back from :mod:`cno_analysis.certify.store` alike."""
+    from .validate import validate_ultimate_bound
+
+    v = validate_ultimate_bound(cert, k=k, gamma=gamma)
+    cert.validation = v
+    cert.timings["validate"] = v.time
+    if v.status == PASS:
+        cert.status = PASS
+        cert.d = cert.beta
+        cert.message = (f"V = rho p(dphi), V' <= -{cert.rate:.4g} (V - {cert.beta:.6g}); "
+                        f"validated: {v.message}")
+    else:
+        cert.status = INCONCLUSIVE
+        cert.message = f"solver proposed d = {cert.beta:.6g} but validation failed: {v.message}"
+        cert.d = None
+    return cert

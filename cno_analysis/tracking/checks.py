@@ -21,6 +21,7 @@ import numpy as np
 
 from ..certify import lmi as lmi_mod
 from ..certify import sos as sos_mod
+from ..certify import store
 from ..status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 from . import adversary, bounds, coupled, linear
 from .error_dynamics import feedforward_flag, polar_polynomial_data, polar_rates
@@ -49,9 +50,35 @@ def certified_bound(tracking, W: float) -> sos_mod.UltimateBoundCertificate:
     ('pass', True)
     """
     ff = feedforward_flag(tracking)
+    name = store.key("sos", tracking.k, tracking.gamma, ff, W)
+    proposal = store.load(name)
+    if proposal is not None:
+        # A stored proposal is only a candidate: the same solver-free validation decides.
+        cert = sos_mod.revalidate(proposal, k=tracking.k, gamma=tracking.gamma)
+        if cert.status == PASS:
+            cert.timings["from_store"] = True
+            return cert
     data = polar_polynomial_data(tracking.k, tracking.gamma, ff)
-    return sos_mod.certify_ultimate_bound(data.F, data.G, W, tracking.k, tracking.gamma,
+    cert = sos_mod.certify_ultimate_bound(data.F, data.G, W, tracking.k, tracking.gamma,
                                           feedforward=ff)
+    if cert.status == PASS:
+        store.save(name, cert)
+    return cert
+
+
+def _ellipsoid(A, B, c):
+    """:func:`lmi.smallest_invariant_ellipsoid`, reusing a stored (P, alpha) after re-validation."""
+    name = store.key("lmi", A, B, c)
+    proposal = store.load(name)
+    if proposal is not None:
+        P, alpha = proposal
+        result = lmi_mod.revalidate_ellipsoid(A, B, c, P, alpha)
+        if result.status == PASS:
+            return result
+    result = lmi_mod.smallest_invariant_ellipsoid(A, B, c)
+    if result.status == PASS:
+        store.save(name, (result.P, result.alpha))
+    return result
 
 
 def lmi_bounds(tracking, W: float) -> dict:
@@ -80,8 +107,8 @@ def lmi_bounds(tracking, W: float) -> dict:
         A, Bm, Cr, Cd = lin.A, lin.B_u * (W / 2), lin.C_rho, lin.C_dphi
         base_r, base_d = lin.rho_star, abs(lin.dphi_star)
         where = "line-trailing motion at speed W/2, |du| <= W/2"
-    er = lmi_mod.smallest_invariant_ellipsoid(A, Bm, Cr)
-    ed = lmi_mod.smallest_invariant_ellipsoid(A, Bm, Cd)
+    er = _ellipsoid(A, Bm, Cr)
+    ed = _ellipsoid(A, Bm, Cd)
     ok = er.status == PASS and ed.status == PASS
     return {"status": PASS if ok else INCONCLUSIVE, "where": where,
             "d": base_r + er.extent if ok else None,

@@ -1,11 +1,10 @@
-"""Linearisation (python-control) against finite differences, ZOH against expm, and the largest
+"""Linearisation against finite differences and python-control (damp, c2d), and the largest
 stable sample period against nonlinear sampled-data runs."""
 
 import dataclasses
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
 from cno_analysis.params import DEFAULT
 from cno_analysis.tracking import linear
@@ -53,15 +52,33 @@ def test_feedforward_line_eigenvalues_are_minus_gains():
     assert lin.stable
 
 
-def test_zoh_matches_augmented_expm():
+@pytest.mark.parametrize("h", [0.013, 0.13, 0.9])
+def test_zoh_matches_python_control_c2d(h):
+    # the check computes the ZOH by the augmented expm; python-control's c2d is the cross-check
+    import control
+
     lin = linear.linearise(tracking("none"), 1.0, 2.0)
-    h = 0.13
-    n, m = lin.B_p.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = lin.A_p, lin.B_p
-    E = expm(M * h)
-    np.testing.assert_allclose(linear.sampled_closed_loop(lin, h), E[:n, :n] + E[:n, n:] @ lin.K,
-                               atol=1e-12)
+    plant = control.ss(lin.A_p, lin.B_p, np.eye(3), np.zeros((3, 2)))
+    d = control.c2d(plant, h, method="zoh")
+    np.testing.assert_allclose(linear.sampled_closed_loop(lin, h),
+                               np.asarray(d.A) + np.asarray(d.B) @ lin.K, atol=1e-12)
+
+
+@pytest.mark.parametrize("ff", ["exact", "none"])
+@pytest.mark.parametrize("omega", [0.0, 2.0])
+def test_eigenvalues_and_damping_match_python_control(ff, omega):
+    import control
+
+    lin = linear.linearise(tracking(ff), 1.0, omega)
+    wn, zeta, poles = control.damp(lin.sys, doprint=False)
+    order = np.lexsort((poles.imag, poles.real))
+    mine = np.lexsort((lin.eigenvalues.imag, lin.eigenvalues.real))
+    np.testing.assert_allclose(lin.eigenvalues[mine], poles[order], atol=1e-10)
+    np.testing.assert_allclose(lin.natural_frequency[mine], wn[order], atol=1e-10)
+    np.testing.assert_allclose(lin.damping[mine], zeta[order], atol=1e-10)
+    # the StateSpace is the closed loop with (rho, dphi) outputs
+    np.testing.assert_allclose(np.asarray(lin.sys.A), lin.A)
+    assert np.asarray(lin.sys.C).shape == (2, 3)
 
 
 def _sampled_run(lin, tr, h, steps):

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
 from .bounds import circle_steady_state
@@ -73,6 +72,8 @@ def integrate_target(tracking, target, q0, duration: float, n_out: int = 2001) -
         return np.asarray(f(q, P, Pd, gains, ff)[0]).ravel()
 
     ts = np.linspace(0.0, duration, n_out)
+    from scipy.integrate import solve_ivp  # lazy: check itself uses only fast_run
+
     sol = solve_ivp(rhs, (0.0, duration), np.asarray(q0, float), t_eval=ts, rtol=_RTOL,
                     atol=_ATOL, method="DOP853")
     P = np.array([target(t)[0] for t in sol.t])
@@ -129,6 +130,8 @@ def adversarial_run(tracking, W: float, theta_star: float, kappa: float = 5.0,
         return np.concatenate([np.asarray(f(q, P, u, gains, ff)[0]).ravel(), u])
 
     ts = np.linspace(0.0, duration, n_out)
+    from scipy.integrate import solve_ivp  # lazy: check itself uses only fast_run
+
     sol = solve_ivp(rhs, (0.0, duration), np.concatenate([q0, P0]), t_eval=ts, rtol=_RTOL,
                     atol=_ATOL, method="DOP853", dense_output=True)
     z = sol.y.T

@@ -1,4 +1,4 @@
-"""Linearisation of the tracking loop (eq. 3-4) about its steady motions, with python-control.
+"""Linearisation of the tracking loop (eq. 3-4) about its steady motions.
 
 The state is the error seen from a frame turning with the target at rate Omega (Omega = 0: a
 straight line): z = (e_x, e_y, phi_rel), e = P_d - P in that frame and phi_rel the heading in
@@ -16,6 +16,12 @@ and held. At the steady motion the inputs are constant, so it is also a steady m
 sampled loop, and its linearisation is the zero-order-hold discretisation of (A_p, B_p) closed
 by K: x+ = (Phi + Gamma K) x. :func:`max_stable_sample_period` finds the largest h with
 spectral radius < 1 (grid, then bisection).
+
+python-control: every loop is available as a ``control.StateSpace`` (:attr:`LinearisedLoop.sys`)
+for the user's own analysis, and python-control's ``damp`` and ``c2d`` are the independent
+cross-check of the numbers computed here (tests/test_tracking_linear.py). The numbers themselves come from numpy/scipy.linalg (eigenvalues, the
+ZOH by the augmented matrix exponential), so that ``check`` need not import python-control,
+whose import (scipy.signal, matplotlib.pyplot) costs about 0.7 s of a cold check.
 """
 
 from __future__ import annotations
@@ -25,8 +31,8 @@ import math
 from dataclasses import dataclass
 
 import casadi as ca
-import control
 import numpy as np
+from scipy.linalg import expm
 from scipy.optimize import fsolve
 
 from ..model import symbolic as sym
@@ -106,8 +112,9 @@ class LinearisedLoop:
     C_rho, C_dphi : ndarray (1, 3)
         Output rows of rho and dphi.
     sys : control.StateSpace
-        (A, B_u, [C_rho; C_dphi], 0).
+        (A, B_u, [C_rho; C_dphi], 0), built on first access (imports python-control).
     eigenvalues, natural_frequency, damping : ndarray
+        Eigenvalues of A, |lambda| and -Re(lambda)/|lambda| (python-control's ``damp``).
     stable : bool
         All Re(eigenvalues) < 0.
     """
@@ -126,11 +133,18 @@ class LinearisedLoop:
     B_u: np.ndarray
     C_rho: np.ndarray
     C_dphi: np.ndarray
-    sys: object
     eigenvalues: np.ndarray
     natural_frequency: np.ndarray
     damping: np.ndarray
     stable: bool
+
+    @functools.cached_property
+    def sys(self):
+        """The closed loop as a ``control.StateSpace`` (A, B_u, [C_rho; C_dphi], 0)."""
+        import control
+
+        return control.ss(self.A, self.B_u, np.vstack([self.C_rho, self.C_dphi]),
+                          np.zeros((2, 2)))
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "V": self.V, "omega": self.omega, "rho": self.rho_star,
@@ -190,18 +204,28 @@ def linearise(tracking, V: float, omega: float = 0.0) -> LinearisedLoop:
     A_p, B_p, K, B_u, C_r, C_d = (np.asarray(x, dtype=float) for x in J)
     A = A_p + B_p @ K
     out = f(z_star, law, ut, omega, gains, ff)
-    sys_ = control.ss(A, B_u, np.vstack([C_r, C_d]), np.zeros((2, 2)))
-    wn, zeta, poles = control.damp(sys_, doprint=False)
+    poles = np.linalg.eigvals(A)
+    wn = np.abs(poles)
+    # a pole at 0 has no damping ratio (python-control gives nan too)
+    zeta = np.divide(-poles.real, wn, out=np.full(wn.shape, np.nan), where=wn > 0)
     return LinearisedLoop(kind, V, omega, z_star, float(out[2]), float(out[3]), res, A_p, B_p,
-                          K, A, B_u, C_r, C_d, sys_, np.asarray(poles), np.asarray(wn),
-                          np.asarray(zeta), bool(np.all(np.real(poles) < 0)))
+                          K, A, B_u, C_r, C_d, poles, wn, zeta,
+                          bool(np.all(np.real(poles) < 0)))
+
+
+def _zoh(A_p: np.ndarray, B_p: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi, Gamma) of the zero-order hold: expm([[A, B], [0, 0]] h) = [[Phi, Gamma], [0, I]]."""
+    n, m = B_p.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A_p, B_p
+    E = expm(M * period)
+    return E[:n, :n], E[:n, n:]
 
 
 def sampled_closed_loop(lin: LinearisedLoop, period: float) -> np.ndarray:
-    """Phi + Gamma K: the ZOH discretisation (python-control ``c2d``) of (A_p, B_p), closed."""
-    plant = control.ss(lin.A_p, lin.B_p, np.eye(3), np.zeros((3, 2)))
-    d = control.c2d(plant, period, method="zoh")
-    return np.asarray(d.A) + np.asarray(d.B) @ lin.K
+    """Phi + Gamma K: the ZOH discretisation of (A_p, B_p) at ``period``, closed by K."""
+    Phi, Gamma = _zoh(lin.A_p, lin.B_p, period)
+    return Phi + Gamma @ lin.K
 
 
 def _radius(lin, h):

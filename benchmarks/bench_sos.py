@@ -11,7 +11,8 @@ search in ``certify_ultimate_bound`` settles on), with the same multipliers and 
 
 Prints, for each feed-forward variant, the construction and solve times of both, their ratio,
 and both optimal beta (= certified d before validation). Also times the whole certificate
-(rate search + solver-free validation), which the issue requires under 2 s.
+(rate search + solver-free validation), which the issue requires under 2 s, with the rate search
+solving one compiled :class:`AffineSOSFamily` against canonicalising a program per rate.
 
 Run: ``.venv/bin/python benchmarks/bench_sos.py [--quick]``. Without SumOfSquares installed it
 says so and prints only our timings (install: ``.venv/bin/pip install SumOfSquares``). The generic
@@ -126,10 +127,16 @@ def main(argv=None):
         t0 = time.perf_counter()
         cert = sos.certify_ultimate_bound(data.F, data.G, W, k, g, feedforward=ff)
         whole = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        fresh = sos.certify_ultimate_bound(data.F, data.G, W, k, g, feedforward=ff,
+                                           compile_once=False)
+        whole_fresh = time.perf_counter() - t0
         label = "exact feed-forward" if ff else "no feed-forward"
         print(f"\n[{label}] certificate: status {cert.status}, d = {cert.d:.6g}, "
               f"rate {cert.rate:.4g}; whole certificate (search of {cert.timings['n_solves']} "
               f"solves + validation) {whole:.3f} s (budget 2 s)")
+        print(f"  rate search, one program canonicalised per rate (baseline): {whole_fresh:.3f} s,"
+              f" d = {fresh.d:.6g}; ratio baseline / compiled family {whole_fresh / whole:.1f}x")
         t_ours, b_ours, beta_ours, st_ours = min(
             (ours(data, W, cert.rate, ff) for _ in range(3)), key=lambda r: r[0])
         print(f"  ours    : build {b_ours:.4f} s, build+solve {t_ours:.4f} s, beta "

@@ -36,6 +36,7 @@ __all__ = [
     "lin_const",
     "lin_value",
     "SOSProgram",
+    "AffineSOSFamily",
     "SOSSolution",
     "IdentityNumbers",
 ]
@@ -271,69 +272,82 @@ class SOSProgram:
         self.identities.append(_Identity(name, target, recorded))
         self._residuals = getattr(self, "_residuals", []) + [(name, residual)]
 
-    def solve(self, objective: dict | None = None, solver: str = "CLARABEL") -> SOSSolution:
-        """Minimise sum(objective[key] * key) subject to every identity; Clarabel by default."""
-        import cvxpy as cp
-        import scipy.sparse as spa
+    # -- the equality system ------------------------------------------------------------
 
-        rows, cols, vals, b = [], [], [], []
-        # column layout: free scalars, then each Gram's m*m entries (column-major)
-        offsets = []
-        off = self.n_free
+    def _columns(self):
+        """Column of every decision key: free scalars first, then each Gram matrix's m*m
+        entries (column-major); and the total number of columns."""
+        offsets, off = [], self.n_free
         for basis in self.grams:
             offsets.append(off)
             off += len(basis) ** 2
-        ncol = off
 
         def col(k):
             if k[0] == "f":
                 return k[1]
             _, j, a, c = k
-            m = len(self.grams[j])
-            return offsets[j] + a + c * m
+            return offsets[j] + a + c * len(self.grams[j])
 
-        r = 0
-        for _, residual in self._residuals:
+        return col, off
+
+    def equality_rows(self) -> dict:
+        """``{(identity name, monomial): ({column: coefficient}, rhs)}``: coefficient matching
+        of every identity, one row per monomial (rows that read 0 = 0 are left out)."""
+        col, _ = self._columns()
+        out = {}
+        for name, residual in self._residuals:
             for mono, row in residual.items():
-                const = 0.0
-                any_var = False
+                const, coeffs = 0.0, {}
                 for k, v in row.items():
                     if k == ONE:
                         const += v
                     elif v != 0.0:
-                        rows.append(r)
-                        cols.append(col(k))
-                        vals.append(v)
-                        any_var = True
-                if not any_var and abs(const) == 0.0:
-                    continue
-                b.append(-const)
-                r += 1
-        A = spa.csc_matrix((vals, (rows, cols)), shape=(r, ncol))
+                        c = col(k)
+                        coeffs[c] = coeffs.get(c, 0.0) + v
+                if coeffs or const != 0.0:
+                    out[(name, mono)] = (coeffs, -const)
+        return out
+
+    def _matrices(self, keys: list):
+        """(A, b) of :meth:`equality_rows` in the row order ``keys`` (absent rows are zero)."""
+        import scipy.sparse as spa
+
+        rows, cols, vals = [], [], []
+        b = np.zeros(len(keys))
+        eq = self.equality_rows()
+        index = {key: r for r, key in enumerate(keys)}
+        extra = set(eq) - set(index)
+        if extra:
+            raise ValueError(f"program has rows outside the layout: {sorted(extra)[:3]}")
+        for key, (coeffs, rhs) in eq.items():
+            r = index[key]
+            b[r] = rhs
+            for c, v in coeffs.items():
+                rows.append(r)
+                cols.append(c)
+                vals.append(v)
+        return spa.csc_matrix((vals, (rows, cols)), shape=(len(keys), self._columns()[1])), b
+
+    def _variables(self):
+        """cvxpy variables (free scalars, PSD Gram matrices) and x, their stacked vector."""
+        import cvxpy as cp
+
         xf = cp.Variable(self.n_free, name="free") if self.n_free else None
         Qs = [cp.Variable((len(bs), len(bs)), PSD=True, name=f"Q{j}")
               for j, bs in enumerate(self.grams)]
-        parts = []
-        if xf is not None:
-            parts.append(xf)
-        parts.extend(cp.vec(Q, order="F") for Q in Qs)
-        x = cp.hstack(parts)
-        cons = [A @ x == np.asarray(b)]
-        obj = 0
-        if objective:
-            c = np.zeros(self.n_free)
-            for k, v in objective.items():
-                c[k[1]] = v
-            obj = c @ xf
-        prob = cp.Problem(cp.Minimize(obj), cons)
-        build = time.perf_counter() - self._t0
-        t1 = time.perf_counter()
-        try:
-            prob.solve(solver=solver)
-            status = prob.status
-        except cp.error.SolverError as exc:
-            status = f"solver_error: {exc}"
-        solve_time = time.perf_counter() - t1
+        parts = ([xf] if xf is not None else []) + [cp.vec(Q, order="F") for Q in Qs]
+        return xf, Qs, cp.hstack(parts)
+
+    def _objective(self, xf, objective):
+        if not objective:
+            return 0
+        c = np.zeros(self.n_free)
+        for k, v in objective.items():
+            c[k[1]] = v
+        return c @ xf
+
+    def _solution(self, prob, xf, Qs, status, build, solve_time, n_eq) -> SOSSolution:
+        """Read the solver's numbers back into every identity (:class:`IdentityNumbers`)."""
         values: dict = {}
         idents: list = []
         if status in ("optimal", "optimal_inaccurate") and (xf is None or xf.value is not None):
@@ -352,5 +366,82 @@ class SOSProgram:
                 idents.append(num)
         return SOSSolution(status=status, objective=None if prob.value is None else
                            float(prob.value), values=values, identities=idents,
-                           solve_time=solve_time, build_time=build, n_equalities=r,
+                           solve_time=solve_time, build_time=build, n_equalities=n_eq,
                            gram_sizes=[len(bs) for bs in self.grams])
+
+    def solve(self, objective: dict | None = None, solver: str = "CLARABEL") -> SOSSolution:
+        """Minimise sum(objective[key] * key) subject to every identity; Clarabel by default."""
+        import cvxpy as cp
+
+        keys = list(self.equality_rows())
+        A, b = self._matrices(keys)
+        xf, Qs, x = self._variables()
+        prob = cp.Problem(cp.Minimize(self._objective(xf, objective)), [A @ x == b])
+        build = time.perf_counter() - self._t0
+        t1 = time.perf_counter()
+        status = _solve(prob, solver)
+        return self._solution(prob, xf, Qs, status, build, time.perf_counter() - t1, len(keys))
+
+
+def _solve(prob, solver: str) -> str:
+    import cvxpy as cp
+
+    try:
+        prob.solve(solver=solver)
+        return prob.status
+    except cp.error.SolverError as exc:
+        return f"solver_error: {exc}"
+
+
+class AffineSOSFamily:
+    """SOS programs whose data are affine in one scalar t, compiled once and re-solved.
+
+    ``build(t)`` must return an :class:`SOSProgram` with the same variables and identities for
+    every t and coefficients affine in t (in :mod:`cno_analysis.certify.sos`, t is the decay
+    rate lam of (C1)-(C2)). The equality system A(t) x = b(t) is interpolated from the programs
+    built at ``t_a`` and ``t_b``, and t becomes a cvxpy Parameter, so cvxpy canonicalises the
+    problem once (DPP) instead of once per t. Every :meth:`solve` also builds the program at its
+    own t and requires it to equal the interpolation (else ``ValueError``), so the family can
+    never answer a problem other than ``build(t)``'s.
+    """
+
+    def __init__(self, build, t_a: float, t_b: float, objective: dict | None = None,
+                 solver: str = "CLARABEL"):
+        import cvxpy as cp
+
+        if not t_a != t_b:
+            raise ValueError(f"t_a and t_b must differ, got {t_a!r} and {t_b!r}")
+        self.build, self.solver = build, solver
+        pa, pb = build(t_a), build(t_b)
+        if ([len(g) for g in pa.grams] != [len(g) for g in pb.grams]
+                or pa.n_free != pb.n_free):
+            raise ValueError("build(t) must give the same variables for every t")
+        self.keys = list(dict.fromkeys([*pa.equality_rows(), *pb.equality_rows()]))
+        (Aa, ba), (Ab, bb) = pa._matrices(self.keys), pb._matrices(self.keys)
+        self.A1, self.b1 = (Ab - Aa) / (t_b - t_a), (bb - ba) / (t_b - t_a)
+        self.A0, self.b0 = Aa - t_a * self.A1, ba - t_a * self.b1
+        self.t = cp.Parameter(name="t")
+        self.xf, self.Qs, x = pa._variables()
+        self.problem = cp.Problem(cp.Minimize(pa._objective(self.xf, objective)),
+                                  [self.A0 @ x + self.t * (self.A1 @ x)
+                                   == self.b0 + self.t * self.b1])
+
+    def solve(self, t: float, prog: SOSProgram | None = None) -> SOSSolution:
+        """Solve at ``t``; ``prog`` is ``build(t)`` when the caller has already built it."""
+        t0 = time.perf_counter()
+        prog = self.build(t) if prog is None else prog
+        A, b = prog._matrices(self.keys)
+        dA = abs(A - (self.A0 + t * self.A1))
+        scale = max(1.0, float(abs(A).max()), float(np.max(np.abs(b), initial=0.0)))
+        err = max(float(dA.max()) if dA.nnz else 0.0,
+                  float(np.max(np.abs(b - (self.b0 + t * self.b1)), initial=0.0)))
+        if err > 1e-9 * scale:
+            raise ValueError(f"build(t) is not affine in t: data differ from the interpolation "
+                             f"by {err:.3g} at t = {t!r}")
+        self.t.value = float(t)
+        build = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        status = _solve(self.problem, self.solver)
+        # the family's variables share prog's layout, so prog reads the numbers back
+        return prog._solution(self.problem, self.xf, self.Qs, status, build,
+                              time.perf_counter() - t1, len(self.keys))

@@ -34,7 +34,6 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
 
 from ..status import INCONCLUSIVE, PASS
 from . import polynomial as P
@@ -204,6 +203,31 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
         Gram matrices, even p (:func:`_reduce_by_symmetry`). Exact, only faster.
     """
     t0 = time.perf_counter()
+    built = _build_program(F, G, W, rate, p_degree=p_degree, c_min=c_min, margin=margin,
+                           symmetric=symmetric)
+    sol = built.program.solve(built.objective)
+    return _proposal(built, sol, W=W, rate=rate, c_min=c_min, F=F, G=G,
+                     feedforward=feedforward, t0=t0)
+
+
+@dataclass
+class _Built:
+    """One (C1)-(C3) program and the keys to read its answer."""
+
+    program: P.SOSProgram
+    p_basis: list
+    p_keys: list
+    beta: tuple
+    margins: dict
+
+    @property
+    def objective(self) -> dict:
+        return {self.beta: 1.0}
+
+
+def _build_program(F, G, W, rate, *, p_degree, c_min, margin=MARGIN, symmetric=True) -> _Built:
+    """The SOS program of (C1)-(C3) at decay rate ``rate``; its data are affine in ``rate``
+    (:class:`~cno_analysis.certify.polynomial.AffineSOSFamily` relies on that)."""
     F1, F0 = split_rho(F)
     G1, G0 = split_rho(G)
     prog = P.SOSProgram(VARS)
@@ -261,16 +285,21 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
                                              ("free", "mu3", P.monomials(5, max(p_degree - 2, 0),
                                                                          among=(S, C)),
                                               CIRCLE)]))
-    sol = prog.solve({beta: 1.0})
+    return _Built(prog, p_basis, p_keys, beta,
+                  {"C1_rate": eps1, "C2_input": eps2, "C3_positive": eps3})
+
+
+def _proposal(built: _Built, sol, *, W, rate, c_min, F, G, feedforward, t0
+              ) -> UltimateBoundCertificate:
+    """The solver's answer as a (not yet validated) certificate."""
     ok = sol.status == "optimal"
-    p_num = {m: sol.values[k] for m, k in zip(p_basis, p_keys)} if ok else {}
-    b_val = sol.values.get(beta) if ok else None
+    p_num = {m: sol.values[k] for m, k in zip(built.p_basis, built.p_keys)} if ok else {}
+    b_val = sol.values.get(built.beta) if ok else None
     return UltimateBoundCertificate(
         status=INCONCLUSIVE, solver_status=sol.status,
         message="not validated yet" if ok else f"solver status {sol.status!r}",
         d=b_val, delta=0.0 if feedforward else math.pi, p=p_num, rate=rate, beta=b_val,
-        identities=sol.identities, margins={"C1_rate": eps1, "C2_input": eps2,
-                                            "C3_positive": eps3},
+        identities=sol.identities, margins=dict(built.margins),
         W=W, c_min=c_min, F=F, G=G, feedforward=feedforward,
         timings={"build": sol.build_time, "solve": sol.solve_time,
                  "total": time.perf_counter() - t0})
@@ -279,13 +308,17 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
 def certify_ultimate_bound(F: dict, G: dict, W: float, k: float, gamma: float, *,
                            feedforward: float, p_degree: int | None = None,
                            c_min: float | None = None, rates: int | None = None,
-                           validate: bool = True) -> UltimateBoundCertificate:
+                           validate: bool = True, compile_once: bool = True
+                           ) -> UltimateBoundCertificate:
     """The smallest certified d over a golden-section search of the rate lam in (0, gamma].
 
     With exact feed-forward the region c >= c_min (default cos 0.1, so d <= W / (0.990 gamma))
     is used and p is constant (degree 0); without, the whole circle and p of degree 4.
     The returned certificate has ``status == "pass"`` only if
     :func:`~cno_analysis.certify.validate.validate_ultimate_bound` accepted it.
+    ``compile_once`` (default) solves every rate with one
+    :class:`~cno_analysis.certify.polynomial.AffineSOSFamily`; ``False`` builds and solves a
+    fresh program per rate (the baseline of ``benchmarks/bench_sos.py``; same answers).
 
     Examples
     --------
@@ -304,19 +337,32 @@ def certify_ultimate_bound(F: dict, G: dict, W: float, k: float, gamma: float, *
         p_degree = 4 if p_degree is None else p_degree
     rates = (10 if feedforward else 6) if rates is None else rates
     cache: dict = {}
+    # exact ff: lam <= gamma c_min^2 is necessary ((C1) at c = 1), so search [gamma/2, gamma]
+    lo, hi = (0.5 * gamma if feedforward else 0.02 * gamma), gamma
+    family = None
+    if compile_once:
+        # every lam solves the same program up to data affine in lam: canonicalise it once
+        family = P.AffineSOSFamily(
+            lambda lam: _build_program(F, G, W, lam, p_degree=p_degree, c_min=c_min).program,
+            lo, hi, objective=_build_program(F, G, W, hi, p_degree=p_degree,
+                                             c_min=c_min).objective)
 
     def run(lam):
         if lam not in cache:
-            cache[lam] = solve_ultimate_bound(F, G, W, lam, p_degree=p_degree, c_min=c_min,
-                                              feedforward=feedforward)
+            if family is None:
+                cache[lam] = solve_ultimate_bound(F, G, W, lam, p_degree=p_degree,
+                                                  c_min=c_min, feedforward=feedforward)
+            else:
+                t1 = time.perf_counter()
+                built = _build_program(F, G, W, lam, p_degree=p_degree, c_min=c_min)
+                cache[lam] = _proposal(built, family.solve(lam, built.program), W=W, rate=lam,
+                                       c_min=c_min, F=F, G=G, feedforward=feedforward, t0=t1)
         return cache[lam]
 
     def score(lam):
         c = run(lam)
         return c.beta if c.solver_status == "optimal" and c.beta is not None else math.inf
 
-    # exact ff: lam <= gamma c_min^2 is necessary ((C1) at c = 1), so search [gamma/2, gamma]
-    lo, hi = (0.5 * gamma if feedforward else 0.02 * gamma), gamma
     g = (math.sqrt(5) - 1) / 2
     x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
     f1, f2 = score(x1), score(x2)

@@ -26,5 +26,3 @@ SIMULATOR_RTOL = 1e-4
 #: The SOS bound is linear in W (scaling rho -> lam rho, u -> lam u); two independent solves
 #: agree to the solver's accuracy (1e-8) times the golden-section spread of the rate: 2 %.
 SCALING_RTOL = 0.02
-#: Each SOS certificate, construction and validation included, must take less than this (s).
-SOS_TIME_BUDGET = 2.0

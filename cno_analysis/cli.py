@@ -121,6 +121,8 @@ def _cmd_simulate(args) -> int:
           f"{fmt(s['final_min_spacing'])}, max final tracking error "
           f"{fmt(s['max_tracking_error_final'])}, collisions {s['collisions']}, obstacle "
           f"intrusions {s['obstacle_intrusions']}; wrote {args.out}/")
+    for warning in result.warnings:
+        print(f"cno-analysis simulate: warning: {warning}", file=sys.stderr)
     if result.status != "ok":
         print(f"simulation stopped early: {result.message}", file=sys.stderr)
         return EXIT_NOT_PASS

@@ -29,7 +29,7 @@ import math
 
 from .status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 
-__all__ = ["RK4_REAL_STABILITY", "step_limits", "local_certificate_conditions",
+__all__ = ["RK4_REAL_STABILITY", "step_limits", "rk4_limit", "local_certificate_conditions",
            "assess_closed_loop", "check_section"]
 
 
@@ -71,11 +71,17 @@ def step_limits(params, formation_data: dict) -> dict:
     unknown.
     """
     spec = formation_data.get("spectrum") or {}
-    lam = spec.get("max_eigenvalue")
-    if lam is None or not lam > 0:
-        return {"lambda_max": lam, "stiffest_rate": None, "rk4_dt_limit": None}
-    a = params.tracking.gamma * params.formation.alpha1 * lam
-    return {"lambda_max": lam, "stiffest_rate": a, "rk4_dt_limit": RK4_REAL_STABILITY / a}
+    return rk4_limit(params, spec.get("max_eigenvalue"))
+
+
+def rk4_limit(params, lambda_max: float | None) -> dict:
+    """``lambda_max`` of Phi's Hessian -> the stiffest formation rate a = gamma alpha1
+    lambda_max and RK4's step limit 2.7853 / a (see :func:`step_limits`); ``None`` entries when
+    lambda_max is unknown or not positive."""
+    if lambda_max is None or not lambda_max > 0:
+        return {"lambda_max": lambda_max, "stiffest_rate": None, "rk4_dt_limit": None}
+    a = params.tracking.gamma * params.formation.alpha1 * lambda_max
+    return {"lambda_max": lambda_max, "stiffest_rate": a, "rk4_dt_limit": RK4_REAL_STABILITY / a}
 
 
 def assess_closed_loop(params, formation_data: dict) -> tuple[Check, dict]:

@@ -573,7 +573,8 @@ def _run_scenario(ctx: _Context, p, name: str, label: str) -> tuple[dict, list[s
              ctx.figure(f"{name}_spacing", sim_figures.spacing(r),
                         f"{label}: smallest pair distance and mean nearest-neighbour spacing "
                         "over time.")]
-    return {"status": r.status, "message": r.message, "summary": r.summary}, names
+    return {"status": r.status, "message": r.message, "summary": r.summary,
+            "warnings": list(r.warnings)}, names
 
 
 def _examples_dir() -> Path:
@@ -607,7 +608,21 @@ def _summary_rows(data: dict) -> list[tuple[str, str]]:
             ("final mean nearest spacing", _fmt(sm["final_mean_nearest_spacing"])),
             ("largest tracking error over the last 10%", _fmt(sm["max_tracking_error_final"])),
             ("collisions (pairs closer than 2 robot_radius)", _fmt(sm["collisions"])),
-            ("obstacle intrusions", _fmt(sm["obstacle_intrusions"]))]
+            ("obstacle intrusions", _fmt(sm["obstacle_intrusions"])),
+            ("RK4 step", _step_row(sm.get("step_stability")))]
+
+
+def _step_row(info: dict | None) -> str:
+    """scenario.dt against the RK4 limits of the final configuration (simulate/step_stability)."""
+    if info is None:
+        return "not assessed (the run diverged)"
+    limits = [f"{info['regime']}-reference limit {_fmt(info['rk4_dt_limit'])}"
+              if info["rk4_dt_limit"] is not None else None,
+              f"heading limit {_fmt(info['heading_dt_limit'])}"
+              if info["heading_dt_limit"] is not None else None]
+    verdict = "within" if info["within_limits"] else "EXCEEDS"
+    return (f"dt = {_fmt(info['dt'])} {verdict} the stability limits at the final "
+            f"configuration ({', '.join(x for x in limits if x) or 'none apply'})")
 
 
 def _with_gains(example, p):
@@ -646,7 +661,9 @@ def _section_paper_scenarios(ctx: _Context) -> Section:
         s.table.append((label, f"{data['status']}; min distance {_fmt(sm['min_distance'])}, "
                                f"final mean nearest {_fmt(sm['final_mean_nearest_spacing'])}, "
                                f"collisions {sm['collisions']}, intrusions "
-                               f"{sm['obstacle_intrusions']}"))
+                               f"{sm['obstacle_intrusions']}"
+                               + ("" if data["warnings"] == [] else
+                                  f"; dt exceeds the RK4 limit: {data['warnings'][0]}")))
     if missing:
         s.text.append("not available: " + ", ".join(missing) + " (the simulator issue's "
                       "scenario files have not landed)")

@@ -25,6 +25,7 @@ from .metrics import Metrics
 from .neighbours import NeighbourList
 from .obstacles import EncounterState
 from .references import checked, from_params
+from .step_stability import step_stability
 
 __all__ = ["simulate", "SimulationResult", "OK", "DIVERGED", "initial_state"]
 
@@ -64,6 +65,9 @@ class SimulationResult:
         interaction radius).
     failed_step, failed_robot : int
         Where a diverged run stopped (-1 otherwise).
+    warnings : list of str
+        ``scenario.dt`` beyond RK4's stability limits at the final configuration
+        (:mod:`cno_analysis.simulate.step_stability`); ``simulate`` prints them on stderr.
     """
 
     t: np.ndarray
@@ -83,6 +87,7 @@ class SimulationResult:
     integrator: str = "rk4"
     neighbour_builds: int = 0
     encounters: int = 0
+    warnings: list = field(default_factory=list)
 
     @property
     def success(self) -> bool:
@@ -397,13 +402,19 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
     if status == OK:
         message = f"completed {k_done} steps of dt = {dt:g} ({n} robots)"
     t_arr, state, desired, reference_arr, mean_near = rec.arrays()
-    summary = metrics.summary(n, t_end, k_done, q, time.perf_counter() - wall0)
+    wall = time.perf_counter() - wall0
+    stability, warnings = None, []
+    if np.all(np.isfinite(q)):
+        ref_end = _pack(ref, t_end)
+        stability, warnings = step_stability(params, q, ref_end[:2], ref_end[2:])
+    summary = metrics.summary(n, t_end, k_done, q, wall, stability)
     return SimulationResult(
         t=t_arr, state=state, desired=desired, reference=reference_arr, summary=summary,
         status=status, message=message, params=params, sample_t=np.array(rec.sample_t),
         min_distance_t=np.array(rec.min_dist), mean_nearest_t=mean_near,
         failed_step=failed_step, failed_robot=failed_robot, backend=backend,
-        integrator=integrator, neighbour_builds=nl.builds, encounters=enc.encounters)
+        integrator=integrator, neighbour_builds=nl.builds, encounters=enc.encounters,
+        warnings=warnings)
 
 
 def _retry_with_fresh_list(impl, q, dt, ref3, enc, nl, k):

@@ -20,7 +20,7 @@ __all__ = ["Metrics", "SUMMARY_KEYS", "SCHEMA"]
 SCHEMA = "cno-analysis/simulate/1"
 SUMMARY_KEYS = ("schema", "n_robots", "duration", "steps", "min_distance", "final_min_spacing",
                 "final_mean_nearest_spacing", "max_tracking_error_final", "collisions",
-                "obstacle_intrusions", "wall_time_s")
+                "obstacle_intrusions", "wall_time_s", "step_stability")
 
 
 def exact_nearest(P: np.ndarray) -> np.ndarray:
@@ -64,8 +64,9 @@ class Metrics:
         return smallest
 
     def summary(self, n: int, duration: float, steps: int, q_final: np.ndarray,
-                wall_time: float) -> dict:
-        """The summary.json mapping, exactly :data:`SUMMARY_KEYS`."""
+                wall_time: float, step_stability: dict | None = None) -> dict:
+        """The summary.json mapping, exactly :data:`SUMMARY_KEYS` (``step_stability``, a
+        contract extension, from :mod:`cno_analysis.simulate.step_stability`)."""
         nearest = exact_nearest(q_final)
         finite = nearest[np.isfinite(nearest)]
         return {
@@ -80,4 +81,5 @@ class Metrics:
             "collisions": len(self.colliding),
             "obstacle_intrusions": int(self.intrusions),
             "wall_time_s": float(wall_time),
+            "step_stability": step_stability,
         }

@@ -1,0 +1,95 @@
+"""Was ``scenario.dt`` inside RK4's stability interval for the swarm it simulated? (eq. 4, 10)
+
+Fixed-step RK4 integrates x' = -a x stably iff a dt <= 2.7853
+(:data:`cno_analysis.closed_loop.RK4_REAL_STABILITY`). Near the formation a run ends in, the
+stiffest rate a depends on how the robots move there:
+
+- **moving reference** (|dP_r/dt| > 0 at the end): with the headings aligned to the errors,
+  the positions obey Q' = -gamma alpha1 H Q, H the Hessian of Phi (proofs/formation.md s. 7),
+  so a = gamma alpha1 lambda_max(H) (tests/test_closed_loop.py: a perturbed formation settles at
+  0.9 times the limit and not at 1.1);
+- **static reference**: the robots come to rest on straight lines with their headings held, so
+  a robot moves only along its heading h_i, Q' = -gamma alpha1 Pi H Q with Pi = diag(h_i h_i^T),
+  and a = gamma alpha1 lambda_max(Pi H Pi) (smaller; tests/test_simulate_step_stability.py: the
+  Fig. 5 set settles at dt = 0.02, 1.8 times the moving limit, and stops settling just past
+  this one). It depends on the final headings, so it is an estimate, not a sharp limit.
+
+With exact feed-forward the heading errors obey dphi' = -k dphi (proofs/tracking.md s. 3), a
+third rate a = k. Past a limit the simulated swarm near its equilibrium is a numerical artefact
+(errors stop converging or blow up), whatever the controller does, so ``simulate`` reports the
+limits at the final configuration and warns when ``dt`` exceeds them. The Hessian is Phi's at
+the final positions with the pairs sensed there (a leader, if any, is treated like the others;
+obstacle terms are left out).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..closed_loop import RK4_REAL_STABILITY, rk4_limit
+
+__all__ = ["DENSE_MAX", "largest_eigenvalue", "step_stability"]
+
+#: Up to this many unknowns (2N) the spectrum is computed densely; above, by Lanczos.
+DENSE_MAX = 2000
+
+
+def largest_eigenvalue(P, potential, alpha1: float, reference, headings=None) -> float:
+    """lambda_max of the Hessian H of Phi at positions ``P`` (N, 2), or of Pi H Pi with
+    Pi = diag(h_i h_i^T) when ``headings`` (N,) are given (dense eigvalsh up to
+    :data:`DENSE_MAX` unknowns, else ARPACK's Lanczos on the sparse matrix)."""
+    import scipy.sparse as spa
+
+    from ..formation.equilibrium import phi_terms
+
+    P = np.asarray(P, dtype=float)
+    n2 = 2 * P.shape[0]
+    H = phi_terms(P, potential, alpha1, reference, sparse=n2 > DENSE_MAX).hessian
+    if headings is not None:
+        h = np.column_stack([np.cos(headings), np.sin(headings)])
+        Pi = spa.block_diag([np.outer(v, v) for v in h], format="csr")
+        H = Pi @ (spa.csr_matrix(H) if not spa.issparse(H) else H) @ Pi
+    if n2 <= DENSE_MAX:
+        H = H.toarray() if spa.issparse(H) else np.asarray(H)
+        return float(np.linalg.eigvalsh(0.5 * (H + H.T))[-1])
+    from scipy.sparse.linalg import eigsh
+
+    return float(eigsh(H, k=1, which="LA", return_eigenvectors=False, tol=1e-8)[0])
+
+
+def step_stability(params, q_final, reference_point, reference_velocity
+                   ) -> tuple[dict, list[str]]:
+    """The RK4 step limits at the final configuration and the warnings for ``scenario.dt``.
+
+    Returns ``(info, warnings)``; ``info`` holds ``dt``, ``regime`` ("moving" or "static"
+    reference), ``lambda_max`` (of H, or of Pi H Pi when static), ``stiffest_rate``
+    (gamma alpha1 lambda_max), ``rk4_dt_limit`` (2.7853 / stiffest_rate; None for one robot),
+    ``heading_dt_limit`` (2.7853 / k, exact feed-forward only, else None) and
+    ``within_limits``.
+    """
+    dt = float(params.scenario.dt)
+    q = np.asarray(q_final, dtype=float)
+    moving = bool(np.hypot(*np.asarray(reference_velocity, dtype=float)[:2]) > 0)
+    lam = None
+    if q.shape[0] >= 2:
+        lam = largest_eigenvalue(q[:, :2], params.potential, params.formation.alpha1,
+                                 reference_point, None if moving else q[:, 2])
+    exact = params.tracking.feedforward == "exact"
+    info = {"dt": dt, "regime": "moving" if moving else "static", **rk4_limit(params, lam),
+            "heading_dt_limit": RK4_REAL_STABILITY / params.tracking.k if exact else None}
+    warnings = []
+    if info["rk4_dt_limit"] is not None and dt > info["rk4_dt_limit"]:
+        mode = ("gamma alpha1 lambda_max(H)" if moving else
+                "gamma alpha1 lambda_max(Pi H Pi), headings held at rest")
+        warnings.append(
+            f"scenario.dt = {dt:g} exceeds the RK4 stability limit {info['rk4_dt_limit']:.4g} of "
+            f"the formation's stiffest mode at the final configuration ({mode} = "
+            f"{info['stiffest_rate']:.4g}): the simulated formation may not settle near its "
+            f"equilibrium; use dt < {info['rk4_dt_limit']:.4g}")
+    if info["heading_dt_limit"] is not None and dt > info["heading_dt_limit"]:
+        warnings.append(
+            f"scenario.dt = {dt:g} exceeds the RK4 stability limit "
+            f"{info['heading_dt_limit']:.4g} = 2.785/k of the heading mode dphi' = -k dphi; "
+            f"use dt < {info['heading_dt_limit']:.4g}")
+    info["within_limits"] = not warnings
+    return info, warnings

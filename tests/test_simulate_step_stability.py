@@ -116,3 +116,28 @@ def test_cli_prints_the_warning_and_still_writes_the_run(tmp_path):
     assert "warning: scenario.dt = 0.03 exceeds the RK4 stability limit" in r.stderr
     assert "Traceback" not in r.stderr
     assert (out / "summary.json").exists()
+
+
+@pytest.mark.parametrize("regime_velocity", [(1.0, 0.0), (0.0, 0.0)])
+def test_large_swarm_bound_shortcut_is_safe_and_exact_when_it_matters(monkeypatch,
+                                                                      regime_velocity):
+    # above DENSE_MAX the Gershgorin bound (>= lambda_max) settles a small dt without Lanczos;
+    # a dt the bound cannot clear gets the exact eigenvalue
+    rng = np.random.default_rng(5)
+    q = np.column_stack([rng.uniform(-1.5, 1.5, (40, 2)), rng.uniform(-np.pi, np.pi, 40)])
+    p = params.DEFAULT.replace(formation={"n_robots": 40})
+    heads = None if regime_velocity[0] else q[:, 2]
+    exact = ss.largest_eigenvalue(q[:, :2], p.potential, 0.5, (0.0, 0.0), heads)
+    monkeypatch.setattr(ss, "DENSE_MAX", 10)
+    small, _ = ss.step_stability(p.replace(scenario={"dt": 1e-4}), q, (0.0, 0.0),
+                                 regime_velocity)
+    assert small["limit_kind"] == "bound" and small["lambda_max"] is None
+    assert small["lambda_max_bound"] >= exact * (1 - 1e-12)
+    assert small["within_limits"] and small["rk4_dt_limit"] <= 2.785293563405282 / (
+        5 * 0.5 * exact)
+    dt = 1.01 * 2.785293563405282 / (5 * 0.5 * exact)     # just past the exact limit
+    big, warnings = ss.step_stability(p.replace(scenario={"dt": dt}), q, (0.0, 0.0),
+                                      regime_velocity)
+    assert big["limit_kind"] == "exact"
+    assert big["lambda_max"] == pytest.approx(exact, rel=1e-7)
+    assert not big["within_limits"] and warnings

@@ -28,33 +28,56 @@ import numpy as np
 
 from ..closed_loop import RK4_REAL_STABILITY, rk4_limit
 
-__all__ = ["DENSE_MAX", "largest_eigenvalue", "step_stability"]
+__all__ = ["DENSE_MAX", "stiffness_matrix", "largest_eigenvalue", "gershgorin_bound",
+           "step_stability"]
 
-#: Up to this many unknowns (2N) the spectrum is computed densely; above, by Lanczos.
+#: Up to this many unknowns the spectrum is computed densely; above, a Gershgorin bound first
+#: and ARPACK's Lanczos only when the bound cannot settle the question.
 DENSE_MAX = 2000
 
 
-def largest_eigenvalue(P, potential, alpha1: float, reference, headings=None) -> float:
-    """lambda_max of the Hessian H of Phi at positions ``P`` (N, 2), or of Pi H Pi with
-    Pi = diag(h_i h_i^T) when ``headings`` (N,) are given (dense eigvalsh up to
-    :data:`DENSE_MAX` unknowns, else ARPACK's Lanczos on the sparse matrix)."""
+def stiffness_matrix(P, potential, alpha1: float, reference, headings=None):
+    """The Hessian H of Phi at positions ``P`` (N, 2); with ``headings`` (N,) the (N, N) matrix
+    S = V^T H V, V = diag(h_i) the unit headings, whose spectrum is the nonzero one of
+    Pi H Pi (Pi = V V^T: each robot moves only along its heading). Dense up to
+    :data:`DENSE_MAX` unknowns, else scipy.sparse csr."""
     import scipy.sparse as spa
 
     from ..formation.equilibrium import phi_terms
 
     P = np.asarray(P, dtype=float)
-    n2 = 2 * P.shape[0]
-    H = phi_terms(P, potential, alpha1, reference, sparse=n2 > DENSE_MAX).hessian
-    if headings is not None:
-        h = np.column_stack([np.cos(headings), np.sin(headings)])
-        Pi = spa.block_diag([np.outer(v, v) for v in h], format="csr")
-        H = Pi @ (spa.csr_matrix(H) if not spa.issparse(H) else H) @ Pi
-    if n2 <= DENSE_MAX:
-        H = H.toarray() if spa.issparse(H) else np.asarray(H)
-        return float(np.linalg.eigvalsh(0.5 * (H + H.T))[-1])
+    n = P.shape[0]
+    unknowns = n if headings is not None else 2 * n
+    sparse = unknowns > DENSE_MAX
+    H = phi_terms(P, potential, alpha1, reference, sparse=sparse).hessian
+    H = spa.csr_matrix(H) if sparse else (H.toarray() if spa.issparse(H) else np.asarray(H))
+    if headings is None:
+        return H
+    h = np.column_stack([np.cos(headings), np.sin(headings)])
+    V = spa.csr_matrix((h.ravel(), (np.arange(2 * n), np.repeat(np.arange(n), 2))),
+                       shape=(2 * n, n))
+    S = V.T @ H @ V
+    return spa.csr_matrix(S) if sparse else np.asarray(S)
+
+
+def gershgorin_bound(M) -> float:
+    """max_i sum_j |M_ij| >= lambda_max(M) for a symmetric M (Gershgorin's circles)."""
+    return float(np.max(np.asarray(abs(M).sum(axis=1)).ravel()))
+
+
+def largest_eigenvalue(P, potential, alpha1: float, reference, headings=None) -> float:
+    """lambda_max of :func:`stiffness_matrix` (dense eigvalsh, or Lanczos when sparse)."""
+    return _largest(stiffness_matrix(P, potential, alpha1, reference, headings))
+
+
+def _largest(M) -> float:
+    import scipy.sparse as spa
+
+    if not spa.issparse(M):
+        return float(np.linalg.eigvalsh(0.5 * (M + M.T))[-1])
     from scipy.sparse.linalg import eigsh
 
-    return float(eigsh(H, k=1, which="LA", return_eigenvectors=False, tol=1e-8)[0])
+    return float(eigsh(M, k=1, which="LA", return_eigenvectors=False, tol=1e-8)[0])
 
 
 def step_stability(params, q_final, reference_point, reference_velocity
@@ -62,21 +85,39 @@ def step_stability(params, q_final, reference_point, reference_velocity
     """The RK4 step limits at the final configuration and the warnings for ``scenario.dt``.
 
     Returns ``(info, warnings)``; ``info`` holds ``dt``, ``regime`` ("moving" or "static"
-    reference), ``lambda_max`` (of H, or of Pi H Pi when static), ``stiffest_rate``
-    (gamma alpha1 lambda_max), ``rk4_dt_limit`` (2.7853 / stiffest_rate; None for one robot),
-    ``heading_dt_limit`` (2.7853 / k, exact feed-forward only, else None) and
+    reference), ``lambda_max`` (of H, or of Pi H Pi when static; ``None`` when a large swarm's
+    Gershgorin bound already settles the question), ``lambda_max_bound`` (that bound),
+    ``stiffest_rate`` (gamma alpha1 times lambda_max, else the bound), ``rk4_dt_limit``
+    (2.7853 / stiffest_rate: exact, or from the bound a safe lower limit; ``limit_kind`` says
+    which; None for one robot), ``heading_dt_limit`` (2.7853 / k, exact feed-forward only) and
     ``within_limits``.
     """
+    import scipy.sparse as spa
+
     dt = float(params.scenario.dt)
     q = np.asarray(q_final, dtype=float)
     moving = bool(np.hypot(*np.asarray(reference_velocity, dtype=float)[:2]) > 0)
-    lam = None
+    lam = bound = None
+    kind = None
     if q.shape[0] >= 2:
-        lam = largest_eigenvalue(q[:, :2], params.potential, params.formation.alpha1,
-                                 reference_point, None if moving else q[:, 2])
+        M = stiffness_matrix(q[:, :2], params.potential, params.formation.alpha1,
+                             reference_point, None if moving else q[:, 2])
+        bound = gershgorin_bound(M)
+        kind = "exact"
+        if spa.issparse(M):
+            safe = rk4_limit(params, bound)["rk4_dt_limit"]
+            if safe is not None and dt <= safe:
+                kind = "bound"   # Lanczos on 1e5 robots costs seconds and cannot change this
+            else:
+                lam = _largest(M)
+        else:
+            lam = _largest(M)
     exact = params.tracking.feedforward == "exact"
-    info = {"dt": dt, "regime": "moving" if moving else "static", **rk4_limit(params, lam),
+    info = {"dt": dt, "regime": "moving" if moving else "static",
+            **rk4_limit(params, lam if kind == "exact" else bound),
+            "lambda_max_bound": bound, "limit_kind": kind,
             "heading_dt_limit": RK4_REAL_STABILITY / params.tracking.k if exact else None}
+    info["lambda_max"] = lam
     warnings = []
     if info["rk4_dt_limit"] is not None and dt > info["rk4_dt_limit"]:
         mode = ("gamma alpha1 lambda_max(H)" if moving else

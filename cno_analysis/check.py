@@ -15,21 +15,38 @@ from typing import Any, Callable
 
 from . import audit, pair
 from . import closed_loop, tracking
+from .formation.checks import scalability_section
+from .interrupt import reraise_if_interrupted
 from .params import Params
 from .status import INCONCLUSIVE, Check, CheckSection, combine
 
-__all__ = ["SCHEMA", "PROVIDERS", "CheckResult", "run_check"]
+__all__ = ["SCHEMA", "PROVIDERS", "CONTRACT_KEYS", "CheckResult", "run_check"]
 
 SCHEMA = "cno-analysis/check/1"
 
-#: Analyses in the order their sections appear. Each maps Params -> CheckSection | list[CheckSection].
-PROVIDERS: list[tuple[str, Callable[[Params], Any]]] = [
-    ("audit", audit.check_section),
-    ("pair", pair.check_section),
-    ("theorem1", pair.theorem1_check_section),
-    ("tracking", tracking.check_section),
-    ("formation", closed_loop.check_section),  # formation + scalability + formation.closed_loop
+#: Analyses in the order their sections appear: (name, Params -> CheckSection | list of them,
+#: the section keys it produces). Providers are independent, so one that raises cannot keep
+#: another's checks (say the N-independent scalability verdict) out of the gate.
+PROVIDERS: list[tuple[str, Callable[[Params], Any], tuple[str, ...]]] = [
+    ("audit", audit.check_section, ("audit",)),
+    ("pair", pair.check_section, ("pair",)),
+    ("theorem1", pair.theorem1_check_section, ("theorem1",)),
+    ("tracking", tracking.check_section, ("tracking",)),
+    ("formation", closed_loop.check_section, ("formation",)),  # + formation.closed_loop
+    ("scalability", scalability_section, ("scalability",)),
 ]
+
+#: The keys CONTRACT.md s. 2 gives each section; a section whose analysis did not finish still
+#: carries them (null) plus ``error``, so a consumer never meets a missing contract key.
+CONTRACT_KEYS: dict[str, tuple[str, ...]] = {
+    "audit": ("eq6_matches_eq7",),
+    "pair": ("exists", "spacing", "stable", "hessian_eigenvalues", "sensed_at_equilibrium"),
+    "theorem1": ("printed", "derived"),
+    "formation": ("n_robots", "min_spacing", "mean_nearest_spacing", "stable",
+                  "safe_separation"),
+    "scalability": ("h_stable", "verdict"),
+    "tracking": ("d", "delta", "method"),
+}
 
 
 @dataclass
@@ -48,9 +65,9 @@ class CheckResult:
 
 
 def _json_safe(obj):
-    """Replace non-finite floats by strings so the JSON stays standard ("inf", "nan")."""
+    """Keep the JSON standard: NaN (no value) becomes null, +-inf the strings "inf"/"-inf"."""
     if isinstance(obj, float) and not math.isfinite(obj):
-        return "nan" if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
+        return None if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
     if isinstance(obj, dict):
         return {k: _json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -68,20 +85,36 @@ def run_check(params: Params, providers=None, progress=None) -> CheckResult:
     checks: list[Check] = []
     sections: dict[str, dict] = {}
     todo = PROVIDERS if providers is None else providers
-    for i, (name, provider) in enumerate(todo, start=1):
+    for i, entry in enumerate(todo, start=1):
+        name, provider = entry[0], entry[1]
+        keys = entry[2] if len(entry) > 2 else ()
         if progress is not None:
             progress(f"[{i}/{len(todo)}] {name} ...")
         try:
             produced = provider(params)
         except Exception as exc:  # noqa: BLE001 - any failure must surface as inconclusive
+            reraise_if_interrupted()
             last = traceback.extract_tb(exc.__traceback__)[-1]
-            checks.append(Check(name, INCONCLUSIVE,
-                                f"analysis did not finish: {type(exc).__name__}: {exc} "
-                                f"({last.filename.rsplit('/', 1)[-1]}:{last.lineno})"))
+            why = (f"analysis did not finish: {type(exc).__name__}: {exc} "
+                   f"({last.filename.rsplit('/', 1)[-1]}:{last.lineno})")
+            checks.append(Check(name, INCONCLUSIVE, why))
+            for key in keys:
+                sections[key] = _unfinished_section(key, params, why)
             continue
+        # an analysis may have swallowed Ctrl-C inside a fallback (except Exception): honour it
+        reraise_if_interrupted()
         for section in produced if isinstance(produced, list) else [produced]:
             assert isinstance(section, CheckSection), f"{name} must return CheckSection"
             sections[section.key] = section.data
             checks.extend(section.checks)
     return CheckResult(verdict=combine(c.status for c in checks), checks=checks,
                        sections=sections)
+
+
+def _unfinished_section(key: str, params: Params, why: str) -> dict:
+    """The contract keys of ``key`` as null (``formation.n_robots`` is known) and the error."""
+    data: dict[str, Any] = {k: None for k in CONTRACT_KEYS.get(key, ())}
+    if key == "formation":
+        data["n_robots"] = params.formation.n_robots
+    data["error"] = why
+    return data

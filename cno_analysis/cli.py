@@ -1,7 +1,8 @@
 """Command line: argument parsing and I/O only (CONTRACT.md s. 2-4).
 
 Exit codes: 0 = success / verdict ``pass``; 1 = verdict ``fail`` or ``inconclusive``;
-2 = unusable input (one line on stderr naming the field, the value and the rule; no traceback).
+2 = unusable input (one line on stderr naming the field, the value and the rule; no traceback);
+130 = interrupted (Ctrl-C), one line, no traceback.
 """
 
 from __future__ import annotations
@@ -18,10 +19,16 @@ __all__ = ["main", "build_parser"]
 EXIT_PASS = 0
 EXIT_NOT_PASS = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that reports usage errors as one line and exit code 2."""
+    """argparse that reports usage errors as one line and exit code 2 (and takes no
+    abbreviated options: ``--js`` is not ``--json``)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message):  # noqa: D401 - argparse hook
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
@@ -48,7 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_sim = sub.add_parser(
         "simulate", help="simulate a scenario file",
         description="Simulate N unicycles under the full controller (eq. 3, 4, 7, 10) and write "
-                    "trajectory.npz, summary.json, trajectories.png and spacing.png to DIR.")
+                    "trajectory.npz, summary.json, trajectories.png and spacing.png to DIR. "
+                    "Exit 0 = run completed, 1 = the run diverged or failed, 2 = unusable input "
+                    "or output directory.")
     p_sim.add_argument("scenario", metavar="SCENARIO", help="scenario file (TOML)")
     p_sim.add_argument("--out", default="sim-out", metavar="DIR",
                        help="output directory (default ./sim-out)")
@@ -60,17 +69,19 @@ def build_parser() -> argparse.ArgumentParser:
                     "(self-contained), report.md, report.json (the check object plus everything "
                     "the report shows) and figures/*.png to DIR. Exit 0 = report written (whatever "
                     "its verdict: `check` is the gate), 1 = it could not be written, 2 = unusable "
-                    "input.")
+                    "input or output directory (checked before any work).")
     p_report.add_argument("file", nargs="?", metavar="FILE",
                           help="parameter or scenario file (TOML); default: the paper's Fig. 5 set")
     p_report.add_argument("--out", default="report", metavar="DIR",
-                          help="output directory (default ./report); replaced whole")
+                          help="output directory (default ./report), replaced whole: it must be new, "
+                               "empty or an earlier report")
 
     p_prove = sub.add_parser(
         "prove", help="derive a verdict on every claim of the paper",
         description="Run every claim script under proofs/ and print one verdict per claim: "
                     "holds, holds-under (condition), refuted (counterexample) or inconclusive. "
-                    "Exit 0 when every script ran, 1 otherwise.")
+                    "Exit 0 when every script ran, 1 otherwise, 2 when there is no proofs/ "
+                    "directory.")
     p_prove.add_argument("--json", action="store_true",
                          help="print exactly one JSON object (schema cno-analysis/prove/1)")
     return parser
@@ -172,16 +183,43 @@ _COMMANDS = {"check": _cmd_check, "simulate": _cmd_simulate, "report": _cmd_repo
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``cno-analysis`` console script; returns the exit code."""
+    import signal
+    import threading
+
+    from . import interrupt
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGINT) if main_thread else None
+    if main_thread:
+        interrupt.install()
     try:
         return _COMMANDS[args.command](args)
     except InputError as exc:
         print(f"cno-analysis {args.command}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except CnoError as exc:
+        if interrupt.requested():
+            return _interrupted(args.command)
         print(f"cno-analysis {args.command}: {exc}", file=sys.stderr)
         return EXIT_NOT_PASS
+    except KeyboardInterrupt:
+        return _interrupted(args.command)
+    except Exception:
+        # a library may have turned Ctrl-C into another exception (CasADi, ctypes)
+        if interrupt.requested():
+            return _interrupted(args.command)
+        raise
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _interrupted(command: str) -> int:
+    """Ctrl-C: one line, exit 130 (128 + SIGINT); outputs are whole or absent (atomic writes)."""
+    print(f"cno-analysis {command}: interrupted; nothing more was written", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover

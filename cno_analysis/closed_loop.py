@@ -140,14 +140,12 @@ def assess_closed_loop(params, formation_data: dict) -> tuple[Check, dict]:
                  "apply (" + "; ".join(reasons) + ")" + gain_txt), info
 
 
-def check_section(params) -> list[CheckSection]:
-    """The formation and scalability sections with the ``formation.closed_loop`` check added."""
-    from . import formation
+def check_section(params) -> CheckSection:
+    """The formation section with the ``formation.closed_loop`` check added."""
+    from .formation import formation_section
 
-    sections = formation.check_section(params)
-    for section in sections:
-        if section.key == "formation":
-            check, info = assess_closed_loop(params, section.data)
-            section.data["closed_loop"] = info
-            section.checks.append(check)
-    return sections
+    section = formation_section(params)
+    check, info = assess_closed_loop(params, section.data)
+    section.data["closed_loop"] = info
+    section.checks.append(check)
+    return section

@@ -45,7 +45,7 @@ def test_checks_of_the_default(default_section):
 
 
 def test_run_check_includes_tracking():
-    names = [n for n, _ in check.PROVIDERS]
+    names = [entry[0] for entry in check.PROVIDERS]
     assert names.count("tracking") == 1
 
 

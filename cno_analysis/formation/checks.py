@@ -121,5 +121,5 @@ def scalability_section(params, ns=CHECK_NS) -> CheckSection:
 
 
 def check_section(params) -> list[CheckSection]:
-    """Both sections, for ``cno_analysis.check.PROVIDERS``."""
+    """Both sections (``check`` runs them as two providers, see cno_analysis/check.py)."""
     return [formation_section(params), scalability_section(params)]

@@ -66,3 +66,17 @@ def test_sampled_linear_check_flags_an_unstable_period():
     assert sec.data["d"] is None
     assert sec.data["linearisation"]["max_stable_sample_period"] == pytest.approx(0.2, rel=1e-5)
     assert math.isfinite(sec.data["linearisation"]["sampled_spectral_radius"])
+
+
+def test_static_target_bound_is_not_failed_by_the_sos_margins():
+    # W = 0 is allowed: the certified d is a few 1e-7 (margins scale with max(W, 1e-6)), which
+    # must not read as "d exceeds 1.1 W/gamma = 0"
+    from cno_analysis.params import DEFAULT
+    from cno_analysis.status import PASS
+    from cno_analysis.tracking import check_section
+
+    sec = check_section(DEFAULT.replace(reference={"max_speed": 0.0}))
+    by = {c.name: c for c in sec.checks}
+    assert by["tracking.certificate"].status == PASS
+    assert by["tracking.analytic"].status == PASS, by["tracking.analytic"].detail
+    assert 0 <= sec.data["d"] < 1e-5

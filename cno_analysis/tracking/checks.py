@@ -34,6 +34,9 @@ __all__ = ["SOUNDNESS_RTOL", "TrackingAnalysis", "analyse_tracking", "certified_
 SOUNDNESS_RTOL = 1e-6
 #: Exact feed-forward: the certificate must be within 10 % of W / gamma (issue 5).
 FF_TIGHTNESS = 0.10
+#: ... of (W + W_FLOOR) / gamma: the SOS margins scale with max(W, 1e-6), so at W = 0 the
+#: certified d is a few 1e-7 / gamma, not 0 (measured 3.7e-7 for gamma = 5).
+W_FLOOR = 1e-5
 
 
 @functools.lru_cache(maxsize=32)
@@ -234,10 +237,12 @@ def check_section(params) -> CheckSection:
         checks.append(Check("tracking.certificate", INCONCLUSIVE, cert.message))
     if a.d is not None and params.tracking.feedforward == "exact":
         ref = a.analytic["exact_feedforward_d"]
-        ok = ref * (1 - SOUNDNESS_RTOL) <= a.d <= ref * (1 + FF_TIGHTNESS)
+        upper = (W + W_FLOOR) / params.tracking.gamma * (1 + FF_TIGHTNESS)
+        ok = ref * (1 - SOUNDNESS_RTOL) <= a.d <= upper
         checks.append(Check("tracking.analytic", PASS if ok else FAIL,
                             f"certified d = {a.d:.6g} vs W/gamma = {ref:.6g} "
-                            f"(must lie in [W/gamma, {1 + FF_TIGHTNESS:g} W/gamma])"))
+                            f"(must lie in [W/gamma, {1 + FF_TIGHTNESS:g} (W + {W_FLOOR:g})/gamma]"
+                            f" = [{ref:.6g}, {upper:.6g}])"))
     if a.worst is not None and a.d is not None:
         sim = a.worst.limsup_rho
         ok = sim <= a.d * (1 + SOUNDNESS_RTOL)

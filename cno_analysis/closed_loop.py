@@ -94,9 +94,15 @@ def assess_closed_loop(params, formation_data: dict) -> tuple[Check, dict]:
     info.update(limits)
     if not reasons and not formation_data.get("stable", False):
         info["method"] = None
-        return Check("formation.closed_loop", FAIL,
-                     "the formation equilibrium is not a strict local minimum of Phi, so the "
-                     "coupled loop (a gradient flow of Phi once headings align) leaves it"), info
+        if formation_data.get("stability") == "saddle":
+            return Check("formation.closed_loop", FAIL,
+                         "the formation equilibrium is a saddle of Phi, so the coupled loop (a "
+                         "gradient flow of Phi once headings align) leaves it"), info
+        return Check("formation.closed_loop", INCONCLUSIVE,
+                     "no local certificate: the formation equilibrium is not a resolved strict "
+                     "local minimum of Phi (" + str(formation_data.get("stability_evidence"))
+                     + "); a degenerate minimum may still be stable, but not asymptotically "
+                       "by this argument"), info
     if not reasons:
         spec = formation_data.get("spectrum") or {}
         info.update(method="local: gradient flow of Phi + rigid translation",

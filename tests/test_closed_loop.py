@@ -67,10 +67,15 @@ def test_certificate_refuses_outside_its_assumptions(change, reason):
     assert any(reason in r for r in info["local_conditions_unmet"])
 
 
-def test_unstable_equilibrium_fails():
+def test_saddle_fails_and_a_degenerate_or_unresolved_minimum_is_inconclusive():
+    # a saddle: the gradient flow leaves it; a zero or unresolved smallest eigenvalue leaves
+    # the second-order test undecided (a quartic minimum is stable, not asymptotically)
     section, _ = _equilibrium(SCALABLE)
-    data = {**section.data, "stable": False}
-    assert closed_loop.assess_closed_loop(SCALABLE, data)[0].status == FAIL
+    saddle = {**section.data, "stable": False, "stability": "saddle"}
+    assert closed_loop.assess_closed_loop(SCALABLE, saddle)[0].status == FAIL
+    for kind in ("degenerate", "unresolved"):
+        data = {**section.data, "stable": False, "stability": kind, "stability_evidence": "x"}
+        assert closed_loop.assess_closed_loop(SCALABLE, data)[0].status == INCONCLUSIVE
 
 
 def test_simulated_formation_translates_rigidly_at_the_predicted_lag():

@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from cno_analysis.check import run_check
 from cno_analysis.formation import checks as C
 from cno_analysis.formation import equilibrium as E
+from cno_analysis import params
 from cno_analysis.params import DEFAULT
+from cno_analysis.status import FAIL, INCONCLUSIVE
 
 SCALABLE = DEFAULT.replace(potential={"c_a": 1.0, "l_a": 0.2, "c_r": 10.0, "l_r": 0.05})
 
@@ -82,3 +85,48 @@ def test_provider_is_registered():
     res = run_check(DEFAULT, providers=[("formation", C.check_section)])
     assert set(res.sections) == {"formation", "scalability"}
     assert res.verdict == "fail"      # catastrophic
+
+
+def test_collinear_saddle_fails_the_equilibrium_check():
+    # three robots on a line are stationary by symmetry and a saddle (bending lowers Phi)
+    from cno_analysis.formation import equilibrium as eqm
+    from cno_analysis.formation.checks import formation_section
+
+    p = params.DEFAULT.replace(formation={"n_robots": 3})
+    start = np.array([[-0.45, 0.0], [0.0, 0.0], [0.45, 0.0]])
+    eq = eqm.solve_equilibrium(p.potential, 3, 0.5, (0.0, 0.0), starts=[start], max_escapes=0)
+    sec = formation_section(p, eq)
+    assert eq.success and eq.spectrum.negative == 1
+    assert sec.data["stability"] == "saddle" and sec.data["stable"] is False
+    assert {c.name: c.status for c in sec.checks}["formation.equilibrium"] == FAIL
+
+
+@pytest.mark.parametrize("n, kind", [(24, "unresolved"), (30, "degenerate")])
+def test_soft_fig5_formations_are_not_passed_as_strict_minima(n, kind):
+    # Found by an independent audit: at N = 24 the solve stops (residual 2e-7, within its
+    # tolerance) where the smallest eigenvalue is 1.4e-6, but the exact equilibrium's is
+    # 6e-8, below the zero threshold; a Newton step exposes it. At N = 30 the lowest minimum has
+    # a flat (quartic) mode. Neither may pass formation.equilibrium or formation.closed_loop.
+    from cno_analysis import closed_loop
+
+    p = params.DEFAULT.replace(formation={"n_robots": n})
+    sec = closed_loop.check_section(p)
+    status = {c.name: c.status for c in sec.checks}
+    assert sec.data["stability"] == kind
+    assert status["formation.equilibrium"] == INCONCLUSIVE
+    assert status["formation.closed_loop"] == INCONCLUSIVE
+
+
+def test_unconverged_formation_reports_no_spacing():
+    from cno_analysis.formation import equilibrium as eqm
+    from cno_analysis.formation.checks import formation_section
+
+    p = params.DEFAULT.replace(formation={"n_robots": 6})
+    start = np.random.default_rng(0).uniform(-1, 1, (6, 2))
+    import dataclasses
+
+    eq = eqm.solve_equilibrium(p.potential, 6, 0.5, (0.0, 0.0), starts=[start])
+    eq = dataclasses.replace(eq, status=eqm.NOT_CONVERGED)   # as a solve that ran out would
+    sec = formation_section(p, eq)
+    assert sec.data["min_spacing"] is None and sec.data["safe_separation"] is None
+    assert [c.status for c in sec.checks] == [INCONCLUSIVE]

@@ -13,7 +13,6 @@ A solve that does not reach its residual tolerance makes its check ``inconclusiv
 
 from __future__ import annotations
 
-import math
 
 from ..status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 from . import equilibrium as eqm
@@ -23,6 +22,57 @@ __all__ = ["CHECK_NS", "formation_section", "scalability_section", "check_sectio
 
 #: Robot counts of the curve ``check`` computes (kept short: ``check`` must stay quick).
 CHECK_NS = (2, 5, 10, 20, 30, 50)
+#: The smallest Hessian eigenvalue counts as resolved when one Newton step from the reported
+#: equilibrium changes it by at most this fraction (the solve stops at a residual, not at the
+#: exact stationary point, and a soft mode's eigenvalue moves with it).
+EIGEN_RESOLUTION = 0.5
+
+
+def _newton_step_spectrum(eq: eqm.Equilibrium, pot, alpha1, reference):
+    """Spectrum of Phi's Hessian one (projected) Newton step from ``eq.positions``, and the
+    step's length: where the equilibrium would be if the solve had gone on."""
+    import numpy as np
+
+    P = eq.positions
+    n = P.shape[0]
+    if 2 * n > eqm.DENSE_SPECTRUM_MAX:
+        return None, None
+    t = eqm.phi_terms(P, pot, alpha1, reference, sparse=False)
+    H = t.hessian.toarray() if hasattr(t.hessian, "toarray") else np.asarray(t.hessian)
+    Q = eqm.symmetry_modes(P, alpha1, reference)
+    Pr = np.eye(2 * n) - Q @ Q.T
+    w, V = np.linalg.eigh(Pr @ H @ Pr + (Q @ Q.T) * (1.0 + np.abs(H).sum(axis=1).max()))
+    g = V.T @ (Pr @ t.gradient)
+    keep = np.ones_like(w, dtype=bool)
+    keep[np.argsort(w)[-Q.shape[1]:] if Q.shape[1] else []] = False
+    step = -(V[:, keep] @ (g[keep] / w[keep]))
+    moved = P + step.reshape(n, 2)
+    return eqm.hessian_spectrum(moved, pot, alpha1, reference), float(np.linalg.norm(step))
+
+
+def classify_minimum(eq: eqm.Equilibrium, pot, alpha1, reference) -> tuple[str, str]:
+    """``("strict_minimum" | "saddle" | "degenerate" | "unresolved", why)`` for a converged
+    equilibrium: a negative projected eigenvalue is a saddle; a zero one (beyond the
+    symmetries) leaves the second-order test undecided (degenerate); a positive smallest one
+    counts only if a Newton step toward the exact equilibrium keeps it positive and within
+    :data:`EIGEN_RESOLUTION` of itself (else unresolved)."""
+    spec = eq.spectrum
+    if spec is None:
+        return "unresolved", "no spectrum"
+    if spec.negative:
+        return "saddle", f"{spec.negative} negative eigenvalue(s)"
+    if spec.zero:
+        return "degenerate", (f"{spec.zero} zero eigenvalue(s) beyond the symmetries: the "
+                              "second-order test cannot decide")
+    after, length = _newton_step_spectrum(eq, pot, alpha1, reference)
+    if after is None:
+        return "strict_minimum", "smallest eigenvalue from Lanczos, not re-checked"
+    lam, lam2 = spec.min_eigenvalue, after.min_eigenvalue
+    ok = (after.negative == 0 and after.zero == 0
+          and abs(lam2 - lam) <= EIGEN_RESOLUTION * lam)
+    why = (f"one Newton step ({length:.2g}) toward the exact equilibrium moves the smallest "
+           f"eigenvalue from {lam:.3g} to {lam2:.3g}")
+    return ("strict_minimum" if ok else "unresolved"), why
 
 
 def _reference(params):
@@ -38,17 +88,27 @@ def formation_section(params, eq: eqm.Equilibrium | None = None) -> CheckSection
         eq = eqm.solve_equilibrium(pot, n, f.alpha1, _reference(params), seed=params.scenario.seed)
     need = 2.0 * f.robot_radius
     stats = eq.spacing
-    safe = bool(n < 2 or stats.min_spacing >= need)
+    known = eq.success and n >= 2   # numbers of an unconverged solve are not reported
+    # every converged descent is a formation the swarm can settle in, not only the lowest
+    found = [r["min_spacing"] for r in eq.starts
+             if r.get("status") == eqm.CONVERGED and r.get("min_spacing") is not None]
+    worst_found = min(found, default=stats.min_spacing)
+    safe = (bool(n < 2 or min(stats.min_spacing, worst_found) >= need)
+            if (eq.success or n < 2) else None)
+    kind, kind_why = (classify_minimum(eq, pot, f.alpha1, _reference(params)) if eq.success
+                      else ("unresolved", "not converged"))
     data = {
         "n_robots": n,
-        "min_spacing": stats.min_spacing if n >= 2 else None,
-        "mean_nearest_spacing": stats.mean_nearest_spacing if n >= 2 else None,
-        "stable": eq.stable,
+        "min_spacing": stats.min_spacing if known else None,
+        "mean_nearest_spacing": stats.mean_nearest_spacing if known else None,
+        "stable": kind == "strict_minimum",
+        "stability": kind,
+        "stability_evidence": kind_why,
         "safe_separation": safe,
         "status": eq.status,
         "residual": eq.residual,
         "residual_tolerance": eq.tolerance,
-        "median_nearest_spacing": stats.median_nearest_spacing if n >= 2 else None,
+        "median_nearest_spacing": stats.median_nearest_spacing if known else None,
         "required_spacing": need,
         "radius": stats.radius,
         "phi": eq.phi,
@@ -61,6 +121,7 @@ def formation_section(params, eq: eqm.Equilibrium | None = None) -> CheckSection
         "max_cutoff_force_jump": max((c.force_jump for c in eq.cutoff), default=0.0),
         "starts": eq.starts,
         "distinct_minima": eq.distinct_minima,
+        "worst_found_min_spacing": worst_found if known else None,
         "positions": eq.positions.tolist(),
     }
     checks = []
@@ -72,17 +133,25 @@ def formation_section(params, eq: eqm.Equilibrium | None = None) -> CheckSection
     spec_txt = (f"Hessian of Phi: {spec.negative} negative, {spec.zero} zero, {spec.positive} "
                 f"positive eigenvalues after projecting {spec.projected} symmetry mode(s); "
                 f"smallest {spec.min_eigenvalue:.3g}") if spec else "no spectrum"
+    status = {"strict_minimum": PASS, "saddle": FAIL}.get(kind, INCONCLUSIVE)
+    verdict_txt = {"strict_minimum": "a strict local minimum of Phi",
+                   "saddle": "a saddle of Phi, not a minimum",
+                   "degenerate": "a degenerate stationary point (stable or not: undecided)",
+                   "unresolved": "the sign of the smallest eigenvalue is not resolved at this "
+                                 "residual"}[kind]
     checks.append(Check(
-        "formation.equilibrium", PASS if eq.stable else FAIL,
+        "formation.equilibrium", status,
         f"N = {n}, alpha1 = {f.alpha1:g}: ||grad Phi||_inf = {eq.residual:.2g} "
-        f"(<= {eq.tolerance:.2g}); {spec_txt}; "
-        + ("a strict local minimum of Phi" if eq.stable else "not a strict local minimum")))
+        f"(<= {eq.tolerance:.2g}); {spec_txt}; {kind_why}; {verdict_txt}"))
     if n >= 2:
+        others = (f"; the other converged starts' formations: smallest spacing "
+                  f"{worst_found:.4g}" if len(found) > 1 else "")
         checks.append(Check(
             "formation.safe_separation", PASS if safe else FAIL,
-            f"predicted minimum spacing {stats.min_spacing:.4g} "
-            f"{'>=' if safe else '<'} 2 robot_radius = {need:.4g} at N = {n} "
-            f"(mean nearest-neighbour spacing {stats.mean_nearest_spacing:.4g})"))
+            f"predicted minimum spacing {stats.min_spacing:.4g} (lowest-Phi equilibrium of "
+            f"{len(eq.starts)} starts{others}) {'>=' if safe else '<'} 2 robot_radius = "
+            f"{need:.4g} at N = {n} (mean nearest-neighbour spacing "
+            f"{stats.mean_nearest_spacing:.4g}); other local minima may exist"))
     return CheckSection("formation", data, checks)
 
 

@@ -1259,7 +1259,9 @@ def solve_equilibrium(potential, n_robots: int, alpha1: float = math.inf,
     results = [minimize_phi(s, potential, alpha1, reference, rtol=rtol, method=method,
                             backend=backend) for s in starts]
     records = [{"phi": r.phi, "residual": r.residual, "status": r.status,
-                "iterations": r.iterations, "method": r.method} for r in results]
+                "iterations": r.iterations, "method": r.method,
+                "min_spacing": spacing_stats(r.positions).min_spacing if n_robots >= 2 else None}
+               for r in results]
     good = [r for r in results if r.success]
     phis = sorted(r.phi for r in good)
     distinct = sum(1 for a, b in zip([None] + phis[:-1], phis)
@@ -1279,7 +1281,8 @@ def solve_equilibrium(potential, n_robots: int, alpha1: float = math.inf,
                              rtol=rtol, method=method, backend=backend) for sgn in (1.0, -1.0)]
         cand = [c for c in cand if c.success and c.phi < best.phi]
         records.extend({"phi": c.phi, "residual": c.residual, "status": c.status,
-                        "iterations": c.iterations, "method": c.method + " (saddle escape)"}
+                        "iterations": c.iterations, "method": c.method + " (saddle escape)",
+                        "min_spacing": spacing_stats(c.positions).min_spacing}
                        for c in cand)
         if not cand:
             break

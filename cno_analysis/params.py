@@ -20,6 +20,8 @@ from typing import Any
 from .errors import InputError, ParameterError
 
 __all__ = [
+    "MAX_ROBOTS",
+    "COORDINATE_BOUND",
     "PotentialParams",
     "TrackingParams",
     "FormationParams",
@@ -39,6 +41,13 @@ __all__ = [
 
 INF = math.inf
 
+
+#: Largest swarm accepted (the simulator is built and benchmarked to 1e5 robots; 1e6 take about
+#: 5 GiB); beyond it arrays of the state alone exhaust this machine.
+MAX_ROBOTS = 1_000_000
+#: |x|, |y| of given positions: the simulator treats states beyond this as diverged
+#: (``simulate.tolerances.DIVERGENCE_BOUND`` is this number).
+COORDINATE_BOUND = 1e6
 
 @dataclass(frozen=True)
 class PotentialParams:
@@ -219,11 +228,13 @@ def _nonnegative(fq: str, v: Any) -> float:
     return x
 
 
-def _integer(fq: str, v: Any, minimum: int) -> int:
+def _integer(fq: str, v: Any, minimum: int, maximum: int | None = None) -> int:
     if isinstance(v, bool) or not isinstance(v, int):
         raise ParameterError(fq, v, "must be an integer")
     if v < minimum:
         raise ParameterError(fq, v, f"must be >= {minimum}")
+    if maximum is not None and v > maximum:
+        raise ParameterError(fq, v, f"must be <= {maximum}")
     return int(v)
 
 
@@ -251,7 +262,8 @@ def _vector_list(fq: str, v: Any, n: int, minimum: int) -> tuple[tuple[float, ..
     if not isinstance(v, (list, tuple)):
         raise ParameterError(fq, v, f"must be a list of [{n} numbers] entries")
     if len(v) < minimum:
-        raise ParameterError(fq, v, f"must have at least {minimum} entries")
+        raise ParameterError(fq, v, f"must have at least {minimum} "
+                                    f"{'entry' if minimum == 1 else 'entries'}")
     return tuple(_vector(f"{fq}[{i}]", row, n) for i, row in enumerate(v))
 
 
@@ -299,7 +311,8 @@ def _formation(d: dict) -> FormationParams:
     return FormationParams(
         alpha1=_positive("formation.alpha1", d.get("alpha1", p.alpha1)),
         alpha2=_nonnegative("formation.alpha2", d.get("alpha2", p.alpha2)),
-        n_robots=_integer("formation.n_robots", d.get("n_robots", p.n_robots), 1),
+        n_robots=_integer("formation.n_robots", d.get("n_robots", p.n_robots), 1,
+                          MAX_ROBOTS),
         robot_radius=_nonnegative("formation.robot_radius",
                                   d.get("robot_radius", p.robot_radius)),
     )
@@ -326,13 +339,19 @@ def _scenario(d: dict) -> ScenarioParams:
     duration = _positive("scenario.duration", d.get("duration", p.duration))
     dt = _positive("scenario.dt", d.get("dt", p.dt))
     if dt > duration:
-        raise ParameterError("scenario.dt", d.get("dt"),
-                             f"must be <= scenario.duration = {duration}")
+        raise ParameterError("scenario.dt", dt, f"must be <= scenario.duration = {duration}")
     seed = _integer("scenario.seed", d.get("seed", p.seed), 0)
     initial_state = None
     if "initial_state" in d:
         initial_state = _vector_list("scenario.initial_state", d["initial_state"], 3, 1)
+        for i, row in enumerate(initial_state):
+            if max(abs(row[0]), abs(row[1])) > COORDINATE_BOUND:
+                raise ParameterError(f"scenario.initial_state[{i}]", list(row),
+                                     f"x and y must lie within +-{COORDINATE_BOUND:g}")
     region = _vector("scenario.initial_region", d.get("initial_region", p.initial_region), 4)
+    if max(abs(x) for x in region) > COORDINATE_BOUND:
+        raise ParameterError("scenario.initial_region", list(region),
+                             f"must lie within +-{COORDINATE_BOUND:g}")
     if not (region[0] < region[1] and region[2] < region[3]):
         raise ParameterError("scenario.initial_region", d.get("initial_region"),
                              "must be [xmin, xmax, ymin, ymax] with xmin < xmax and ymin < ymax")
@@ -466,7 +485,7 @@ def load(path: str | Path | None) -> Params:
         return DEFAULT
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")   # a leading BOM is not TOML's business
     except FileNotFoundError:
         raise InputError(f"{p}: no such file") from None
     except IsADirectoryError:

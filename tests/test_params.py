@@ -78,6 +78,12 @@ BAD = [
     ("[obstacle_avoidance]\nangle_range = [3, 2]\n", "obstacle_avoidance.angle_range", "low <= high"),
     ("[obstacle_avoidance]\ndetection_distance = -1\n", "obstacle_avoidance.detection_distance", ">= 0"),
     ("potential = 3\n", "potential", "must be a table"),
+    ("[formation]\nn_robots = 1000000000000\n", "formation.n_robots", "must be <= 1000000"),
+    ("[scenario]\ninitial_state = [[0, 0, 0], [1e200, 0, 0]]\n", "scenario.initial_state[1]",
+     "within +-1e+06"),
+    ("[scenario]\ninitial_region = [-1e9, 1e9, 0, 1]\n", "scenario.initial_region",
+     "within +-1e+06"),
+    ("[scenario]\nduration = 0.005\n", "scenario.dt", "got 0.01"),
 ]
 
 
@@ -103,3 +109,15 @@ def test_malformed_and_missing_files(tmp_path):
     binary.write_bytes(b"\xff\xfe\x00")
     with pytest.raises(InputError, match="cannot read"):
         params.load(binary)
+
+
+def test_a_leading_byte_order_mark_is_accepted(tmp_path):
+    f = tmp_path / "bom.toml"
+    f.write_bytes(b"\xef\xbb\xbf[potential]\nc_a = 1.5\n")
+    assert params.load(f).potential.c_a == 1.5
+
+
+def test_the_simulator_diverges_where_params_stop_accepting_positions():
+    from cno_analysis.simulate import tolerances
+
+    assert tolerances.DIVERGENCE_BOUND == params.COORDINATE_BOUND

@@ -141,3 +141,9 @@ def test_large_swarm_bound_shortcut_is_safe_and_exact_when_it_matters(monkeypatc
     assert big["limit_kind"] == "exact"
     assert big["lambda_max"] == pytest.approx(exact, rel=1e-7)
     assert not big["within_limits"] and warnings
+
+
+def test_a_duration_that_is_not_a_whole_number_of_steps_is_reported():
+    r = _run(params.DEFAULT.replace(formation={"n_robots": 2}), 0.3, 1.0)
+    assert r.summary["steps"] == 3
+    assert any("ends at t = 0.9" in w for w in r.warnings)

@@ -67,7 +67,8 @@ class SimulationResult:
         Where a diverged run stopped (-1 otherwise).
     warnings : list of str
         ``scenario.dt`` beyond RK4's stability limits at the final configuration
-        (:mod:`cno_analysis.simulate.step_stability`); ``simulate`` prints them on stderr.
+        (:mod:`cno_analysis.simulate.step_stability`), or a duration that is not a whole
+        number of steps; ``simulate`` prints them on stderr.
     """
 
     t: np.ndarray
@@ -407,6 +408,9 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
     if np.all(np.isfinite(q)):
         ref_end = _pack(ref, t_end)
         stability, warnings = step_stability(params, q, ref_end[:2], ref_end[2:])
+    if abs(steps * dt - sc.duration) > 1e-9 * sc.duration:
+        warnings.append(f"scenario.duration = {sc.duration:g} is not a whole number of steps of "
+                        f"dt = {dt:g}: the run has {steps} steps and ends at t = {steps * dt:g}")
     summary = metrics.summary(n, t_end, k_done, q, wall, stability)
     return SimulationResult(
         t=t_arr, state=state, desired=desired, reference=reference_arr, summary=summary,

@@ -6,10 +6,12 @@ or ``tests/test_simulate*.py`` writes a bare threshold.
 
 from __future__ import annotations
 
+from ..params import COORDINATE_BOUND
+
 #: A state component whose magnitude exceeds this is taken as divergence (the paper's scenarios
 #: live in a box of a few tens of units; 1e6 is far outside any bounded motion, eq. 5, yet far
 #: below where float64 loses the unit-scale resolution of the dynamics).
-DIVERGENCE_BOUND = 1e6
+DIVERGENCE_BOUND = COORDINATE_BOUND
 
 #: Verlet skin added to the interaction radius of the neighbour list, as a fraction of that
 #: radius. The list stays exact while every robot has moved less than half the skin since the

@@ -291,19 +291,27 @@ def run_all(directory: Path | None = None, *, jobs: int = 2,
         Called with one line per finished script.
     """
     scripts = claim_scripts(directory)
+    # a claim listed in claims.md without its script still gets a verdict: inconclusive
+    listed = claim_ids(directory or proofs_dir())
+    items = [(cid, scripts.get(cid)) for cid in listed] + [
+        (cid, path) for cid, path in scripts.items() if cid not in listed]
     done = [0]
 
     def one(item):
         cid, path = item
-        run = run_claim_script(path, timeout)
+        if path is None:
+            v = unavailable(cid, "(no script)", f"proofs/claim_{cid}.py is missing")
+            run = ScriptRun(cid, False, v, 0.0, "missing script")
+        else:
+            run = run_claim_script(path, timeout)
         done[0] += 1
         if progress is not None:
-            progress(f"[{done[0]}/{len(scripts)}] {cid}: {run.verdict.verdict} "
+            progress(f"[{done[0]}/{len(items)}] {cid}: {run.verdict.verdict} "
                      f"({run.wall_time_s:.1f} s)")
         return run
 
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        runs = list(pool.map(one, scripts.items()))
+        runs = list(pool.map(one, items))
     return ProveResult(runs)
 
 
@@ -314,7 +322,9 @@ def format_table(result: ProveResult) -> str:
     lines = [f"{'claim'.ljust(width)}  {'verdict'.ljust(vw)}  why", "-" * (width + vw + 44)]
     for r in result.runs:
         c = r.verdict
-        why = c.summary or (c.condition or "")
+        why = c.summary or ""
+        if c.verdict == HOLDS_UNDER:
+            why = f"under {c.condition}" + (f": {why}" if why else "")
         lines.append(f"{r.id.ljust(width)}  {c.verdict.ljust(vw)}  {why}")
     counts = {v: sum(c.verdict == v for c in result.claims) for v in VERDICTS}
     lines.append("")

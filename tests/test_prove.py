@@ -232,6 +232,19 @@ def test_runner_records_a_failing_script_as_not_run(tmp_path):
     assert "boom" in res.by_id()["bad"].evidence["reason"]
 
 
+def test_a_listed_claim_without_a_script_is_inconclusive_not_dropped(tmp_path):
+    (tmp_path / "claims.md").write_text("## `good` a claim\n\n## `gone` another\n")
+    (tmp_path / "claim_good.py").write_text(textwrap.dedent("""
+        from cno_analysis.prove import ClaimVerdict, emit
+        emit(ClaimVerdict("good", "s", "holds-under", "c", {"x": 1}))
+    """))
+    res = prove.run_all(tmp_path, jobs=1)
+    assert [r.id for r in res.runs] == ["good", "gone"] and not res.all_ran
+    assert res.by_id()["gone"].verdict == prove.INCONCLUSIVE
+    assert "claim_gone.py is missing" in res.by_id()["gone"].evidence["reason"]
+    assert "under c" in prove.format_table(res)
+
+
 @pytest.mark.parametrize("kwargs", [
     dict(verdict="holds-under", condition=None, evidence={}),
     dict(verdict="holds", condition="x", evidence={}),

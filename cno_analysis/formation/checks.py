@@ -171,10 +171,14 @@ def scalability_section(params, ns=CHECK_NS) -> CheckSection:
     pts = {p.n_robots: p for p in curve.points}
     small = pts[min(pts)]
     here = pts.get(f.n_robots)
-    shrink = (f"; median nearest spacing {small.median_nearest_spacing:.4g} at N = "
-              f"{small.n_robots}, {here.median_nearest_spacing:.4g} at N = {f.n_robots}"
+    shrink = (f"; curve (one start per N, so its minimum at N = {f.n_robots} may differ from "
+              f"the formation section's best of several): median nearest spacing "
+              f"{small.median_nearest_spacing:.4g} at N = {small.n_robots}, "
+              f"{here.median_nearest_spacing:.4g} at N = {f.n_robots}"
               if here and here.status == eqm.CONVERGED else "")
-    unsafe = (f"; below 2 robot_radius = {need:.3g} from N = {unsafe_n}" if unsafe_n else "")
+    unsafe = (f"; the first sampled N (of {', '.join(map(str, n_list))}) whose equilibrium is "
+              f"below 2 robot_radius = {need:.3g}: N = {unsafe_n} (unsafe minima may exist at "
+              f"smaller N)" if unsafe_n else "")
     if h.h_stable:
         checks = [Check("scalability.h_stability", PASS,
                         f"H-stable ({h.case}): {h.reason}{shrink}{unsafe}")]

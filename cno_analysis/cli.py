@@ -13,6 +13,7 @@ import sys
 from typing import Sequence
 
 from .errors import CnoError, InputError
+from .outdir import check_output_dir
 
 __all__ = ["main", "build_parser"]
 
@@ -118,6 +119,7 @@ def _cmd_simulate(args) -> int:
     from . import params as params_mod
 
     params = params_mod.load(args.scenario)  # refuse bad input before the heavy imports
+    check_output_dir(args.out, kind="simulate")  # ... and an unusable --out before the run
     from .simulate import simulate, write_outputs
 
     result = simulate(params)
@@ -154,6 +156,7 @@ def _cmd_report(args) -> int:
     from . import params as params_mod
 
     params = params_mod.load(args.file)  # refuse bad input before the heavy imports
+    check_output_dir(args.out, kind="report", inputs=[args.file] if args.file else [])
     from .report.build import build_report
     from .status import PASS
 

@@ -113,8 +113,8 @@ def test_write_is_atomic_and_replaces_the_directory(tmp_path, monkeypatch, cheap
     monkeypatch.setattr(build, "SECTION_BUILDERS", [("verdict", build._section_verdict)])
     rep = build.gather(params_mod.DEFAULT)
     out = tmp_path / "r"
-    out.mkdir()
-    (out / "stale.txt").write_text("old")
+    build.write_report(rep, out)             # an earlier report ...
+    (out / "stale.txt").write_text("old")    # ... with a leftover in it
     build.write_report(rep, out)
     assert not (out / "stale.txt").exists()
     assert [x.name for x in tmp_path.iterdir()] == ["r"]  # no temporary left behind

@@ -32,6 +32,7 @@ import numpy as np
 from .. import params as params_mod
 from ..check import CheckResult, run_check
 from ..errors import InputError
+from ..interrupt import reraise_if_interrupted
 from ..status import PASS
 
 __all__ = ["REPORT_SCHEMA", "PAPER_SCENARIOS", "Section", "Report", "gather", "build_report",
@@ -392,7 +393,8 @@ def _section_formation(ctx: _Context) -> Section:
     if isinstance(cl, dict):
         unmet = cl.get("local_conditions_unmet") or []
         s.table.append(("coupled loop (formation.closed_loop)",
-                        f"{cl.get('method')}; tracking bound {_fmt(cl.get('tracking_bound'))}; "
+                        f"{cl.get('method') or 'no certificate'}; tracking bound "
+                        f"{_fmt(cl.get('tracking_bound'))}; "
                         f"transverse rate {_fmt(cl.get('transverse_rate'))}; RK4 step limit "
                         f"{_fmt(cl.get('rk4_dt_limit'))}"
                         + (f"; local conditions not met: {'; '.join(map(str, unmet))}"
@@ -712,7 +714,9 @@ def gather(params, *, source: str | None = None,
             continue
         try:
             sections.append(build(ctx))
+            reraise_if_interrupted()   # Ctrl-C swallowed by a fallback inside the analysis
         except Exception as exc:  # noqa: BLE001 - a failed analysis is shown, never invented
+            reraise_if_interrupted()
             last = traceback.extract_tb(exc.__traceback__)[-1]
             sections.append(Section(key, key, available=False,
                                     reason=f"the analysis raised {type(exc).__name__}: {exc} "
@@ -728,24 +732,29 @@ def gather(params, *, source: str | None = None,
 def write_report(report: Report, out_dir) -> Path:
     """Write ``report`` to ``out_dir`` atomically (temporary directory, then rename).
 
+    ``out_dir`` is replaced whole, so it must be new, empty or an earlier report
+    (:func:`cno_analysis.outdir.check_output_dir`, checked again here because the directory may
+    have changed while the report was gathered).
+
     Raises
     ------
     InputError
-        ``out_dir`` exists and is not a directory, or its parent cannot be written.
+        ``out_dir`` is refused by ``check_output_dir`` or cannot be written.
     """
     import json
 
+    from ..outdir import check_output_dir, current_umask
     from . import html, markdown
 
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a directory")
-    parent = out.resolve().parent
+    out = check_output_dir(out_dir, kind="report", option="out_dir",
+                           inputs=[report.source] if report.source else [])
+    parent = out.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
     except OSError as exc:
         raise InputError(f"{out}: cannot write the report: {exc}") from None
+    old = None
     try:
         (tmp / "figures").mkdir()
         for name, png in report.figures.items():
@@ -754,18 +763,32 @@ def write_report(report: Report, out_dir) -> Path:
             json.dumps(report.to_dict(), indent=1, allow_nan=False) + "\n", encoding="utf-8")
         (tmp / "report.md").write_text(markdown.render(report), encoding="utf-8")
         (tmp / "report.html").write_text(html.render(report), encoding="utf-8")
-        os.chmod(tmp, 0o755)
-        old = None
+        # mkdtemp makes it 0700; give it the mode a plain mkdir would
+        os.chmod(tmp, 0o777 & ~current_umask())
         if out.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".old", dir=parent))
             os.rmdir(old)
             os.rename(out, old)
-        os.rename(tmp, out)
+        try:
+            os.rename(tmp, out)
+            tmp = None
+        except BaseException:
+            if old is not None:
+                # put the earlier report back; if even that fails, keep it under its
+                # temporary name rather than delete it
+                keep, old = old, None
+                try:
+                    os.rename(keep, out)
+                except OSError:
+                    pass
+            raise
+    except PermissionError as exc:
+        raise InputError(f"{out}: cannot write the report: {exc}") from None
+    finally:
+        if tmp is not None:  # a failed or interrupted write leaves no temporary behind
+            shutil.rmtree(tmp, ignore_errors=True)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out
 
 

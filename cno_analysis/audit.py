@@ -11,13 +11,14 @@ formula is restated here.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from .model import symbolic as sym
-from .status import FAIL, PASS, Check, CheckSection
+from .status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 
 __all__ = ["AuditResult", "audit_equations", "check_section", "MATCH_RTOL"]
 
@@ -156,6 +157,14 @@ def check_section(params) -> CheckSection:
     """The ``audit`` section of ``check`` (CONTRACT.md s. 2)."""
     result = audit_equations(params.potential)
     ok = result.corrected_matches_eq7
+    if not (math.isfinite(result.eq6_max_rel_error)
+            and math.isfinite(result.corrected_max_rel_error)):
+        # e.g. c_a = c_r = 1e300: the comparison itself overflows, which proves nothing
+        check = Check("audit.eq6_vs_eq7", INCONCLUSIVE,
+                      "the comparison of eq. 6 and eq. 7 is not finite for this parameter set "
+                      f"(max relative errors {result.eq6_max_rel_error}, "
+                      f"{result.corrected_max_rel_error})")
+        return CheckSection("audit", result.to_dict(), [check])
     check = Check(
         "audit.eq6_vs_eq7",
         PASS if ok else FAIL,

@@ -35,3 +35,12 @@ def test_audit_would_detect_a_correct_paper():
     theta = [1.0, 1.0, 1.0, 0.1]
     corrected = audit._neg_grad(sym.pair_potential())
     assert audit._max_rel_error(corrected, sym.pair_force_eq7_printed(), [d], [theta]) <= audit.MATCH_RTOL
+
+
+def test_an_overflowing_parameter_set_is_inconclusive_not_a_failed_audit():
+    from cno_analysis import audit as audit_mod
+    from cno_analysis.params import DEFAULT
+    from cno_analysis.status import INCONCLUSIVE
+
+    sec = audit_mod.check_section(DEFAULT.replace(potential={"c_a": 1e300, "c_r": 1e300}))
+    assert [c.status for c in sec.checks] == [INCONCLUSIVE]

@@ -4,6 +4,7 @@ Baselines measured in the same run:
 - warm: a plain numpy + scipy.brentq computation of r* and the radial curvature (what a user
   would write by hand, with none of the toolkit's cross-checks);
 - cold: ``python -c "import numpy, casadi"``, the unavoidable import cost.
+Also times a cold check of a tracking parameter set the proposal store has never seen.
 
 Run: ``python benchmarks/bench_check.py``. Goal (issue 2): warm pairwise part < 50 ms, cold
 ``cno-analysis check`` < 2 s.
@@ -12,6 +13,7 @@ Run: ``python benchmarks/bench_check.py``. Goal (issue 2): warm pairwise part < 
 from __future__ import annotations
 
 import math
+import os
 import statistics
 import subprocess
 import sys
@@ -62,6 +64,23 @@ def main():
     print(f"cold `cno-analysis check --json` (all sections present): best {cold:.2f} s, median "
           f"{cold_med:.2f} s (goal < 2 s)")
     print(f"  import numpy+casadi baseline: {imp:.2f} s; ratio {cold / imp:.1f}")
+    # a tracking parameter set never seen before: the proposal store misses, so the check
+    # imports cvxpy and solves the SOS and LMI programs (then stores them for the next run)
+    import random
+    import tempfile
+
+    times = []
+    for _ in range(3):
+        k = round(random.uniform(2.0, 9.0), 6)
+        with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as fh:
+            fh.write(f"[tracking]\nk = {k}\n")
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "cno_analysis", "check", fh.name, "--json"],
+                       capture_output=True, check=False)
+        times.append(time.perf_counter() - t0)
+        os.unlink(fh.name)
+    print(f"cold check of a never-seen tracking set (solves SOS/LMI, imports cvxpy): best "
+          f"{min(times):.2f} s, median {statistics.median(times):.2f} s")
 
 
 if __name__ == "__main__":

@@ -33,7 +33,7 @@ __all__ = ["DENSE_MAX", "stiffness_matrix", "largest_eigenvalue", "gershgorin_bo
 
 #: Up to this many unknowns the spectrum is computed densely; above, a Gershgorin bound first
 #: and ARPACK's Lanczos only when the bound cannot settle the question.
-DENSE_MAX = 2000
+DENSE_MAX = 400
 
 
 def stiffness_matrix(P, potential, alpha1: float, reference, headings=None):

@@ -180,8 +180,11 @@ def scalability_section(params, ns=CHECK_NS) -> CheckSection:
               f"below 2 robot_radius = {need:.3g}: N = {unsafe_n} (unsafe minima may exist at "
               f"smaller N)" if unsafe_n else "")
     if h.h_stable:
+        vacuous = (" (H-stability bounds the energy per robot from below; it does not keep "
+                   "robots apart, and here they are too close from the smallest N on: see "
+                   "formation.safe_separation)" if unsafe_n == min(n_list) else "")
         checks = [Check("scalability.h_stability", PASS,
-                        f"H-stable ({h.case}): {h.reason}{shrink}{unsafe}")]
+                        f"H-stable ({h.case}): {h.reason}{shrink}{unsafe}{vacuous}")]
     else:
         checks = [Check("scalability.h_stability", FAIL,
                         f"catastrophic ({h.case}): {h.reason}; the energy per robot is "

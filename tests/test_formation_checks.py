@@ -130,3 +130,37 @@ def test_unconverged_formation_reports_no_spacing():
     sec = formation_section(p, eq)
     assert sec.data["min_spacing"] is None and sec.data["safe_separation"] is None
     assert [c.status for c in sec.checks] == [INCONCLUSIVE]
+
+
+def test_lanczos_spectrum_agrees_with_the_dense_one(monkeypatch):
+    # the sparse path (above DENSE_SPECTRUM_MAX unknowns) was untested: compare on N = 40
+    from cno_analysis.formation import equilibrium as eqm
+
+    eq = eqm.solve_equilibrium(params.DEFAULT.potential, 40, 0.5, (0.0, 0.0))
+    dense = eqm.hessian_spectrum(eq.positions, params.DEFAULT.potential, 0.5, (0.0, 0.0))
+    monkeypatch.setattr(eqm, "DENSE_SPECTRUM_MAX", 20)
+    lanczos = eqm.hessian_spectrum(eq.positions, params.DEFAULT.potential, 0.5, (0.0, 0.0))
+    assert lanczos.method.startswith("Lanczos") and dense.method == "dense eigvalsh"
+    assert lanczos.max_eigenvalue == pytest.approx(dense.max_eigenvalue, rel=1e-8)
+    assert lanczos.min_eigenvalue == pytest.approx(dense.min_eigenvalue, rel=1e-6, abs=1e-9)
+    assert (lanczos.negative, lanczos.zero) == (dense.negative, dense.zero)
+
+
+@pytest.mark.parametrize("failure", ["no_inertia", "no_convergence"])
+def test_an_undetermined_sparse_spectrum_leaves_the_stability_unresolved(monkeypatch, failure):
+    import scipy.sparse.linalg as spla
+
+    from cno_analysis.formation import equilibrium as eqm
+    from cno_analysis.formation.checks import formation_section
+
+    monkeypatch.setattr(eqm, "DENSE_SPECTRUM_MAX", 20)
+    if failure == "no_inertia":     # LDL^T does not prove H + tau I positive definite
+        monkeypatch.setattr(eqm, "_cholesky", lambda H, tau: None)
+    else:
+        def stuck(*args, **kwargs):
+            raise spla.ArpackNoConvergence("no convergence", np.zeros(0), np.zeros((0, 0)))
+        monkeypatch.setattr(spla, "eigsh", stuck)
+    p = params.DEFAULT.replace(formation={"n_robots": 40})
+    sec = formation_section(p)
+    assert sec.data["spectrum"] is None and sec.data["stability"] == "unresolved"
+    assert {c.name: c.status for c in sec.checks}["formation.equilibrium"] == INCONCLUSIVE

@@ -26,6 +26,9 @@ CHECK_NS = (2, 5, 10, 20, 30, 50)
 #: equilibrium changes it by at most this fraction (the solve stops at a residual, not at the
 #: exact stationary point, and a soft mode's eigenvalue moves with it).
 EIGEN_RESOLUTION = 0.5
+#: Above the dense size the smallest eigenvalue is not re-checked by a Newton step, so it must
+#: be at least this fraction of the largest to count as positive.
+LANCZOS_SEPARATION = 1e-4
 
 
 def _newton_step_spectrum(eq: eqm.Equilibrium, pot, alpha1, reference):
@@ -41,11 +44,9 @@ def _newton_step_spectrum(eq: eqm.Equilibrium, pot, alpha1, reference):
     H = t.hessian.toarray() if hasattr(t.hessian, "toarray") else np.asarray(t.hessian)
     Q = eqm.symmetry_modes(P, alpha1, reference)
     Pr = np.eye(2 * n) - Q @ Q.T
-    w, V = np.linalg.eigh(Pr @ H @ Pr + (Q @ Q.T) * (1.0 + np.abs(H).sum(axis=1).max()))
-    g = V.T @ (Pr @ t.gradient)
-    keep = np.ones_like(w, dtype=bool)
-    keep[np.argsort(w)[-Q.shape[1]:] if Q.shape[1] else []] = False
-    step = -(V[:, keep] @ (g[keep] / w[keep]))
+    # the symmetry modes are lifted to a large eigenvalue, so the step has no component on them
+    M = Pr @ H @ Pr + (Q @ Q.T) * (1.0 + np.abs(H).sum(axis=1).max())
+    step = -np.linalg.solve(M, Pr @ t.gradient)
     moved = P + step.reshape(n, 2)
     return eqm.hessian_spectrum(moved, pot, alpha1, reference), float(np.linalg.norm(step))
 
@@ -66,7 +67,11 @@ def classify_minimum(eq: eqm.Equilibrium, pot, alpha1, reference) -> tuple[str, 
                               "second-order test cannot decide")
     after, length = _newton_step_spectrum(eq, pot, alpha1, reference)
     if after is None:
-        return "strict_minimum", "smallest eigenvalue from Lanczos, not re-checked"
+        # Lanczos: no Newton re-check; accept only an eigenvalue well away from zero
+        ok = spec.min_eigenvalue >= LANCZOS_SEPARATION * spec.max_eigenvalue
+        return ("strict_minimum" if ok else "unresolved"), (
+            f"smallest eigenvalue {spec.min_eigenvalue:.3g} (Lanczos, not re-checked) "
+            f"{'>=' if ok else '<'} {LANCZOS_SEPARATION:g} lambda_max")
     lam, lam2 = spec.min_eigenvalue, after.min_eigenvalue
     ok = (after.negative == 0 and after.zero == 0
           and abs(lam2 - lam) <= EIGEN_RESOLUTION * lam)

@@ -37,6 +37,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.optimize as so
 import scipy.sparse as sp
+from scipy.sparse.linalg import ArpackNoConvergence
 from scipy.spatial import cKDTree
 
 from ..model import compiled as cmp
@@ -92,8 +93,12 @@ CUTOFF_BAND = 0.05
 TRUST_GTOL_FACTOR = 0.1
 #: Rounds of "freeze the sensed pairs, polish, re-sense" before giving up on consistency.
 MAX_ACTIVE_SET_ROUNDS = 8
-#: Above this number of unknowns the Hessian spectrum uses a sparse Lanczos iteration.
-DENSE_SPECTRUM_MAX = 2400
+#: Above this number of unknowns the Hessian spectrum uses a sparse Lanczos iteration (dense
+#: eigvalsh of 4400 unknowns takes about 10 s here; Lanczos for the lowest eigenvalues of a
+#: formation's clustered spectrum can take minutes, so it is the fallback, not the default).
+DENSE_SPECTRUM_MAX = 4400
+#: ARPACK restarts allowed per Lanczos call; past them the spectrum is reported unknown.
+LANCZOS_MAXITER = 300
 #: Above this number of unknowns the minimiser uses trust-krylov (Hessian-vector products).
 DENSE_SOLVER_MAX = 1200
 #: Solvers of :func:`minimize_phi` (the first is the default).
@@ -926,6 +931,10 @@ def spacing_stats(P) -> SpacingStats:
                         float(np.median(nearest)), float(nearest.max()), radius)
 
 
+class SpectrumUndetermined(RuntimeError):
+    """The sparse spectrum could not prove the sign of the Hessian's eigenvalues."""
+
+
 @dataclass(frozen=True)
 class Spectrum:
     """Inertia of the Hessian of Phi at an equilibrium.
@@ -1035,7 +1044,10 @@ def hessian_spectrum(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0
         zero = int(np.sum(np.abs(ev) <= zero_tol))
         pos = int(np.sum(ev > zero_tol))
         return Spectrum(neg, zero, pos, k, sym_res, float(ev.min()), float(ev.max()), ev, method)
-    # Large N: Lanczos for the extreme eigenvalues of the (implicitly projected) Hessian.
+    # Large N: Lanczos for the largest eigenvalue of the (implicitly projected) Hessian and
+    # shift-invert Lanczos for the ones nearest zero; the count of negative eigenvalues is then
+    # proved by an LDL^T factorisation (Sylvester's inertia), since shift-invert only sees the
+    # eigenvalues nearest its shift.
     import scipy.sparse.linalg as spla
 
     def mv(v):
@@ -1047,18 +1059,28 @@ def hessian_spectrum(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0
         return w
 
     op = spla.LinearOperator((2 * n, 2 * n), matvec=mv, dtype=float)
-    lmax = float(spla.eigsh(op, k=1, which="LA", return_eigenvectors=False, tol=1e-10)[0])
-    # Smallest eigenvalues: shift so they become the largest of (lmax I - H) on the complement.
-    shifted = spla.LinearOperator((2 * n, 2 * n), matvec=lambda v: lmax * v - mv(v) -
-                                  (lmax * (Q @ (Q.T @ v)) if k else 0.0), dtype=float)
-    top = spla.eigsh(shifted, k=6, which="LA", return_eigenvectors=False, tol=1e-10)
-    low = np.sort(lmax - top)
+    lmax = float(spla.eigsh(op, k=1, which="LA", return_eigenvectors=False, tol=1e-10,
+                            maxiter=LANCZOS_MAXITER)[0])
+    Hs = sp.csc_matrix(H)
+    tau = ZERO_EIG_RTOL * abs(lmax)
+    m = min(6 + k, 2 * n - 2)
+    vals, vecs = spla.eigsh(Hs, k=m, sigma=-tau, which="LM", tol=1e-10,
+                            maxiter=LANCZOS_MAXITER)
+    if k:   # drop the symmetry modes: the eigenvectors lying most in span(Q)
+        overlap = np.linalg.norm(Q.T @ vecs, axis=0)
+        vals = vals[np.argsort(overlap)[:m - k]]
+    low = np.sort(vals)
     zero_tol = ZERO_EIG_RTOL * max(abs(lmax), abs(low[0]))
     neg = int(np.sum(low < -zero_tol))
     zero = int(np.sum(np.abs(low) <= zero_tol))
+    if neg == 0 and _cholesky(Hs, zero_tol) is None:
+        raise SpectrumUndetermined(
+            f"no negative eigenvalue near 0, but H + {zero_tol:.3g} I has no positive LDL^T "
+            "factorisation: the inertia is not proved")
     pos = 2 * n - k - neg - zero
     return Spectrum(neg, zero, pos, k, sym_res, float(low[0]), lmax, None,
-                    "Lanczos (6 lowest, counts exact only when fewer than 6 are <= 0)")
+                    "Lanczos (largest) + shift-invert (nearest 0) + LDL^T inertia; zero and "
+                    "negative counts exact only when fewer than 6 lie near 0")
 
 
 @dataclass(frozen=True)
@@ -1267,8 +1289,17 @@ def solve_equilibrium(potential, n_robots: int, alpha1: float = math.inf,
     distinct = sum(1 for a, b in zip([None] + phis[:-1], phis)
                    if a is None or abs(b - a) > 1e-9 * max(1.0, abs(b)))
     best = min(good, key=lambda r: r.phi) if good else min(results, key=lambda r: r.residual)
-    spec = hessian_spectrum(best.positions, potential, alpha1, reference, backend=backend) if (
-        spectrum and best.success) else None
+    spec = None
+    spectrum_note = ""
+    if spectrum and best.success:
+        try:
+            spec = hessian_spectrum(best.positions, potential, alpha1, reference,
+                                    backend=backend)
+        except ArpackNoConvergence:
+            spectrum_note = (f"; the Hessian spectrum (Lanczos, {2 * n_robots} unknowns) did not "
+                             f"converge in {LANCZOS_MAXITER} restarts")
+        except SpectrumUndetermined as exc:
+            spectrum_note = f"; the Hessian spectrum is undetermined: {exc}"
     escapes = 0
     while spec is not None and spec.negative > 0 and escapes < max_escapes and spec.eigenvalues is not None:
         escapes += 1
@@ -1292,7 +1323,7 @@ def solve_equilibrium(potential, n_robots: int, alpha1: float = math.inf,
     stable = bool(spec is not None and spec.stable)
     if best.success:
         msg = (f"best of {len(records)} local minimisations: Phi = {best.phi:.12g}, "
-               f"{best.message}")
+               f"{best.message}{spectrum_note}")
     else:
         msg = f"no start converged; best residual: {best.message}"
     return Equilibrium(

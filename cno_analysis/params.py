@@ -22,6 +22,7 @@ from .errors import InputError, ParameterError
 __all__ = [
     "MAX_ROBOTS",
     "COORDINATE_BOUND",
+    "MAX_STEPS",
     "PotentialParams",
     "TrackingParams",
     "FormationParams",
@@ -48,6 +49,8 @@ MAX_ROBOTS = 1_000_000
 #: |x|, |y| of given positions: the simulator treats states beyond this as diverged
 #: (``simulate.tolerances.DIVERGENCE_BOUND`` is this number).
 COORDINATE_BOUND = 1e6
+#: Longest run accepted, in steps of ``scenario.dt`` (1e8 steps of 20 robots take hours here).
+MAX_STEPS = 10**8
 
 @dataclass(frozen=True)
 class PotentialParams:
@@ -340,6 +343,10 @@ def _scenario(d: dict) -> ScenarioParams:
     dt = _positive("scenario.dt", d.get("dt", p.dt))
     if dt > duration:
         raise ParameterError("scenario.dt", dt, f"must be <= scenario.duration = {duration}")
+    if duration / dt > MAX_STEPS:
+        raise ParameterError("scenario.duration", duration,
+                             f"must be at most {MAX_STEPS:.0e} steps of scenario.dt = {dt} "
+                             f"(got {duration / dt:.3g} steps)")
     seed = _integer("scenario.seed", d.get("seed", p.seed), 0)
     initial_state = None
     if "initial_state" in d:

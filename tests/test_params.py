@@ -84,6 +84,7 @@ BAD = [
     ("[scenario]\ninitial_region = [-1e9, 1e9, 0, 1]\n", "scenario.initial_region",
      "within +-1e+06"),
     ("[scenario]\nduration = 0.005\n", "scenario.dt", "got 0.01"),
+    ("[scenario]\nduration = 1e12\n", "scenario.duration", "at most 1e+08 steps"),
 ]
 
 

@@ -79,7 +79,8 @@ def main() -> ClaimVerdict:
         ID, STATEMENT, HOLDS_UNDER, CONDITION, evidence,
         summary=(f"|f| <= {a.max_force:.4g} (closed-form bound {bound:.4g}), so |F_i| <= "
                  f"{(n - 1) * bound:.3g} for N = {n}; but |P_oi| = |P_i| exactly (eq. 8 as "
-                 f"printed): bounded only if the robots' positions are"))
+                 f"printed): P_d is bounded only if the robots' positions are bounded, "
+                 f"which is what the remark sets out to show"))
 
 
 if __name__ == "__main__":

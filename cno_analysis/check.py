@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from . import audit, pair
-from . import closed_loop, tracking
+from . import closed_loop, scenario_check, tracking
 from .formation.checks import scalability_section
 from .interrupt import reraise_if_interrupted
 from .params import Params
@@ -34,6 +34,7 @@ PROVIDERS: list[tuple[str, Callable[[Params], Any], tuple[str, ...]]] = [
     ("tracking", tracking.check_section, ("tracking",)),
     ("formation", closed_loop.check_section, ("formation",)),  # + formation.closed_loop
     ("scalability", scalability_section, ("scalability",)),
+    ("scenario", scenario_check.check_section, ("scenario",)),   # the file's own run
 ]
 
 #: The keys CONTRACT.md s. 2 gives each section; a section whose analysis did not finish still

@@ -102,8 +102,9 @@ def _max_rel_error(a_fn: ca.Function, b_fn: ca.Function, points, thetas) -> floa
     m = D.shape[1]
     a = np.asarray(a_fn.map(m)(D, TH))
     b = np.asarray(b_fn.map(m)(D, TH))
-    scale = np.maximum(np.linalg.norm(b, axis=0), np.finfo(float).tiny)
-    return float(np.max(np.linalg.norm(a - b, axis=0) / scale))
+    with np.errstate(all="ignore"):   # overflow gives inf/nan, which check_section reports
+        scale = np.maximum(np.linalg.norm(b, axis=0), np.finfo(float).tiny)
+        return float(np.max(np.linalg.norm(a - b, axis=0) / scale))
 
 
 def audit_equations(potential=None, n_points: int = 24, seed: int = 0) -> AuditResult:

@@ -101,20 +101,37 @@ def test_collinear_saddle_fails_the_equilibrium_check():
     assert {c.name: c.status for c in sec.checks}["formation.equilibrium"] == FAIL
 
 
-@pytest.mark.parametrize("n, kind", [(24, "unresolved"), (30, "degenerate")])
-def test_soft_fig5_formations_are_not_passed_as_strict_minima(n, kind):
-    # Found by an independent audit: at N = 24 the solve stops (residual 2e-7, within its
-    # tolerance) where the smallest eigenvalue is 1.4e-6, but the exact equilibrium's is
-    # 6e-8, below the zero threshold; a Newton step exposes it. At N = 30 the lowest minimum has
-    # a flat (quartic) mode. Neither may pass formation.equilibrium or formation.closed_loop.
+@pytest.mark.parametrize("n, n_starts, kind", [(24, 4, "unresolved"), (24, None, "degenerate"),
+                                               (30, None, "degenerate")])
+def test_soft_fig5_formations_are_not_passed_as_strict_minima(n, n_starts, kind):
+    # Found by an independent audit: with 4 starts the N = 24 solve stops (residual 2e-7,
+    # within its tolerance) where the smallest eigenvalue is 1.4e-6, but the exact
+    # equilibrium's is 6e-8, below the zero threshold; the Newton step exposes it, and the
+    # default 16 starts reach that point itself (degenerate). At N = 30 the lowest minimum has a
+    # flat (quartic) mode. Neither may pass formation.equilibrium or formation.closed_loop.
     from cno_analysis import closed_loop
+    from cno_analysis.formation import equilibrium as eqm
+    from cno_analysis.formation.checks import formation_section
 
     p = params.DEFAULT.replace(formation={"n_robots": n})
-    sec = closed_loop.check_section(p)
+    eq = eqm.solve_equilibrium(p.potential, n, 0.5, (0.0, 0.0), n_starts=n_starts)
+    sec = formation_section(p, eq)
+    check, _ = closed_loop.assess_closed_loop(p, sec.data)
     status = {c.name: c.status for c in sec.checks}
-    assert sec.data["stability"] == kind
+    assert sec.data["stability"] == kind, sec.data["stability_evidence"]
     assert status["formation.equilibrium"] == INCONCLUSIVE
-    assert status["formation.closed_loop"] == INCONCLUSIVE
+    assert check.status == INCONCLUSIVE
+
+
+def test_small_swarms_find_the_unsafe_resting_formation():
+    # N = 24, Fig. 5 set: the lowest-Phi minimum is safe (0.127) but another stable minimum
+    # has robots 0.0993 apart (the audit's and ours agree); 16 starts find it
+    from cno_analysis.formation.checks import formation_section
+
+    sec = formation_section(params.DEFAULT.replace(formation={"n_robots": 24}))
+    assert sec.data["min_spacing"] == pytest.approx(0.127, abs=5e-4)
+    assert sec.data["worst_found_min_spacing"] == pytest.approx(0.0993, abs=5e-4)
+    assert {c.name: c.status for c in sec.checks}["formation.safe_separation"] == FAIL
 
 
 def test_unconverged_formation_reports_no_spacing():

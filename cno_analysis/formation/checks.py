@@ -96,7 +96,8 @@ def formation_section(params, eq: eqm.Equilibrium | None = None) -> CheckSection
     known = eq.success and n >= 2   # numbers of an unconverged solve are not reported
     # every converged descent is a formation the swarm can settle in, not only the lowest
     found = [r["min_spacing"] for r in eq.starts
-             if r.get("status") == eqm.CONVERGED and r.get("min_spacing") is not None]
+             if r.get("status") == eqm.CONVERGED and r.get("min_spacing") is not None
+             and not r.get("negative_eigenvalues")]   # a saddle is no resting formation
     worst_found = min(found, default=stats.min_spacing)
     safe = (bool(n < 2 or min(stats.min_spacing, worst_found) >= need)
             if (eq.success or n < 2) else None)
@@ -149,14 +150,14 @@ def formation_section(params, eq: eqm.Equilibrium | None = None) -> CheckSection
         f"N = {n}, alpha1 = {f.alpha1:g}: ||grad Phi||_inf = {eq.residual:.2g} "
         f"(<= {eq.tolerance:.2g}); {spec_txt}; {kind_why}; {verdict_txt}"))
     if n >= 2:
-        others = (f"; the other converged starts' formations: smallest spacing "
-                  f"{worst_found:.4g}" if len(found) > 1 else "")
+        worst = min(stats.min_spacing, worst_found)
         checks.append(Check(
             "formation.safe_separation", PASS if safe else FAIL,
-            f"predicted minimum spacing {stats.min_spacing:.4g} (lowest-Phi equilibrium of "
-            f"{len(eq.starts)} starts{others}) {'>=' if safe else '<'} 2 robot_radius = "
-            f"{need:.4g} at N = {n} (mean nearest-neighbour spacing "
-            f"{stats.mean_nearest_spacing:.4g}); other local minima may exist"))
+            f"smallest spacing over the resting formations found, {worst:.4g}, "
+            f"{'>=' if safe else '<'} 2 robot_radius = {need:.4g} at N = {n} (lowest-Phi "
+            f"equilibrium {stats.min_spacing:.4g}, mean nearest-neighbour spacing "
+            f"{stats.mean_nearest_spacing:.4g}; {len(found)} of {len(eq.starts)} starts "
+            f"converged to minima; other local minima may exist)"))
     return CheckSection("formation", data, checks)
 
 

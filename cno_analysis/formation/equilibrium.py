@@ -97,6 +97,9 @@ MAX_ACTIVE_SET_ROUNDS = 8
 #: eigvalsh of 4400 unknowns takes about 10 s here; Lanczos for the lowest eigenvalues of a
 #: formation's clustered spectrum can take minutes, so it is the fallback, not the default).
 DENSE_SPECTRUM_MAX = 4400
+#: Swarms up to this size get SMALL_N_STARTS starts, and each start's end point its spectrum.
+SMALL_N = 50
+SMALL_N_STARTS = 16
 #: ARPACK restarts allowed per Lanczos call; past them the spectrum is reported unknown.
 LANCZOS_MAXITER = 300
 #: Above this number of unknowns the minimiser uses trust-krylov (Hessian-vector products).
@@ -1228,6 +1231,14 @@ class Equilibrium:
         }
 
 
+def _negatives(P, potential, alpha1, reference, backend) -> int | None:
+    """Negative Hessian eigenvalues at ``P`` (None when the spectrum is undetermined)."""
+    try:
+        return hessian_spectrum(P, potential, alpha1, reference, backend=backend).negative
+    except (ArpackNoConvergence, SpectrumUndetermined):
+        return None
+
+
 @_blas.limited()
 def solve_equilibrium(potential, n_robots: int, alpha1: float = math.inf,
                       reference=(0.0, 0.0), *, seed: int = 0, n_starts: int | None = None,
@@ -1248,7 +1259,8 @@ def solve_equilibrium(potential, n_robots: int, alpha1: float = math.inf,
     seed : int
         Seed of the random starts.
     n_starts : int or None
-        Number of starts (default 4 up to N = 100, 2 up to 400, then 1).
+        Number of starts (default SMALL_N_STARTS = 16 up to N = SMALL_N = 50, 4 up to 100, 2
+        up to 400, then 1).
     starts : list of (N, 2) arrays, optional
         Explicit starts instead of generated ones.
     spectrum : bool
@@ -1275,14 +1287,22 @@ def solve_equilibrium(potential, n_robots: int, alpha1: float = math.inf,
     """
     t0 = time.perf_counter()
     if n_starts is None:
-        n_starts = 4 if n_robots <= 100 else (2 if n_robots <= 400 else 1)
+        # small swarms have several stable formations (the Fig. 5 set at N = 24: 4 starts all
+        # find the safe one, 8 also find one with robots 0.099 apart); they cost little
+        n_starts = (SMALL_N_STARTS if n_robots <= SMALL_N else
+                    4 if n_robots <= 100 else (2 if n_robots <= 400 else 1))
     if starts is None:
         starts = initial_configurations(n_robots, potential, n_starts, seed, reference)
     results = [minimize_phi(s, potential, alpha1, reference, rtol=rtol, method=method,
                             backend=backend) for s in starts]
     records = [{"phi": r.phi, "residual": r.residual, "status": r.status,
                 "iterations": r.iterations, "method": r.method,
-                "min_spacing": spacing_stats(r.positions).min_spacing if n_robots >= 2 else None}
+                "min_spacing": spacing_stats(r.positions).min_spacing if n_robots >= 2 else None,
+                # is this start's end point a minimum the swarm can rest in? (small N only)
+                "negative_eigenvalues": (_negatives(r.positions, potential, alpha1, reference,
+                                                    backend)
+                                         if spectrum and r.success and n_robots <= SMALL_N
+                                         else None)}
                for r in results]
     good = [r for r in results if r.success]
     phis = sorted(r.phi for r in good)

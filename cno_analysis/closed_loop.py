@@ -11,7 +11,9 @@ Two certificates, either of which settles the ``formation.closed_loop`` check:
    Phi(Q) = sum |Q_i|^2/(2 alpha1) + 1/2 sum_{i != j} u(|Q_i - Q_j|). The internal forces are
    translation invariant, so Q_i = Q_i* + e(t) with e' = -gamma e - dP_r/dt is an *exact*
    solution once the headings are aligned: the equilibrium formation translates rigidly and
-   every robot's tracking error is rho_i = |e| -> at most W/gamma for |dP_r/dt| <= W. Transverse
+   every robot's error is that of one robot chasing a target of speed |dP_r/dt| <= W, so
+   rho_i -> at most the certified single-robot d (which covers targets that reverse through
+   the robot; W/gamma only while no pass happens). Transverse
    to it the linearisation is -gamma alpha1 H, H the Hessian of Phi at Q*, so a strict local
    minimum (H positive definite after projecting the rotation about P_r) makes that motion
    locally exponentially attractive (M(t) - I decays exponentially). Conditions: exact
@@ -104,9 +106,17 @@ def assess_closed_loop(params, formation_data: dict) -> tuple[Check, dict]:
                      + "); a degenerate minimum may still be stable, but not asymptotically "
                        "by this argument"), info
     if not reasons:
+        from .tracking import checks as tracking_checks
+
         spec = formation_data.get("spectrum") or {}
+        bound = tracking_checks.certified_bound(params.tracking, W)
+        if bound.status != PASS:
+            info["method"] = None
+            return Check("formation.closed_loop", INCONCLUSIVE,
+                         f"the local certificate needs the single-robot tracking bound, which "
+                         f"is not proved: {bound.message}"), info
         info.update(method="local: gradient flow of Phi + rigid translation",
-                    tracking_bound=W / gamma, min_hessian_eigenvalue=spec.get("min_eigenvalue"),
+                    tracking_bound=bound.d, min_hessian_eigenvalue=spec.get("min_eigenvalue"),
                     transverse_rate=(gamma * params.formation.alpha1 * spec["min_eigenvalue"]
                                      if spec.get("min_eigenvalue") is not None else None))
         rate = info["transverse_rate"]
@@ -114,8 +124,9 @@ def assess_closed_loop(params, formation_data: dict) -> tuple[Check, dict]:
         return Check(
             "formation.closed_loop", PASS,
             f"locally asymptotically stable: with exact feed-forward the equilibrium formation "
-            f"translates rigidly behind P_r with every rho_i -> |e| <= W/gamma = {W / gamma:.4g} "
-            f"for |dP_r/dt| <= {W:g}, and attracts nearby formations (Hessian of Phi positive "
+            f"translates rigidly behind P_r with every rho_i -> at most the certified "
+            f"d = {bound.d:.4g} for |dP_r/dt| <= {W:g} (W/gamma = {W / gamma:.4g} while no "
+            f"pass-through happens), and attracts nearby formations (Hessian of Phi positive "
             f"definite modulo the rotation about P_r{rate_txt}); local, not global"), info
     # Local certificate unavailable: fall back to the small-gain condition.
     from .tracking import checks as tracking_checks
@@ -125,8 +136,6 @@ def assess_closed_loop(params, formation_data: dict) -> tuple[Check, dict]:
     kappa = None
     if cert.status == PASS and W > 0:
         kappa = cert.d / W
-    elif params.tracking.feedforward == "exact":
-        kappa = 1.0 / gamma
     if kappa is not None and not (math.isfinite(params.tracking.v_max)
                                   or math.isfinite(params.tracking.w_max)
                                   or params.tracking.sample_period > 0 or params.obstacles):

@@ -23,7 +23,11 @@ def test_scalar_extent_is_one_over_a(a):
     # x' = -a x + w, |w| <= 1: the smallest invariant interval is |x| <= 1/a (alpha = a)
     r = lmi.smallest_invariant_ellipsoid([[-a]], [[1.0]], [[1.0]])
     assert r.status == PASS
-    assert r.extent == pytest.approx(1 / a, rel=EXTENT_RTOL)
+    # the program's strict margin delta (max eig M <= -delta) moves the scalar optimum from
+    # P = 1/a^2 to about (1 + delta/a)/a^2 + delta/a: extent relative shift delta (a + 1/a) / 2
+    shift = lmi._PROGRAM_MARGIN * (a + 1 / a) / 2
+    assert r.extent >= 1 / a
+    assert r.extent == pytest.approx(1 / a, rel=EXTENT_RTOL + 1.5 * shift)
 
 
 def test_non_hurwitz_is_inconclusive_and_solver_says_infeasible():

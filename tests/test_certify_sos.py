@@ -1,12 +1,12 @@
-"""SOS certificates of the ultimate bound (certify/sos.py) and their solver-free re-check.
+"""The SOS certificate of the ultimate bound without feed-forward (certify/sos.py), the SOS
+machinery it is built on (certify/polynomial.py), and its interval proof (certify/verify.py).
 
-Ladder (STYLE.md, after Drake's SOS tests): an analytic case (exact feed-forward: the cascade's
-closed form W / (gamma c0^2)), a scaled one (W), a badly scaled one, a degenerate one (W = 0),
-a hard one (no feed-forward against the adversary), problems built to be infeasible, and
-tampered certificates. Pinned solver: Clarabel (SOSProgram.solve default).
+Ladder (STYLE.md, after Drake's SOS tests): small programs with known optima, an infeasible
+one, the certificate of the default gains against the simulated worst case, a scaled one (W),
+a badly scaled one, a degenerate one (W = 0), and problems built to be infeasible. Pinned
+solver: Clarabel (SOSProgram.solve default). Tampering with certificates: test_certify_proof.py.
 """
 
-import copy
 import dataclasses
 import math
 
@@ -14,28 +14,23 @@ import numpy as np
 import pytest
 
 from cno_analysis.certify import polynomial as P
-from cno_analysis.certify import sos, validate
+from cno_analysis.certify import sos
+from cno_analysis.certify.problem import TrackingProblem
+from cno_analysis.certify.verify import prove
+from cno_analysis.model.polar import polar_polynomial_data
 from cno_analysis.params import DEFAULT
 from cno_analysis.status import INCONCLUSIVE, PASS
 from cno_analysis.tracking import adversary, bounds
-from cno_analysis.tracking.error_dynamics import polar_polynomial_data
-from cno_analysis.tracking.tolerances import MARGIN, SCALING_RTOL, STEADY_RTOL
+from cno_analysis.tracking.tolerances import STEADY_RTOL
 
 
-def cert_for(k, g, ff, W=1.0):
-    data = polar_polynomial_data(k, g, ff)
-    return sos.certify_ultimate_bound(data.F, data.G, W, k, g, feedforward=ff)
-
-
-@pytest.fixture(scope="module")
-def ff_cert():
-    cert_for(5.0, 5.0, 1.0)  # warm up cvxpy's import and canonicalisation caches
-    return cert_for(5.0, 5.0, 1.0)
+def result_for(k, g, W=1.0, **kw):
+    return sos.certify_ultimate_bound(TrackingProblem(k, g, "none", W), **kw)
 
 
 @pytest.fixture(scope="module")
-def nf_cert():
-    return cert_for(5.0, 5.0, 0.0)
+def nf_result():
+    return result_for(5.0, 5.0)
 
 
 def test_small_program_with_known_optimum():
@@ -66,41 +61,6 @@ def test_trig_constraints_hold_on_the_whole_circle(name, g):
     assert np.min(P.peval(g, X)) >= -1e-12
 
 
-def test_exact_feedforward_matches_the_cascade_closed_form(ff_cert):
-    # Analytic rung: on c >= c0 the best V = rho gives d = W / (gamma c0^2); the solver's
-    # margins (MARGIN) and the rate search cost a little above it.
-    assert ff_cert.status == PASS, ff_cert.message
-    c0 = math.cos(0.1)
-    ref = 1.0 / (5.0 * c0 ** 2)
-    assert ref <= ff_cert.d <= ref * (1 + 10 * MARGIN + 0.01)
-    assert ff_cert.d <= 1.1 * bounds.exact_feedforward_bound(1.0, 5.0)[0]   # issue 5: 10 %
-    assert ff_cert.delta == 0.0
-
-
-def test_no_feedforward_is_sound_against_the_adversary(nf_cert):
-    assert nf_cert.status == PASS, nf_cert.message
-    worst, _ = bounds.worst_circle(1.0, 5.0, 5.0, False)
-    run = adversary.fast_run(dataclasses.replace(DEFAULT.tracking, feedforward="none"),
-                             "adversary", 1.0, 0.8603, duration=20.0)
-    assert run.limsup_rho() == pytest.approx(worst, rel=1e-3)
-    assert nf_cert.d >= worst          # never below what a target achieves: soundness
-    assert nf_cert.d / worst < 2.0     # issue 5's aim
-    assert nf_cert.delta == math.pi    # no heading bound is claimed
-
-
-@pytest.mark.parametrize("ff", [1.0, 0.0])
-def test_compiled_rate_family_matches_fresh_programs(ff):
-    # the search solves one AffineSOSFamily; a fresh program per rate is the reference
-    data = polar_polynomial_data(4.0, 6.0, ff)
-    kw = dict(feedforward=ff, rates=4)
-    a = sos.certify_ultimate_bound(data.F, data.G, 1.0, 4.0, 6.0, **kw)
-    b = sos.certify_ultimate_bound(data.F, data.G, 1.0, 4.0, 6.0, compile_once=False, **kw)
-    assert a.status == b.status == PASS
-    assert a.rate == b.rate
-    # same program, same solver: the interior point iterates agree to solver precision
-    assert a.d == pytest.approx(b.d, rel=1e-6)
-
-
 def test_affine_family_reproduces_direct_solves_and_rejects_non_affine_data():
     # max g s.t. x^4 - t x^2 + 2 - g is SOS: data affine in t; the optimum is 2 - t^2/4 (t > 0)
     def build(t, power=1):
@@ -125,92 +85,67 @@ def test_affine_family_reproduces_direct_solves_and_rejects_non_affine_data():
         fam2.solve(3.0)
 
 
-def test_bound_scales_linearly_with_W(nf_cert):
-    # rho -> lam rho, u -> lam u maps solutions to solutions, so d(W) = W d(1)
-    c = cert_for(5.0, 5.0, 0.0, W=2.5)
-    assert c.status == PASS
-    assert c.d == pytest.approx(2.5 * nf_cert.d, rel=SCALING_RTOL)
+def test_no_feedforward_is_sound_against_the_adversary(nf_result):
+    assert nf_result.proof.status == PASS, nf_result.message
+    d = nf_result.certificate.beta_unit
+    worst, _ = bounds.worst_circle(1.0, 5.0, 5.0, False)
+    run = adversary.fast_run(dataclasses.replace(DEFAULT.tracking, feedforward="none"),
+                             "adversary", 1.0, 0.8603, duration=20.0)
+    assert run.limsup_rho() == pytest.approx(worst, rel=1e-3)
+    passing = adversary.passthrough_run(dataclasses.replace(DEFAULT.tracking,
+                                                            feedforward="none"), 1.0)
+    assert d >= max(worst, passing["limsup_rho"])    # never below what a target achieves
+    assert d / worst < 2.0
+
+
+def test_compiled_rate_family_matches_fresh_programs():
+    # the search solves one AffineSOSFamily; a fresh program per rate is the reference
+    a = result_for(4.0, 6.0, rates=4)
+    b = result_for(4.0, 6.0, rates=4, compile_once=False)
+    assert a.proof.status == b.proof.status == PASS
+    assert a.certificate.rate == b.certificate.rate
+    # same program, same solver: the interior point iterates agree to solver precision
+    assert a.certificate.beta_unit == pytest.approx(b.certificate.beta_unit, rel=1e-6)
+
+
+def test_one_unit_certificate_proves_every_W(nf_result):
+    # rho -> lam rho, u -> lam u maps solutions to solutions: the W = 1 certificate proves
+    # d(W) = W d(1), and the proof for the problem at W scales it (rounded up)
+    for W in (0.0, 2.5, 1e3):
+        pr = prove(TrackingProblem(5.0, 5.0, "none", W), nf_result.certificate)
+        assert pr.status == PASS
+        assert pr.d == pytest.approx(W * nf_result.certificate.beta_unit, rel=1e-15)
+        assert pr.d >= W * nf_result.certificate.beta_unit
 
 
 def test_badly_scaled_gains():
-    c = cert_for(0.5, 50.0, 1.0, W=10.0)
-    assert c.status == PASS, c.message
-    assert 10.0 / 50.0 <= c.d <= 1.1 * 10.0 / 50.0
-
-
-def test_degenerate_static_target():
-    c = cert_for(5.0, 5.0, 1.0, W=0.0)
-    assert c.status == PASS, c.message
-    assert 0.0 < c.d < 1e-6
+    r = result_for(40.0, 0.5)
+    assert r.proof is not None and r.proof.status == PASS, r.message
+    assert r.certificate.beta_unit >= 1.0 / 0.5
 
 
 @pytest.mark.parametrize("k,g", [(8.0, 3.0), (3.0, 4.0)])
 def test_no_feedforward_soundness_on_other_gains(k, g):
-    c = cert_for(k, g, 0.0)
+    r = result_for(k, g)
     tr = dataclasses.replace(DEFAULT.tracking, k=k, gamma=g, feedforward="none")
     worst = adversary.worst_case_search(tr, 1.0, n_circles=4)
     assert worst.limsup_rho >= bounds.worst_circle(1.0, k, g, False)[0] * (1 - STEADY_RTOL)
-    if c.status == PASS:
-        assert c.d >= worst.limsup_rho
+    if r.proof is not None and r.proof.status == PASS:
+        assert r.certificate.beta_unit >= worst.limsup_rho
     else:
-        assert c.status == INCONCLUSIVE and c.d is None
+        assert r.certificate is None
 
 
-def test_rate_above_gamma_is_infeasible_and_inconclusive():
-    # C1 needs gamma c^2 - lam >= eps on c >= c0: impossible for lam > gamma
-    data = polar_polynomial_data(5.0, 5.0, 1.0)
-    c = sos.solve_ultimate_bound(data.F, data.G, 1.0, 6.0, p_degree=0, c_min=math.cos(0.1),
-                                 feedforward=1.0)
-    assert c.solver_status in ("infeasible", "infeasible_inaccurate")
-    assert validate.validate_ultimate_bound(c, k=5.0, gamma=5.0).status == INCONCLUSIVE
+def test_rate_above_gamma_is_infeasible():
+    # C1 at dphi = 0: -(p (-gamma) + lam p) >= eps needs lam < gamma
+    data = polar_polynomial_data(5.0, 5.0, 0.0)
+    prop = sos.solve_ultimate_bound(data.F, data.G, 1.0, 6.0)
+    assert prop.solver_status in ("infeasible", "infeasible_inaccurate")
+    assert prop.beta is None
 
 
-def test_unstable_dynamics_give_inconclusive():
-    # rho' = +gamma rho c^2 + u_par: no ultimate bound exists; every rate is infeasible
-    data = polar_polynomial_data(5.0, 5.0, 1.0)
-    F = {m: (-v if m[0] == 1 else v) for m, v in data.F.items()}
-    c = sos.certify_ultimate_bound(F, data.G, 1.0, 5.0, 5.0, feedforward=1.0, rates=4)
-    assert c.status == INCONCLUSIVE and c.d is None
-
-
-def test_tampered_beta_is_caught(nf_cert):
-    bad = copy.deepcopy(nf_cert)
-    bad.beta *= 0.7
-    v = validate.validate_ultimate_bound(bad, k=5.0, gamma=5.0)
-    assert v.status == INCONCLUSIVE and "C2_input" in v.message
-
-
-def test_tampered_lyapunov_coefficient_is_caught(nf_cert):
-    bad = copy.deepcopy(nf_cert)
-    m = max(bad.p, key=lambda m: abs(bad.p[m]) if sum(m) else 0)
-    bad.p[m] *= 1.05
-    v = validate.validate_ultimate_bound(bad, k=5.0, gamma=5.0)
-    assert v.status == INCONCLUSIVE and "algebraic" in v.message
-
-
-def test_tampered_gram_matrix_is_caught(nf_cert):
-    bad = copy.deepcopy(nf_cert)
-    num = next(i for i in bad.identities if i.name == "C1_rate")
-    name, basis, Q, g = num.sos[0]
-    Q2 = Q.copy()
-    Q2[0, 0] -= 0.05
-    num.sos[0] = (name, basis, Q2, g)
-    v = validate.validate_ultimate_bound(bad, k=5.0, gamma=5.0)
-    assert v.status == INCONCLUSIVE and "C1_rate" in v.message
-
-
-def test_certificate_for_wrong_dynamics_is_caught():
-    # Solve with a faster rho decay than the model's: internally consistent, but the model
-    # check must refuse it.
-    data = polar_polynomial_data(5.0, 5.0, 1.0)
-    F = {m: (2 * v if m[0] == 1 else v) for m, v in data.F.items()}
-    c = sos.certify_ultimate_bound(F, data.G, 1.0, 5.0, 5.0, feedforward=1.0, rates=6)
-    assert c.status == INCONCLUSIVE and "CasADi model" in c.message
-
-
-def test_validation_passes_on_the_real_certificate(nf_cert):
-    v = validate.validate_ultimate_bound(nf_cert, k=5.0, gamma=5.0)
-    assert v.status == PASS
-    for name in ("C1_rate", "C2_input", "C3_positive"):
-        ev = v.evidence[f"{name}.algebraic"]
-        assert ev["lower"] > 0 and ev["residual_bound"] < nf_cert.margins[name]
+def test_no_certificate_when_no_bound_exists():
+    # small k without feed-forward: the heading cannot keep up; no optimal solution or no
+    # proof, never a pass
+    r = result_for(0.25, 5.0)
+    assert r.certificate is None and r.proof is None

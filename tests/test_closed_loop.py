@@ -49,7 +49,12 @@ def _equilibrium(p):
 def test_certificate_passes_for_a_stable_unsaturated_formation():
     section, _ = _equilibrium(SCALABLE)
     check, info = closed_loop.assess_closed_loop(SCALABLE, section.data)
-    assert check.status == PASS and info["tracking_bound"] == pytest.approx(1.0 / 5.0)
+    # the rigid translation's error is one robot's: the certified single-robot d, which covers
+    # a reference reversing through the robots (not W/gamma = 0.2, which needs no pass)
+    from cno_analysis.tracking.checks import certified_bound
+
+    d = certified_bound(SCALABLE.tracking, SCALABLE.reference.max_speed).d
+    assert check.status == PASS and info["tracking_bound"] == d and d >= 0.2535
 
 
 @pytest.mark.parametrize("change, reason", [

@@ -21,11 +21,16 @@ def test_contract_keys_and_values(default_section):
     d = default_section.data
     assert {"d", "delta", "method"} <= set(d)
     assert isinstance(d["d"], float) and isinstance(d["delta"], float)
-    assert isinstance(d["method"], str) and d["method"].startswith("sos")
-    # exact feed-forward (the default): d within 10 % above W/gamma, delta = 0 (s. 2)
-    ref = bounds.exact_feedforward_bound(1.0, DEFAULT.tracking.gamma)[0]
+    assert isinstance(d["method"], str) and d["method"].startswith("envelope")
+    # exact feed-forward (the default): d within 10 % above the exact pass-through worst case
+    # (an ODE integration), delta = pi (the reset after a pass; proofs/tracking.md s. 2)
+    ref = bounds.passthrough_worst_case(DEFAULT.tracking.k, DEFAULT.tracking.gamma, 1.0)[0]
     assert ref <= d["d"] <= 1.1 * ref
-    assert d["delta"] == 0.0
+    assert d["delta"] == math.pi
+    # the bound that needs "no pass-through" is reported beside, labelled
+    assert d["assuming_no_pass_through"]["d"] == bounds.exact_feedforward_bound(
+        1.0, DEFAULT.tracking.gamma)[0]
+    assert "rho(t) > 0" in d["assuming_no_pass_through"]["assumption"]
     assert d["simulated_worst"]["limsup_rho"] <= d["d"]
     assert d["ratio_certified_to_simulated"] == pytest.approx(
         d["d"] / d["simulated_worst"]["limsup_rho"])
@@ -68,9 +73,9 @@ def test_sampled_linear_check_flags_an_unstable_period():
     assert math.isfinite(sec.data["linearisation"]["sampled_spectral_radius"])
 
 
-def test_static_target_bound_is_not_failed_by_the_sos_margins():
-    # W = 0 is allowed: the certified d is a few 1e-7 (margins scale with max(W, 1e-6)), which
-    # must not read as "d exceeds 1.1 W/gamma = 0"
+def test_static_target_bound_is_exact():
+    # W = 0 is allowed: the unit certificate gives d = 0 exactly (it proves W' d_unit for every
+    # W' > 0), and the analytic check compares with the exact worst case 0
     from cno_analysis.params import DEFAULT
     from cno_analysis.status import PASS
     from cno_analysis.tracking import check_section
@@ -79,4 +84,4 @@ def test_static_target_bound_is_not_failed_by_the_sos_margins():
     by = {c.name: c for c in sec.checks}
     assert by["tracking.certificate"].status == PASS
     assert by["tracking.analytic"].status == PASS, by["tracking.analytic"].detail
-    assert 0 <= sec.data["d"] < 1e-5
+    assert sec.data["d"] == 0.0 and sec.data["delta"] == 0.0

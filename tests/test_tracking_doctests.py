@@ -6,7 +6,9 @@ import importlib
 import pytest
 
 MODULES = [
-    "cno_analysis.tracking.error_dynamics",
+    "cno_analysis.model.polar",
+    "cno_analysis.certify.interval",
+    "cno_analysis.certify.problem",
     "cno_analysis.tracking.bounds",
     "cno_analysis.tracking.linear",
     "cno_analysis.tracking.coupled",

@@ -3,7 +3,7 @@
 E(P) = {x : x^T P^{-1} x <= 1} is invariant (and attracts every trajectory) when, for some
 alpha > 0 (proofs/tracking.md, "LMI"),
 
-    [[A P + P A^T + alpha P, B], [B^T, -alpha I]]  <=  0,     P > 0
+    [[A P + P A^T + alpha P, B], [B^T, -alpha I]]  <  0,     P > 0
 
 (with V = x^T P^{-1} x: V' <= -alpha V + alpha |w|^2 by the Schur complement). For fixed alpha
 this is an LMI in P; the extent of E along an output row c is sqrt(c P c^T), minimised here;
@@ -21,6 +21,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..status import INCONCLUSIVE, PASS
+
+#: The program asks max eig(M) <= -_PROGRAM_MARGIN; the re-check accepts <= -LMI_MARGIN (1e-7).
+_PROGRAM_MARGIN = 1e-6
 
 __all__ = ["EllipsoidResult", "solve_ellipsoid", "smallest_invariant_ellipsoid",
            "revalidate_ellipsoid"]
@@ -51,7 +54,8 @@ def _ellipsoid_problem(A, B, c):
     Pv = cp.Variable((n, n), symmetric=True, name="P")
     alpha = cp.Parameter(nonneg=True, name="alpha")
     M = cp.bmat([[A @ Pv + Pv @ A.T + alpha * Pv, B], [B.T, -alpha * np.eye(m)]])
-    cons = [Pv >> 1e-9 * np.eye(n), 0.5 * (M + M.T) << 0]
+    # strictly negative with 10x the margin the re-check demands (validate.LMI_MARGIN)
+    cons = [Pv >> 1e-9 * np.eye(n), 0.5 * (M + M.T) << -_PROGRAM_MARGIN * np.eye(n + m)]
     prob = cp.Problem(cp.Minimize(cp.trace(c @ Pv @ c.T) + 1e-9 * cp.trace(Pv)), cons)
     return prob, Pv, alpha
 

@@ -386,8 +386,13 @@ class SOSProgram:
 def _solve(prob, solver: str) -> str:
     import cvxpy as cp
 
+    import warnings
+
     try:
-        prob.solve(solver=solver)
+        with warnings.catch_warnings():
+            # an inaccurate solve is reported through the status, never as a stray warning
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=solver)
         return prob.status
     except cp.error.SolverError as exc:
         return f"solver_error: {exc}"

@@ -19,13 +19,16 @@ p_th = c dp/ds - s dp/dc. If, on the semialgebraic set that contains every reach
 then V' <= -lam (V - beta), so lim sup V <= beta and lim sup rho <= beta / min p <= beta = d.
 Trig terms: s^2 + c^2 = 1 (free multipliers) and t tied to (s, c) by inequalities valid for
 t in [-pi, pi] (``T_CONSTRAINTS``); the input bound by the S-procedure with an SOS multiplier.
-With exact feed-forward, |dphi| is non-increasing, so the region c >= c0 is invariant and is
-added with an SOS multiplier (the cascade argument). Each (C) is an SOS identity of
-:class:`~cno_analysis.certify.polynomial.SOSProgram`; lam is fixed per solve and chosen by a
-golden-section search, beta is minimised.
+The program is posed on the whole heading range (no invariant region is assumed: with exact
+feed-forward a target passing through the robot resets dphi to pi, so no heading region is
+invariant; exact feed-forward is certified by :mod:`~cno_analysis.certify.envelope`, which is
+tighter). Each (C) is an SOS identity of :class:`~cno_analysis.certify.polynomial.SOSProgram`;
+lam is fixed per solve and chosen by a golden-section search, beta is minimised. Everything is
+solved at W = 1 (bounds scale with W).
 
-The solver's answer is only a proposal: :func:`cno_analysis.certify.validate.validate_ultimate_bound`
-re-checks it from its numbers, and a bound is reported as certified only if that passes.
+The solver's answer is only a proposal: :func:`cno_analysis.certify.verify.prove` proves the
+resulting :class:`~cno_analysis.certify.verify.RhoPCertificate` (p, lam, beta only) in interval
+arithmetic for the checked problem, and a bound is reported as certified only if that passes.
 """
 
 from __future__ import annotations
@@ -35,17 +38,21 @@ import time
 from dataclasses import dataclass, field
 
 
+from ..model.polar import polar_polynomial_data, split_rho
 from ..status import INCONCLUSIVE, PASS
 from . import polynomial as P
+from .problem import TrackingProblem
+from .verify import RhoPCertificate, TrackingProof, prove
 
 __all__ = [
     "VARS",
     "T_CONSTRAINTS",
     "MARGIN",
-    "UltimateBoundCertificate",
+    "SOSProposal",
     "split_rho",
     "solve_ultimate_bound",
     "certify_ultimate_bound",
+    "SOSResult",
 ]
 
 #: Indeterminates of the certificate: s = sin dphi, c = cos dphi, t = dphi, the target velocity.
@@ -78,69 +85,37 @@ CIRCLE = _poly((1.0, {"s": 2}), (1.0, {"c": 2}), (-1.0, {}))
 MARGIN = 1e-3
 
 
-def split_rho(poly6: dict) -> tuple[dict, dict]:
-    """Split a polynomial in (rho, s, c, t, u_par, u_perp), affine in rho, into (coefficient of
-    rho, rest), each in :data:`VARS`."""
-    p1, p0 = {}, {}
-    for m, c in poly6.items():
-        if m[0] > 1:
-            raise ValueError("polynomial is not affine in rho")
-        (p1 if m[0] == 1 else p0)[tuple(m[1:])] = c
-    return p1, p0
+@dataclass(frozen=True)
+class SOSProposal:
+    """The solver's answer at one rate (not a certificate): ``solver_status``, the polynomial
+    ``p(s, c)`` (exponents over :data:`VARS`), ``rate``, ``beta`` (None unless optimal) and the
+    identities' numbers, kept for diagnostics and the benchmarks only."""
 
-
-@dataclass
-class UltimateBoundCertificate:
-    """An SOS certificate proposal and its numbers.
-
-    Attributes
-    ----------
-    status : str
-        ``pass`` only after validation (set by :func:`certify_ultimate_bound`);
-        ``inconclusive`` otherwise.
-    solver_status : str
-    d : float or None
-        Certified lim sup rho (= beta; p >= 1).
-    delta : float
-        Certified lim sup |dphi|: 0 with exact feed-forward (|dphi| decays as e^{-kt}), pi
-        without (no heading bound is certified: see proofs/tracking.md).
-    p : dict
-        The polynomial p(s, c) of V = rho p (exponents over :data:`VARS`).
-    rate, beta : float
-    identities : list
-        :class:`~cno_analysis.certify.polynomial.IdentityNumbers` of (C1)-(C3).
-    margins : dict
-        eps1, eps2, eps3 demanded.
-    W, c_min : float
-        Input bound; region c >= c_min (-1 for the whole circle).
-    F, G : dict
-        The dynamics data used ((rho, s, c, t, u) exponents).
-    message, timings, validation
-    """
-
-    status: str
     solver_status: str
-    message: str
-    d: float | None
-    delta: float
     p: dict
     rate: float
     beta: float | None
-    identities: list
+    identities: tuple
     margins: dict
-    W: float
-    c_min: float
-    F: dict
-    G: dict
-    feedforward: float
-    timings: dict = field(default_factory=dict)
-    validation: object = None
+    timings: dict
 
-    def to_dict(self) -> dict:
-        return {"status": self.status, "solver_status": self.solver_status, "d": self.d,
-                "delta": self.delta, "rate": self.rate, "beta": self.beta,
-                "p_degree": max((sum(m) for m in self.p), default=0), "c_min": self.c_min,
-                "message": self.message, "timings_s": self.timings}
+    def certificate(self, problem: TrackingProblem) -> RhoPCertificate:
+        """The data the checker proves: p, lam and beta only."""
+        terms = tuple(sorted(((m[S], m[C]), float(c)) for m, c in self.p.items()))
+        return RhoPCertificate(problem.k, problem.gamma, problem.feedforward, terms,
+                               float(self.rate), float(self.beta))
+
+
+@dataclass(frozen=True)
+class SOSResult:
+    """Outcome of :func:`certify_ultimate_bound`: the proved certificate (or None), its
+    interval proof, the best solver proposal and the search's timings."""
+
+    certificate: RhoPCertificate | None
+    proof: TrackingProof | None
+    proposal: SOSProposal | None
+    message: str
+    timings: dict = field(default_factory=dict)
 
 
 def _trig_basis(deg: int) -> list:
@@ -181,10 +156,9 @@ def _p_theta_lin(p_lin: dict) -> dict:
 
 
 def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: int = 4,
-                         c_min: float = -1.0, margin: float = MARGIN,
-                         feedforward: float = 0.0, symmetric: bool = True
-                         ) -> UltimateBoundCertificate:
-    """One SOS solve of (C1)-(C3) at a fixed rate ``lam``; minimises beta. Not validated.
+                         margin: float = MARGIN, symmetric: bool = True) -> SOSProposal:
+    """One SOS solve of (C1)-(C3) on the whole heading range at a fixed rate ``lam``;
+    minimises beta. A proposal only (:func:`cno_analysis.certify.verify.prove` decides).
 
     Parameters
     ----------
@@ -196,18 +170,14 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
         lam > 0.
     p_degree : int
         Degree of p(s, c) (even).
-    c_min : float
-        Restrict to c >= c_min (an invariant region; -1 = none).
     symmetric : bool
         Use the mirror symmetry dphi -> -dphi when the data have it (checked): block-diagonal
         Gram matrices, even p (:func:`_reduce_by_symmetry`). Exact, only faster.
     """
     t0 = time.perf_counter()
-    built = _build_program(F, G, W, rate, p_degree=p_degree, c_min=c_min, margin=margin,
-                           symmetric=symmetric)
+    built = _build_program(F, G, W, rate, p_degree=p_degree, margin=margin, symmetric=symmetric)
     sol = built.program.solve(built.objective)
-    return _proposal(built, sol, W=W, rate=rate, c_min=c_min, F=F, G=G,
-                     feedforward=feedforward, t0=t0)
+    return _proposal(built, sol, rate=rate, t0=t0)
 
 
 @dataclass
@@ -225,7 +195,7 @@ class _Built:
         return {self.beta: 1.0}
 
 
-def _build_program(F, G, W, rate, *, p_degree, c_min, margin=MARGIN, symmetric=True) -> _Built:
+def _build_program(F, G, W, rate, *, p_degree, margin=MARGIN, symmetric=True) -> _Built:
     """The SOS program of (C1)-(C3) at decay rate ``rate``; its data are affine in ``rate``
     (:class:`~cno_analysis.certify.polynomial.AffineSOSFamily` relies on that)."""
     F1, F0 = split_rho(F)
@@ -239,8 +209,6 @@ def _build_program(F, G, W, rate, *, p_degree, c_min, margin=MARGIN, symmetric=T
     pth = _p_theta_lin(p_lin)
     eps1, eps2, eps3 = margin * rate, margin * rate * max(W, 1e-6), margin
     half = p_degree // 2
-    region = c_min > -1.0
-    cgeq = _poly((1.0, {"c": 1}), (-c_min, {}))
 
     # (C1) on (s, c, t)
     c1 = P.lin_scale(P.lin_add(P.lin_mul(p_lin, F1), P.lin_mul(pth, G1),
@@ -258,9 +226,6 @@ def _build_program(F, G, W, rate, *, p_degree, c_min, margin=MARGIN, symmetric=T
     # to cancel among themselves
     top1 = 2 * ((deg1 + 1) // 2)
     terms1.append(("free", "mu1", P.monomials(5, top1 - 2, among=(S, C, T)), CIRCLE))
-    if region:
-        terms1.append(("sos", "tau1[c>=c0]", P.monomials(5, max((deg1 - 1) // 2, 0),
-                                                          among=(S, C, T), max_exp=cap), cgeq))
     prog.identity("C1_rate", c1, reduce(terms1))
 
     # (C2) on (s, c, u)
@@ -275,8 +240,6 @@ def _build_program(F, G, W, rate, *, p_degree, c_min, margin=MARGIN, symmetric=T
               ("sos", "tau2[|u|<=W]", trig, disk),
               ("free", "mu2", P.monomials(5, 2 * half + 2, among=(S, C, A, B),
                                           max_exp={A: 2, B: 2}), CIRCLE)]
-    if region:
-        terms2.append(("sos", "tau2[c>=c0]", b2 if p_degree >= 2 else lin_u, cgeq))
     prog.identity("C2_input", c2, reduce(terms2))
 
     # (C3) p >= 1 + eps3 on the circle
@@ -289,74 +252,57 @@ def _build_program(F, G, W, rate, *, p_degree, c_min, margin=MARGIN, symmetric=T
                   {"C1_rate": eps1, "C2_input": eps2, "C3_positive": eps3})
 
 
-def _proposal(built: _Built, sol, *, W, rate, c_min, F, G, feedforward, t0
-              ) -> UltimateBoundCertificate:
-    """The solver's answer as a (not yet validated) certificate."""
+def _proposal(built: _Built, sol, *, rate, t0) -> SOSProposal:
+    """The solver's answer as a proposal."""
     ok = sol.status == "optimal"
     p_num = {m: sol.values[k] for m, k in zip(built.p_basis, built.p_keys)} if ok else {}
     b_val = sol.values.get(built.beta) if ok else None
-    return UltimateBoundCertificate(
-        status=INCONCLUSIVE, solver_status=sol.status,
-        message="not validated yet" if ok else f"solver status {sol.status!r}",
-        d=b_val, delta=0.0 if feedforward else math.pi, p=p_num, rate=rate, beta=b_val,
-        identities=sol.identities, margins=dict(built.margins),
-        W=W, c_min=c_min, F=F, G=G, feedforward=feedforward,
-        timings={"build": sol.build_time, "solve": sol.solve_time,
-                 "total": time.perf_counter() - t0})
+    return SOSProposal(solver_status=sol.status, p=p_num, rate=rate, beta=b_val,
+                       identities=tuple(sol.identities), margins=dict(built.margins),
+                       timings={"build": sol.build_time, "solve": sol.solve_time,
+                                "total": time.perf_counter() - t0})
 
 
-def certify_ultimate_bound(F: dict, G: dict, W: float, k: float, gamma: float, *,
-                           feedforward: float, p_degree: int | None = None,
-                           c_min: float | None = None, rates: int | None = None,
-                           validate: bool = True, compile_once: bool = True
-                           ) -> UltimateBoundCertificate:
-    """The smallest certified d over a golden-section search of the rate lam in (0, gamma].
+def certify_ultimate_bound(problem: TrackingProblem, *, p_degree: int = 4, rates: int = 6,
+                           compile_once: bool = True, prove_it: bool = True) -> SOSResult:
+    """The smallest d over a golden-section search of the rate lam in (0, gamma], for
+    ``problem`` at W = 1, then the interval proof of the best proposal.
 
-    With exact feed-forward the region c >= c_min (default cos 0.1, so d <= W / (0.990 gamma))
-    is used and p is constant (degree 0); without, the whole circle and p of degree 4.
-    The returned certificate has ``status == "pass"`` only if
-    :func:`~cno_analysis.certify.validate.validate_ultimate_bound` accepted it.
     ``compile_once`` (default) solves every rate with one
     :class:`~cno_analysis.certify.polynomial.AffineSOSFamily`; ``False`` builds and solves a
     fresh program per rate (the baseline of ``benchmarks/bench_sos.py``; same answers).
+    If the best proposal fails its proof, the next best are tried.
 
     Examples
     --------
-    >>> from cno_analysis.tracking.error_dynamics import polar_polynomial_data
-    >>> data = polar_polynomial_data(5.0, 5.0, 1.0)
-    >>> cert = certify_ultimate_bound(data.F, data.G, 1.0, 5.0, 5.0, feedforward=1.0)
-    >>> cert.status, round(cert.d, 3)   # W / (gamma cos^2 0.1) = 0.2020, plus margins and search
-    ('pass', 0.204)
+    >>> from cno_analysis.certify.problem import TrackingProblem
+    >>> res = certify_ultimate_bound(TrackingProblem(5.0, 5.0, "none", 1.0))
+    >>> res.proof.status, round(res.certificate.beta_unit, 2)
+    ('pass', 0.68)
     """
     t0 = time.perf_counter()
-    if feedforward:
-        c_min = math.cos(0.1) if c_min is None else c_min
-        p_degree = 0 if p_degree is None else p_degree
-    else:
-        c_min = -1.0 if c_min is None else c_min
-        p_degree = 4 if p_degree is None else p_degree
-    rates = (10 if feedforward else 6) if rates is None else rates
+    unit = problem.unit()
+    data = polar_polynomial_data(unit.k, unit.gamma, unit.flag)
+    F, G = data.F, data.G
+    W = 1.0
+    gamma = unit.gamma
     cache: dict = {}
-    # exact ff: lam <= gamma c_min^2 is necessary ((C1) at c = 1), so search [gamma/2, gamma]
-    lo, hi = (0.5 * gamma if feedforward else 0.02 * gamma), gamma
+    lo, hi = 0.02 * gamma, gamma
     family = None
     if compile_once:
         # every lam solves the same program up to data affine in lam: canonicalise it once
         family = P.AffineSOSFamily(
-            lambda lam: _build_program(F, G, W, lam, p_degree=p_degree, c_min=c_min).program,
-            lo, hi, objective=_build_program(F, G, W, hi, p_degree=p_degree,
-                                             c_min=c_min).objective)
+            lambda lam: _build_program(F, G, W, lam, p_degree=p_degree).program,
+            lo, hi, objective=_build_program(F, G, W, hi, p_degree=p_degree).objective)
 
     def run(lam):
         if lam not in cache:
             if family is None:
-                cache[lam] = solve_ultimate_bound(F, G, W, lam, p_degree=p_degree,
-                                                  c_min=c_min, feedforward=feedforward)
+                cache[lam] = solve_ultimate_bound(F, G, W, lam, p_degree=p_degree)
             else:
                 t1 = time.perf_counter()
-                built = _build_program(F, G, W, lam, p_degree=p_degree, c_min=c_min)
-                cache[lam] = _proposal(built, family.solve(lam, built.program), W=W, rate=lam,
-                                       c_min=c_min, F=F, G=G, feedforward=feedforward, t0=t1)
+                built = _build_program(F, G, W, lam, p_degree=p_degree)
+                cache[lam] = _proposal(built, family.solve(lam, built.program), rate=lam, t0=t1)
         return cache[lam]
 
     def score(lam):
@@ -375,36 +321,22 @@ def certify_ultimate_bound(F: dict, G: dict, W: float, k: float, gamma: float, *
             lo, x1, f1 = x1, x2, f2
             x2 = lo + g * (hi - lo)
             f2 = score(x2)
-    best = min(cache.values(), key=lambda c: score(c.rate))
-    best.timings["search_total"] = time.perf_counter() - t0
-    best.timings["n_solves"] = len(cache)
-    if best.solver_status != "optimal":
-        best.status = INCONCLUSIVE
-        best.message = (f"no rate in the searched range up to {gamma:.3g} gave an optimal SOS "
-                        f"solution (statuses: {sorted({c.solver_status for c in cache.values()})})")
-        best.d = None
-        return best
-    if validate:
-        revalidate(best, k=k, gamma=gamma)
-    return best
-
-
-def revalidate(cert: UltimateBoundCertificate, *, k: float, gamma: float) -> UltimateBoundCertificate:
-    """Set ``cert.status`` from a fresh :func:`~cno_analysis.certify.validate.validate_ultimate_bound`
-    (``pass`` only if it accepts; ``d`` is then beta). Used on new solver answers and on
-    proposals read back from :mod:`cno_analysis.certify.store` alike."""
-    from .validate import validate_ultimate_bound
-
-    v = validate_ultimate_bound(cert, k=k, gamma=gamma)
-    cert.validation = v
-    cert.timings["validate"] = v.time
-    if v.status == PASS:
-        cert.status = PASS
-        cert.d = cert.beta
-        cert.message = (f"V = rho p(dphi), V' <= -{cert.rate:.4g} (V - {cert.beta:.6g}); "
-                        f"validated: {v.message}")
-    else:
-        cert.status = INCONCLUSIVE
-        cert.message = f"solver proposed d = {cert.beta:.6g} but validation failed: {v.message}"
-        cert.d = None
-    return cert
+    timings = {"search_total": time.perf_counter() - t0, "n_solves": len(cache)}
+    ranked = sorted((c for c in cache.values() if math.isfinite(score(c.rate))),
+                    key=lambda c: score(c.rate))
+    if not ranked:
+        statuses = sorted({c.solver_status for c in cache.values()})
+        return SOSResult(None, None, None, f"no rate in (0, {gamma:.3g}] gave an optimal SOS "
+                         f"solution (statuses: {statuses})", timings)
+    if not prove_it:
+        return SOSResult(None, None, ranked[0], "not proved (prove_it=False)", timings)
+    messages = []
+    for prop in ranked[:3]:
+        cert = prop.certificate(unit)
+        proof = prove(unit, cert)
+        timings["prove"] = timings.get("prove", 0.0) + proof.seconds
+        if proof.status == PASS:
+            return SOSResult(cert, proof, prop, proof.message, timings)
+        messages.append(f"lam = {prop.rate:.4g}: {proof.message}")
+    return SOSResult(None, None, ranked[0], "solver proposals not proved: " + "; ".join(messages),
+                     timings)

@@ -523,37 +523,34 @@ def _section_tracking(ctx: _Context) -> Section:
 
 
 def _lyapunov_figure(ctx: _Context) -> str | None:
-    """Level sets of the validated SOS certificate V = rho p(sin dphi, cos dphi) with the
-    scenario's simulated error paths; None when either is not available."""
+    """Level sets of the proved tracking certificate's Lyapunov function (V = rho / (W f) or
+    V = rho p / (W beta), scaled so that V = 1 bounds the ultimate set) with the scenario's
+    simulated error paths; None when either is not available."""
     from . import figures as figs
 
     fns, _ = _optional("cno_analysis.tracking.checks", "certified_bound")
-    pe, _ = _optional("cno_analysis.certify.polynomial", "peval")
     run = ctx.cache.get("scenario_run")
-    if fns is None or pe is None or run is None:
+    if fns is None or run is None:
         return None
-    cert = fns[0](ctx.params.tracking, ctx.params.reference.max_speed)
-    if cert.status != PASS or cert.beta is None:
+    bound = fns[0](ctx.params.tracking, ctx.params.reference.max_speed)
+    if bound.status != PASS or not bound.W > 0:
         return None
     paths = _error_paths(run)
     # Zoom on the ultimate bound: the paths enter from their (large) initial errors.
-    rho_max = 6.0 * cert.d
+    rho_max = 6.0 * bound.d
     rg = np.linspace(0.0, rho_max, 160)
     pg = np.linspace(-math.pi, math.pi, 181)
     R, PH = np.meshgrid(rg, pg)
-    X = np.zeros((R.size, 5))
-    X[:, 0], X[:, 1] = np.sin(PH).ravel(), np.cos(PH).ravel()
-    V = R * pe[0](cert.p, X).reshape(R.shape)
-    band = math.acos(max(-1.0, min(1.0, cert.c_min))) if cert.c_min > -1 else None
+    V = bound.lyapunov(R, PH)
+    what = ("rho / (W f(dphi)), the envelope certificate" if bound.kind == "envelope"
+            else "rho p(dphi) / (W beta), the SOS certificate")
     return ctx.figure(
         "lyapunov_levels",
-        figs.lyapunov_levels(rg, pg, V, cert.beta, paths, bound_box=(cert.d, cert.delta),
-                             band=band),
-        "Level sets of the validated Lyapunov function V = rho p(dphi) of the SOS certificate "
-        f"(bold: V = beta = {cert.beta:.4g}, the ultimate bound), with the robots' simulated "
-        "(rho, dphi) paths of this scenario, zoomed on 0 <= rho <= 6 d"
-        + (f"; the certificate holds on |dphi| <= {band:.3g} (dashed), which exact feed-forward "
-           "makes invariant" if band else "") + ".")
+        figs.lyapunov_levels(rg, pg, V, 1.0, paths, bound_box=(bound.d, bound.delta)),
+        f"Level sets of the proved Lyapunov function V = {what} (bold: V = 1, inside which "
+        f"rho <= d = {bound.d:.4g} ultimately, for every target with |u| <= W, passes through "
+        "the robot included), with the robots' simulated (rho, dphi) paths of this scenario, "
+        "zoomed on 0 <= rho <= 6 d.")
 
 
 def _scenario_key(p) -> tuple:

@@ -33,6 +33,8 @@ __all__ = [
     "fast_run",
     "WorstCase",
     "worst_case_search",
+    "passthrough_run",
+    "PASS_SWITCH_DPHI",
 ]
 
 #: lim sup is estimated as the max over the last LIMSUP_TAIL fraction of a run.
@@ -211,19 +213,21 @@ class WorstCase:
     line: float
     circles: list = field(default_factory=list)       # (Omega, sim lim sup, closed form | None)
     adversary: dict = field(default_factory=dict)
+    passthrough: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"limsup_rho": self.limsup_rho, "limsup_dphi": self.limsup_dphi,
                 "where": self.where, "line": self.line,
                 "circles": [{"omega": o, "limsup_rho": r, "closed_form": c}
                             for o, r, c in self.circles],
-                "adversary": self.adversary}
+                "adversary": self.adversary, "passthrough": self.passthrough}
 
 
 def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float = 20.0,
                       search: bool = True) -> WorstCase:
     """Worst lim sup rho over a line at speed W, circles at speed W for Omega across
-    (0, 1.2 k pi] and the hold-angle adversary (theta* searched on (0, pi)).
+    (0, 1.2 k pi], the hold-angle adversary (theta* searched on (0, pi)) and the
+    pursuit-and-pass-through adversary (:func:`passthrough_run`).
 
     Examples
     --------
@@ -262,5 +266,87 @@ def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float
         far = fast_run(tracking, "adversary", W, 3.0, duration=duration)
         adv["held_dphi_near_pi"] = far.limsup_dphi()
         best = (best[0], max(best[1], far.limsup_dphi()), best[2])
+    passing = passthrough_run(tracking, W, cycles=2) if W > 0 else {}
+    if passing:
+        best = max(best, (passing["limsup_rho"], passing["limsup_dphi"],
+                          "pursuit-and-pass-through adversary"))
+        best = (best[0], max(best[1], passing["limsup_dphi"]), best[2])
     return WorstCase(limsup_rho=best[0], limsup_dphi=best[1], where=best[2], line=line,
-                     circles=circles, adversary=adv)
+                     circles=circles, adversary=adv, passthrough=passing)
+
+
+# ----------------------------------------------------------------------------- pass-through
+
+
+#: The pass-through adversary switches from fleeing to charging once |dphi| < this (the next
+#: pass then restarts dphi at pi - this, within 1e-4 of the worst restart).
+PASS_SWITCH_DPHI = 1e-4
+
+
+def passthrough_run(tracking, W: float, *, cycles: int = 3, q0=(0.0, 0.0, 0.0),
+                    P0=(0.5, 0.0)) -> dict:
+    """The pursuit-and-pass-through adversary on the full closed loop (eq. 3-4), |u| = W.
+
+    Each cycle: *charge* (u = -W e, straight at the robot) until rho < 1e-6 W / gamma; *pass*
+    (the target continues through the robot: its position is mirrored through the robot,
+    so dphi jumps by pi, as a target moving on through P does); *flee* (u = +W e, radially
+    away) while the robot turns, until |dphi| < :data:`PASS_SWITCH_DPHI` (or a time long enough
+    for that with exact feed-forward). The target always moves along the bearing line, so u_perp = 0 and the exact
+    feed-forward stays finite. Returns {"limsup_rho": the largest rho over the flee phases
+    after the first pass, "peaks": rho peak per cycle, "limsup_dphi": largest |dphi| after a
+    pass}.
+    """
+    from scipy.integrate import solve_ivp
+
+    f = closed_loop()
+    gains, ff = _gains(tracking)
+    eps = 1e-6 * max(W, 1e-12) / tracking.gamma   # well above the step error, so never skipped
+    # long enough for dphi = pi e^{-k t} to reach PASS_SWITCH_DPHI, and for rho to settle
+    t_flee = (math.log(math.pi / PASS_SWITCH_DPHI) + 3.0) / tracking.k + 3.0 / tracking.gamma
+
+    def make_rhs(sign):
+        def rhs(t, z):
+            q, P = z[:3], z[3:]
+            e = P - q[:2]
+            r = math.hypot(e[0], e[1])
+            u = sign * W * e / r if r > 0 else np.zeros(2)
+            return np.concatenate([np.asarray(f(q, P, u, gains, ff)[0]).ravel(), u])
+        return rhs
+
+    def rho_of(z):
+        return math.hypot(z[3] - z[0], z[4] - z[1])
+
+    def dphi_of(z):
+        b = math.atan2(z[4] - z[1], z[3] - z[0])
+        return math.atan2(math.sin(b - z[2]), math.cos(b - z[2]))
+
+    def arrive(t, z):
+        return rho_of(z) - eps
+    arrive.terminal, arrive.direction = True, -1
+
+    def aligned(t, z):
+        return abs(dphi_of(z)) - PASS_SWITCH_DPHI
+    aligned.terminal, aligned.direction = True, -1
+
+    z = np.concatenate([np.asarray(q0, float), np.asarray(P0, float)])
+    peaks, dphis = [], []
+    opts = dict(rtol=1e-9, atol=1e-12, method="DOP853")
+    if W <= 0:
+        return {"limsup_rho": 0.0, "peaks": [], "limsup_dphi": 0.0}
+    for _ in range(cycles):
+        sol = solve_ivp(make_rhs(-1.0), (0.0, 10.0 * rho_of(z) / W + 1.0), z, events=arrive,
+                        **opts)
+        if sol.status != 1:     # rho' <= -W while charging: reaching rho = 0 is guaranteed
+            raise RuntimeError(f"pass-through adversary: the charge did not reach the robot "
+                               f"({sol.message})")
+        z = sol.y[:, -1].copy()
+        z[3:] = 2 * z[:2] - z[3:]            # the target continues through the robot
+        dphis.append(abs(dphi_of(z)))
+        sol = solve_ivp(make_rhs(1.0), (0.0, t_flee), z, events=aligned, dense_output=True,
+                        **opts)
+        ts = np.linspace(sol.t[0], sol.t[-1], 4001)
+        Z = sol.sol(ts)
+        peaks.append(float(np.max(np.hypot(Z[3] - Z[0], Z[4] - Z[1]))))
+        z = sol.y[:, -1].copy()
+    return {"limsup_rho": max(peaks[1:] or peaks), "peaks": peaks,
+            "limsup_dphi": max(dphis[1:] or dphis)}

@@ -3,8 +3,11 @@
 These are the independent references (derived in ``proofs/tracking.md``) against which the
 linearisation, the LMI, the SOS certificate and the simulations are tested.
 
-- Exact feed-forward, |dP_d/dt| <= W: dphi(t) = dphi(0) e^{-kt}, so lim |dphi| = 0 (any
-  delta > 0), and lim sup rho <= W / gamma (tight: a line at speed W attains it).
+- Exact feed-forward, |dP_d/dt| <= W, *if no target passes through the robot*: dphi(t) =
+  dphi(0) e^{-kt}, so lim |dphi| = 0 and lim sup rho <= W / gamma (a line attains it).
+  A target can always force rho = 0 (run at the robot) and pass through; dphi then restarts at
+  pi and the worst case over all targets is :func:`passthrough_worst_case` (> W / gamma when
+  k / gamma is below about 2), with delta = pi.
 - Line at speed V: the robot trails at rho = V / gamma, dphi = 0 (both variants).
 - Circle of angular rate Omega, target speed V = R |Omega|:
   exact feed-forward: rho = V / sqrt(gamma^2 + Omega^2), dphi = 0;
@@ -27,11 +30,13 @@ __all__ = [
     "CircleSteadyState",
     "circle_steady_state",
     "worst_circle",
+    "passthrough_worst_case",
 ]
 
 
 def exact_feedforward_bound(W: float, gamma: float) -> tuple[float, float]:
-    """(d, delta) = (W / gamma, 0) for exact feed-forward (proofs/tracking.md, s. 2).
+    """(d, delta) = (W / gamma, 0) for exact feed-forward **assuming no target passes through
+    the robot** (proofs/tracking.md, s. 2; for every target see :func:`passthrough_worst_case`).
 
     Examples
     --------
@@ -99,3 +104,37 @@ def worst_circle(W: float, k: float, gamma: float, feedforward: bool) -> tuple[f
         if -res.fun > vals[i]:
             return float(-res.fun), float(res.x)
     return float(vals[i]), float(grid[i])
+
+
+def passthrough_worst_case(k: float, gamma: float, W: float = 1.0, n: int = 4001
+                           ) -> tuple[float, np.ndarray, np.ndarray]:
+    """lim sup rho over every target with |u| <= W, exact feed-forward (proofs/tracking.md
+    s. 2): an independent reference for the certificate, computed without any Lyapunov
+    function.
+
+    The target passes through the robot (rho = 0, dphi restarts at pi), then flees with
+    u_par = W while the heading turns, dphi = pi e^{-k t}; rho solves
+    d rho / d dphi = (W - gamma rho cos^2 dphi) / (-k dphi) from rho(pi) = 0. Starting the
+    turn anywhere else gives a smaller rho at every later dphi (comparison of solutions of the
+    same scalar ODE), and the pursuer can repeat the pass every cycle, so
+    lim sup rho = max(max over the turn, W / gamma) (the last term: a line).
+    Returns (that lim sup, the dphi grid, rho on it).
+
+    Examples
+    --------
+    >>> round(passthrough_worst_case(5.0, 5.0)[0], 4)      # 1.2674 W / gamma
+    0.2535
+    """
+    from scipy.integrate import solve_ivp
+
+    def rhs(th, r):
+        return [(W - gamma * r[0] * math.cos(th) ** 2) / (-k * th)]
+
+    stop = 1e-6
+    ths = np.linspace(math.pi, stop, n)
+    sol = solve_ivp(rhs, (math.pi, stop), [0.0], t_eval=ths, rtol=1e-11, atol=1e-14,
+                    method="DOP853")
+    if not sol.success:
+        raise RuntimeError(f"pass-through envelope integration failed: {sol.message}")
+    rho = sol.y[0]
+    return max(float(np.max(rho)), W / gamma), sol.t, rho

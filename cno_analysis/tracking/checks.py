@@ -20,67 +20,208 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..certify import lmi as lmi_mod
-from ..certify import sos as sos_mod
 from ..certify import store
+from ..certify.problem import TrackingProblem, tracking_problem
+from ..certify.verify import (EnvelopeCertificate, TrackingProof, certificate_from_json, prove,
+                              scale_bound)
 from ..status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 from . import adversary, bounds, coupled, linear
-from .error_dynamics import feedforward_flag, polar_polynomial_data, polar_rates
+from .error_dynamics import feedforward_flag, polar_rates
 
-__all__ = ["SOUNDNESS_RTOL", "TrackingAnalysis", "analyse_tracking", "certified_bound",
-           "lmi_bounds", "check_section"]
+__all__ = ["SOUNDNESS_RTOL", "ENVELOPE_TIGHTNESS", "TrackingBound", "TrackingAnalysis",
+           "analyse_tracking", "certified_bound", "lmi_bounds", "check_section"]
 
 #: A simulated lim sup may exceed the certified d by this relative amount before it counts as
 #: a contradiction: the integrator tolerance (1e-8) and the tail estimate of the lim sup.
 SOUNDNESS_RTOL = 1e-6
-#: Exact feed-forward: the certificate must be within 10 % of W / gamma (issue 5).
-FF_TIGHTNESS = 0.10
-#: ... of (W + W_FLOOR) / gamma: the SOS margins scale with max(W, 1e-6), so at W = 0 the
-#: certified d is a few 1e-7 / gamma, not 0 (measured 3.7e-7 for gamma = 5).
-W_FLOOR = 1e-5
+#: Exact feed-forward: the certified d must lie within 10 % above the exact pass-through worst
+#: case (:func:`cno_analysis.certify.envelope.passthrough_envelope`); the LP reaches 1-3 %.
+ENVELOPE_TIGHTNESS = 0.10
 
 
-@functools.lru_cache(maxsize=32)
-def certified_bound(tracking, W: float) -> sos_mod.UltimateBoundCertificate:
-    """The validated SOS certificate of lim sup rho <= d for |dP_d/dt| <= W (both variants).
+@dataclass(frozen=True)
+class TrackingBound:
+    """The certified ultimate bounds of (eq. 5) for one tracking section and target speed W.
 
-    Cached per (tracking section, W); treat the result as read-only (copy before editing).
+    Immutable: nothing a caller does to it can change what ``check`` reports.
+
+    Attributes
+    ----------
+    status : str
+        ``pass`` only when the certificate was proved in interval arithmetic for exactly this
+        problem (:func:`cno_analysis.certify.verify.prove`); else ``inconclusive``.
+    d, delta : float or None
+        lim sup rho <= d and lim sup |dphi| <= delta for *every* target with |u| <= W,
+        targets that reach and pass through the robot included. ``delta`` is pi whenever
+        W > 0 (a target can always force rho = 0, after which dphi restarts at pi) or there
+        is no feed-forward; 0 for exact feed-forward with W = 0.
+    kind : str or None
+        ``"envelope"`` (exact feed-forward, V = rho / f(dphi)) or ``"rho_p"`` (V = rho p(dphi)).
+    certificate, proof
+        The certificate data (unit W) and its proof.
+    assuming_no_pass_through : dict or None
+        Bounds that hold only if rho(t) > 0 for all t after some time (exact feed-forward:
+        d = W / gamma, delta = 0, the cascade argument); never used by the verdict.
+    """
+
+    status: str
+    d: float | None
+    delta: float | None
+    kind: str | None
+    method: str
+    message: str
+    W: float
+    certificate: object
+    proof: TrackingProof | None
+    assuming_no_pass_through: tuple | None
+    timings: tuple
+
+    def lyapunov(self, rho, dphi):
+        """V(rho, dphi) of the certificate, scaled so that {V <= 1} is the ultimate set
+        (numpy, for figures)."""
+        rho, dphi = np.asarray(rho, float), np.asarray(dphi, float)
+        cert = self.certificate
+        if self.status != PASS or self.W <= 0:
+            raise ValueError("no proved certificate with W > 0 to evaluate")
+        if isinstance(cert, EnvelopeCertificate):
+            psi = np.arccos(np.clip(np.abs(dphi) / math.pi, -1.0, 1.0))
+            f = sum(a * np.cos(2 * n * psi) for n, a in enumerate(cert.chebyshev))
+            return rho / (self.W * f)
+        p = sum(c * np.sin(dphi) ** i * np.cos(dphi) ** j for (i, j), c in cert.p)
+        return rho * p / (self.W * cert.beta_unit)
+
+    def to_dict(self) -> dict:
+        return {"status": self.status, "d": self.d, "delta": self.delta, "kind": self.kind,
+                "method": self.method, "message": self.message, "W": self.W,
+                "certificate": self.certificate.to_json() if self.certificate else None,
+                "proof": self.proof.to_dict() if self.proof else None,
+                "assuming_no_pass_through": (dict(self.assuming_no_pass_through)
+                                             if self.assuming_no_pass_through else None),
+                "timings_s": dict(self.timings)}
+
+
+def _stored_or_new(problem: TrackingProblem):
+    """(certificate, proof, timings) for the unit problem: a stored proposal is only a
+    candidate, proved again here; otherwise build (envelope LP or SOS) and prove."""
+    inputs = {"k": problem.k.hex(), "gamma": problem.gamma.hex(),
+              "feedforward": problem.feedforward}
+    data = store.load("tracking", inputs)
+    if data is not None:
+        try:
+            cert = certificate_from_json(data)
+        except ValueError:
+            cert = None
+        if cert is not None:
+            proof = prove(problem, cert)
+            if proof.status == PASS:
+                return cert, proof, {"from_store": True, "prove": proof.seconds}
+    if problem.feedforward == "exact":
+        from ..certify.envelope import certify_envelope
+
+        cert, proof, timings = certify_envelope(problem)
+    else:
+        from ..certify.sos import certify_ultimate_bound
+
+        res = certify_ultimate_bound(problem)
+        cert, proof, timings = res.certificate, res.proof, dict(res.timings)
+        if cert is None:
+            timings["message"] = res.message
+    if cert is not None and proof is not None and proof.status == PASS:
+        store.save("tracking", inputs, cert.to_json())
+    return cert, proof, timings
+
+
+@functools.lru_cache(maxsize=64)
+def _unit_bound(problem: TrackingProblem):
+    t0 = time.perf_counter()
+    cert, proof, timings = _stored_or_new(problem)
+    timings = dict(timings)
+    timings["total"] = time.perf_counter() - t0
+    return cert, proof, tuple(sorted((k, v) for k, v in timings.items()
+                                     if isinstance(v, (int, float, bool))))
+
+
+def certified_bound(tracking, W) -> TrackingBound:
+    """The proved ultimate bounds (d, delta) of (eq. 5) for every target with |dP_d/dt| <= W.
+
+    Parameters
+    ----------
+    tracking : TrackingParams
+        The ``[tracking]`` section (``params.tracking``), not a whole ``Params``.
+    W : float
+        ``reference.max_speed``, >= 0.
+
+    Returns
+    -------
+    TrackingBound
+        Frozen; ``status`` is ``pass`` only for a certificate proved for exactly this problem.
+
+    Raises
+    ------
+    ParameterError
+        For a wrong section type or a bad W, naming the field (``tracking``,
+        ``reference.max_speed``).
 
     Examples
     --------
     >>> from cno_analysis.params import DEFAULT
-    >>> cert = certified_bound(DEFAULT.tracking, 1.0)
-    >>> cert.status, cert.d < 1.1 * 1.0 / DEFAULT.tracking.gamma
-    ('pass', True)
+    >>> b = certified_bound(DEFAULT.tracking, 1.0)
+    >>> b.status, b.kind, 0.2535 <= b.d <= 0.28, b.delta == math.pi
+    ('pass', 'envelope', True, True)
     """
-    ff = feedforward_flag(tracking)
-    name = store.key("sos", tracking.k, tracking.gamma, ff, W)
-    proposal = store.load(name)
-    if proposal is not None:
-        # A stored proposal is only a candidate: the same solver-free validation decides.
-        cert = sos_mod.revalidate(proposal, k=tracking.k, gamma=tracking.gamma)
-        if cert.status == PASS:
-            cert.timings["from_store"] = True
-            return cert
-    data = polar_polynomial_data(tracking.k, tracking.gamma, ff)
-    cert = sos_mod.certify_ultimate_bound(data.F, data.G, W, tracking.k, tracking.gamma,
-                                          feedforward=ff)
-    if cert.status == PASS:
-        store.save(name, cert)
-    return cert
+    problem = tracking_problem(tracking, W)
+    unit = problem.unit()
+    cert, proof, timings = _unit_bound(unit)
+    ff = problem.feedforward == "exact"
+    no_pass = ((("d", problem.W / problem.gamma), ("delta", 0.0),
+                ("assumption", "rho(t) > 0 for every t after some time (no target passes "
+                               "through the robot): then dphi = dphi(t0) e^{-k t} -> 0")) if ff
+               else None)
+    if proof is None or proof.status != PASS:
+        why = proof.message if proof is not None else dict(timings).get(
+            "message", "no certificate could be built")
+        return TrackingBound(INCONCLUSIVE, None, None, getattr(cert, "kind", None),
+                             _method(problem), f"no proved bound: {why}", problem.W, cert,
+                             proof, no_pass, timings)
+    d = prove_scaled(problem, proof)
+    delta = (0.0 if problem.W == 0 else math.pi) if ff else math.pi
+    return TrackingBound(PASS, d, delta, cert.kind, _method(problem),
+                         f"{proof.message}; delta = {delta:.6g}"
+                         + (" (a target can force rho = 0, after which dphi restarts at pi)"
+                            if ff and problem.W > 0 else ""),
+                         problem.W, cert, proof, no_pass, timings)
+
+
+def prove_scaled(problem: TrackingProblem, unit_proof: TrackingProof) -> float:
+    """d = W d_unit rounded up (0 for W = 0: the unit bound holds for every W' > 0 >= W)."""
+    return scale_bound(problem.W, unit_proof.d_unit)
+
+
+def _method(problem: TrackingProblem) -> str:
+    if problem.feedforward == "exact":
+        return ("envelope: V = rho / (W f(dphi)), f an even Chebyshev series from a grid LP, "
+                "over the whole heading range (targets passing through the robot included); "
+                "proved in interval arithmetic")
+    return ("sos: V = rho p(dphi), p of degree 4, S-procedure over |u| <= W on the whole "
+            "heading range; proved in interval arithmetic")
 
 
 def _ellipsoid(A, B, c):
     """:func:`lmi.smallest_invariant_ellipsoid`, reusing a stored (P, alpha) after re-validation."""
-    name = store.key("lmi", A, B, c)
-    proposal = store.load(name)
-    if proposal is not None:
-        P, alpha = proposal
-        result = lmi_mod.revalidate_ellipsoid(A, B, c, P, alpha)
-        if result.status == PASS:
-            return result
+    inputs = {"A": np.asarray(A, float).tolist(), "B": np.asarray(B, float).tolist(),
+              "c": np.asarray(c, float).tolist()}
+    data = store.load("lmi", inputs)
+    if data is not None:
+        try:
+            P, alpha = np.array(data["P"], dtype=float), float(data["alpha"])
+            result = lmi_mod.revalidate_ellipsoid(A, B, c, P, alpha)
+            if result.status == PASS:
+                return result
+        except (KeyError, TypeError, ValueError):
+            pass
     result = lmi_mod.smallest_invariant_ellipsoid(A, B, c)
     if result.status == PASS:
-        store.save(name, (result.P, result.alpha))
+        store.save("lmi", inputs, {"P": np.asarray(result.P).tolist(), "alpha": result.alpha})
     return result
 
 
@@ -140,11 +281,16 @@ class TrackingAnalysis:
     def to_dict(self) -> dict:
         cert = self.certificate
         sim = self.worst.limsup_rho if self.worst is not None else None
+        cert_dict = cert.to_dict() if cert is not None else None
         return {
             "d": self.d, "delta": self.delta, "method": self.method,
             "feedforward": self.analytic["feedforward"],
             "W": self.analytic["W"],
-            "sos": cert.to_dict() if cert is not None else None,
+            "certificate": cert_dict,
+            "sos": cert_dict if cert is not None and cert.kind == "rho_p" else None,
+            "assuming_no_pass_through": (dict(cert.assuming_no_pass_through)
+                                         if cert is not None and cert.assuming_no_pass_through
+                                         else None),
             "analytic": self.analytic,
             "linearisation": self.linearisation,
             "lmi": self.lmi,
@@ -172,13 +318,16 @@ def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
                      "sampled-data linearisation")
     t0 = time.perf_counter()
     cert = certified_bound(tr, W)
-    timings["sos"] = time.perf_counter() - t0
+    timings["certificate"] = time.perf_counter() - t0
     d = cert.d if cert.status == PASS and not notes else None
     delta = cert.delta if cert.status == PASS and not notes else None
     d_ff, delta_ff = bounds.exact_feedforward_bound(W, tr.gamma)
     worst_circle = bounds.worst_circle(W, tr.k, tr.gamma, ff)
     analytic = {"feedforward": tr.feedforward, "W": W,
                 "exact_feedforward_d": d_ff, "exact_feedforward_delta": delta_ff,
+                "exact_feedforward_assumption": "no target passes through the robot",
+                "passthrough_worst_d": (bounds.passthrough_worst_case(tr.k, tr.gamma, W)[0]
+                                        if ff else None),
                 "line_steady_rho": bounds.line_steady_error(W, tr.gamma),
                 "worst_circle_rho": worst_circle[0], "worst_circle_omega": worst_circle[1],
                 "circle_steady_state_exists_below_omega": None if ff else tr.k * math.pi}
@@ -206,17 +355,14 @@ def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
     t0 = time.perf_counter()
     worst = adversary.worst_case_search(tr, W) if simulate else None
     timings["simulation"] = time.perf_counter() - t0
-    kappa = (cert.d / W) if (cert.status == PASS and W > 0) else (1 / tr.gamma if ff else None)
+    kappa = (cert.d / W) if (cert.status == PASS and W > 0) else None
     sg = coupled.small_gain(params, kappa) if kappa is not None else None
     T = 10.0
     horizon = {"T": T, "W_T": coupled.chirp_speed_bound(T),
                "d_T": coupled.horizon_bound(T, tr.gamma) if ff else None,
                "note": "single robot / leader with exact feed-forward" if ff else
                        "no horizon bound without feed-forward is computed"}
-    method = ("sos: V = rho p(dphi), S-procedure over |u| <= W, "
-              + ("cascade on the invariant |dphi| <= 0.1" if ff else "p of degree 4")
-              + "; validated without the solver")
-    return TrackingAnalysis(d, delta, method, cert, analytic, lin_info, lmi, worst, sg, horizon,
+    return TrackingAnalysis(d, delta, cert.method, cert, analytic, lin_info, lmi, worst, sg, horizon,
                             notes, timings)
 
 
@@ -236,13 +382,15 @@ def check_section(params) -> CheckSection:
     else:
         checks.append(Check("tracking.certificate", INCONCLUSIVE, cert.message))
     if a.d is not None and params.tracking.feedforward == "exact":
-        ref = a.analytic["exact_feedforward_d"]
-        upper = (W + W_FLOOR) / params.tracking.gamma * (1 + FF_TIGHTNESS)
+        ref = a.analytic["passthrough_worst_d"]
+        upper = ref * (1 + ENVELOPE_TIGHTNESS)
         ok = ref * (1 - SOUNDNESS_RTOL) <= a.d <= upper
         checks.append(Check("tracking.analytic", PASS if ok else FAIL,
-                            f"certified d = {a.d:.6g} vs W/gamma = {ref:.6g} "
-                            f"(must lie in [W/gamma, {1 + FF_TIGHTNESS:g} (W + {W_FLOOR:g})/gamma]"
-                            f" = [{ref:.6g}, {upper:.6g}])"))
+                            f"certified d = {a.d:.6g} vs the exact worst case over every target "
+                            f"(pass-through envelope, an ODE integration) {ref:.6g}: must lie in "
+                            f"[{ref:.6g}, {upper:.6g}] (sound, and within "
+                            f"{ENVELOPE_TIGHTNESS:.0%}); W/gamma = {a.analytic['exact_feedforward_d']:.6g} "
+                            f"holds only if no target passes through the robot"))
     if a.worst is not None and a.d is not None:
         sim = a.worst.limsup_rho
         ok = sim <= a.d * (1 + SOUNDNESS_RTOL)

@@ -3,13 +3,13 @@
 Module-level tolerances that the analyses themselves use live next to their code and are
 re-exported here so the tests read them from one module:
 ``POLY_FIT_ATOL`` (error_dynamics), ``EQUILIBRIUM_ATOL`` (linear), ``SOUNDNESS_RTOL`` (checks),
-``MARGIN`` (certify.sos), ``GRAM_DECIMALS``, ``MODEL_ATOL``, ``LMI_MARGIN`` (certify.validate).
+``MARGIN`` (certify.sos), ``LMI_MARGIN`` (certify.validate).
 """
 
 from __future__ import annotations
 
 from ..certify.sos import MARGIN  # noqa: F401
-from ..certify.validate import GRAM_DECIMALS, LMI_MARGIN, MODEL_ATOL  # noqa: F401
+from ..certify.validate import LMI_MARGIN  # noqa: F401
 from .error_dynamics import POLY_FIT_ATOL  # noqa: F401
 from .linear import EQUILIBRIUM_ATOL  # noqa: F401
 

@@ -28,7 +28,8 @@ def tracking_rows(gammas, ks):
     for gamma in gammas:
         tr = DEFAULT.replace(tracking={"gamma": gamma}).tracking
         cert = certified_bound(tr, 1.0)
-        rows.append((f"gamma = {gamma:g}", f"d = {cert.d:.4g} (W/gamma = {1 / gamma:.4g})",
+        rows.append((f"gamma = {gamma:g}", f"d = {cert.d:.4g} (W/gamma = {1 / gamma:.4g} only "
+                                           f"if no target passes through the robot)",
                      cert.status))
     for k in ks:
         tr = DEFAULT.replace(tracking={"k": k, "feedforward": "none"}).tracking

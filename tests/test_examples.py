@@ -17,14 +17,21 @@ def _load(name):
     return module
 
 
+DEFAULT_K = 5.0   # params.DEFAULT.tracking.k
+
+
 def test_parameter_effects_quick(capsys):
     rows = _load("parameter_effects").main(["--quick"])
     out = capsys.readouterr().out
     assert len(rows) == 3 and "gamma = 5" in out and "alpha1 = 0.5" in out
-    # the certified d for gamma = 5 lies within 10% above W/gamma = 0.2 (issue 5)
-    gamma_row = rows[0][1]
-    d = float(gamma_row.split("d = ")[1].split()[0])
-    assert 0.2 <= d <= 0.22
+    # the certified d for the first gamma lies within 10% above the exact pass-through worst
+    # case (an ODE integration, tracking.bounds)
+    from cno_analysis.tracking.bounds import passthrough_worst_case
+
+    gamma = float(rows[0][0].split("= ")[1])
+    worst = passthrough_worst_case(DEFAULT_K, gamma, 1.0)[0]
+    d = float(rows[0][1].split("d = ")[1].split()[0])
+    assert worst * (1 - 5e-4) <= d <= 1.1 * worst      # d printed to 4 digits
     assert all(status in ("pass", "converged") for _, _, status in rows)
 
 

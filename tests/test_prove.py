@@ -117,10 +117,17 @@ def test_remark1_force_bound_by_numpy(claims):
         assert row["norm_P_o"] == pytest.approx(row["norm_P"], rel=1e-12)
 
 
-def test_eq5_bounds_against_the_closed_form(claims):
+def test_eq5_bounds_against_the_pass_through_worst_case(claims):
+    # proofs/tracking.md s. 2: the exact worst case over every target is the pass-through
+    # envelope (an ODE integration, recomputed here), above W/gamma; delta is pi
+    from cno_analysis.tracking.bounds import passthrough_worst_case
+
     for row in claims["eq5_ultimate_bounds"].evidence["exact_feedforward"]:
-        w_over_gamma = row["W"] / row["gamma"]  # proofs/tracking.md s. 2, tight for a line
-        assert w_over_gamma * (1 - 1e-9) <= row["d_sos"] <= 1.1 * w_over_gamma
+        worst = passthrough_worst_case(row["k"], row["gamma"], row["W"])[0]
+        assert worst > row["W"] / row["gamma"]
+        assert worst * (1 - 1e-9) <= row["d"] <= 1.1 * worst
+        assert row["d_simulated_passthrough"] <= row["d"]
+        assert row["delta"] == math.pi
 
 
 def test_eq8_gap_is_alpha2_R_b(claims):

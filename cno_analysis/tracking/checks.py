@@ -233,7 +233,14 @@ def lmi_bounds(tracking, W: float) -> dict:
     |u_par| <= W (CasADi Jacobians at rho = 1, where rho' is already linear in rho).
     No feed-forward: the line-trailing motion at speed W/2 (:func:`linear.linearise`) with
     target-velocity perturbations |du| <= W/2, so |u| <= W; d = rho* + extent.
+
+    Raises
+    ------
+    ParameterError
+        For a ``tracking`` that is not a ``TrackingParams`` or a bad W (as
+        :func:`certified_bound`).
     """
+    tracking_problem(tracking, W)
     ff = feedforward_flag(tracking)
     if ff:
         h = 1e-6
@@ -304,7 +311,19 @@ class TrackingAnalysis:
 
 
 def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
-    """Run every tracking analysis on ``params`` (see module docstring)."""
+    """Run every tracking analysis on ``params`` (a whole ``Params``; see module docstring).
+
+    Raises
+    ------
+    ParameterError
+        ``params`` when it is not a ``Params``.
+    """
+    from ..errors import ParameterError
+    from ..params import Params
+
+    if not isinstance(params, Params):
+        raise ParameterError("params", type(params).__name__, "must be a whole Params "
+                             "(cno_analysis.params.load or DEFAULT)")
     tr = params.tracking
     W = params.reference.max_speed
     ff = bool(feedforward_flag(tr))

@@ -1,21 +1,9 @@
-"""Tracking error dynamics of (eq. 3-4), derived from the CasADi model, never retyped.
+"""Tracking error dynamics of (eq. 3-4) in the world and robot frames, from the CasADi model.
 
-The robot is placed at the origin with heading ``phi``; the target P_d sits at distance ``rho``
-and bearing ``phi + dphi`` and moves with velocity u. The law (eq. 4) and the kinematics (eq. 3)
-are the Functions of :mod:`cno_analysis.model.symbolic`; the rates of rho and dphi are the
-directional derivatives of the law's own outputs ``rho`` and ``dphi`` (functions of q and P_d)
-along (q_dot, u). ``proofs/tracking.md`` derives the closed forms these must equal::
-
-    rho'  = -gamma rho cos^2(dphi) + u_par
-    dphi' = -k dphi                                     (exact feed-forward)
-    dphi' = -k dphi + gamma sin(dphi) cos(dphi) + u_perp / rho   (no feed-forward)
-
-with u = u_par e + u_perp e_perp, e the unit vector from robot to target and e_perp = R(pi/2) e.
-
-For the SOS certificates, :func:`polar_polynomial_data` obtains the polynomial form of
-``F = rho'`` and ``G = rho dphi'`` in (rho, s, c, t, u_par, u_perp), s = sin dphi, c = cos dphi,
-t = dphi, by fitting the CasADi values on a monomial basis that is unique modulo s^2 + c^2 = 1,
-and refuses the fit unless it reproduces CasADi to :data:`POLY_FIT_ATOL`.
+The polar form (rho', dphi'), its closed forms and the polynomial data of the certificates live
+in :mod:`cno_analysis.model.polar` (re-exported here); this module adds the robot-frame error
+e_r = R(-phi)(P_d - P) (x_r' = u_1 - v + w y_r, y_r' = u_2 - w x_r, proofs/tracking.md s. 1)
+and the world-frame closed loop of one robot used by the independent solve_ivp cross-checks.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ With exact feed-forward dphi' = -k dphi, and a target with |u| <= W can still fo
 (running at the robot) and pass through it, after which dphi restarts near pi. The set
 {rho <= W f(dphi)} is invariant and attracting when (E1) gamma cos^2(dphi) f - k dphi f' > 1
 (checker: :mod:`cno_analysis.certify.verify`). This module finds such an f: an even Chebyshev
-series f = sum_n a_n T_2n(dphi / pi), by a linear program on a grid of [0, pi] (HiGHS through
+series f = sum_n a_n T_2n(dphi / pi), by a linear program on Chebyshev nodes of [0, pi] (HiGHS through
 :func:`scipy.optimize.linprog`) that minimises max f with E1 >= 1 + margin; the grid answer is
 only a proposal, :func:`~cno_analysis.certify.verify.prove` decides. The smallest possible
 d is the exact pass-through worst case (:func:`cno_analysis.tracking.bounds.passthrough_worst_case`,
@@ -48,12 +48,21 @@ def build_envelope(problem: TrackingProblem, *, degree: int = DEGREE, margin: fl
     """Solve the grid LP for ``problem`` at W = 1; None when the LP has no solution."""
     from scipy.optimize import linprog
 
-    k, g = problem.k, problem.gamma
-    th = np.linspace(0.0, math.pi, grid)
+    # In units of W / gamma (f = F / gamma) the LP depends on r = k / gamma only:
+    # (E1) c^2 F - r dphi F' >= 1 + margin. The non-constant columns are scaled by
+    # 1 / max(r, 1): for large r, F is 1 + O(1/r) and unscaled its variation would sit at
+    # the LP's absolute tolerance.
+    r = problem.k / problem.gamma
+    col = np.ones(degree + 1)
+    col[1:] = 1.0 / max(r, 1.0)
+    # Chebyshev nodes: uniform in psi (dphi = pi cos psi), dense near dphi = pi where the
+    # series varies fastest in dphi
+    th = math.pi * np.cos(np.linspace(0.0, math.pi / 2, grid))
     B, D = _basis(th, degree)
-    E1 = g * np.cos(th)[:, None] ** 2 * B - k * th[:, None] * D
+    B, D = B * col, D * col
+    E1 = np.cos(th)[:, None] ** 2 * B - r * th[:, None] * D
     m, n = B.shape
-    floor = 0.05 / g
+    floor = 0.05
     zeros = np.zeros((m, 1))
     A_ub = np.vstack([np.hstack([-E1, zeros]), np.hstack([-B, zeros]),
                       np.hstack([B, -np.ones((m, 1))])])
@@ -63,8 +72,8 @@ def build_envelope(problem: TrackingProblem, *, degree: int = DEGREE, margin: fl
     res = linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=[(None, None)] * (n + 1), method="highs")
     if res.status != 0:
         return None
-    a = tuple(float(x) for x in res.x[:-1])
-    d = float(res.x[-1]) * (1 + margin)
+    a = tuple(float(x) for x in res.x[:-1] * col / problem.gamma)
+    d = float(res.x[-1]) * (1 + margin) / problem.gamma
     return EnvelopeCertificate(problem.k, problem.gamma, problem.feedforward, a, d)
 
 
@@ -73,7 +82,7 @@ def certify_envelope(problem: TrackingProblem) -> tuple[EnvelopeCertificate | No
     """Build and prove; on a failed proof retry with a larger margin and degree. Returns the
     certificate, its proof (against the unit problem scaled to ``problem.W``) and timings."""
     timings = {}
-    attempts = ((DEGREE, MARGIN), (DEGREE, 4 * MARGIN), (2 * DEGREE, 4 * MARGIN))
+    attempts = ((DEGREE, MARGIN), (2 * DEGREE, MARGIN), (2 * DEGREE, 4 * MARGIN))
     last = (None, None)
     for degree, margin in attempts:
         t0 = time.perf_counter()

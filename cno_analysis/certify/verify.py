@@ -39,7 +39,7 @@ from flint import arb
 
 from ..model.polar import polar_polynomial_data, split_rho
 from ..status import INCONCLUSIVE, PASS
-from .interval import CoverResult, prove_positive
+from .interval import prove_positive as _prove_positive
 from .problem import TrackingProblem
 
 __all__ = ["EnvelopeCertificate", "RhoPCertificate", "TrackingProof", "prove", "scale_bound",
@@ -258,6 +258,16 @@ def prove(problem: TrackingProblem, cert) -> TrackingProof:
                          f"proved in interval arithmetic on [-pi, pi] ({len(covers)} conditions, "
                          f"{boxes} boxes): lim sup rho <= {problem.W:g} x {d_unit:.6g} = {d:.6g}",
                          tuple(covers), time.perf_counter() - t0)
+
+
+#: A certificate that is right is proved in a few hundred boxes (458 for the defaults); a
+#: search past these limits is a certificate that does not hold, reported quickly.
+MAX_BOXES = 20_000
+MIN_WIDTH = 1e-6
+
+
+def prove_positive(g, lo, hi, *, name):
+    return _prove_positive(g, lo, hi, name=name, max_boxes=MAX_BOXES, min_width=MIN_WIDTH)
 
 
 def _first_failure(covers) -> str | None:

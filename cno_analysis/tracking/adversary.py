@@ -266,8 +266,19 @@ def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float
         far = fast_run(tracking, "adversary", W, 3.0, duration=duration)
         adv["held_dphi_near_pi"] = far.limsup_dphi()
         best = (best[0], max(best[1], far.limsup_dphi()), best[2])
-    passing = passthrough_run(tracking, W, cycles=2) if W > 0 else {}
-    if passing:
+    passing = {}
+    if W > 0:
+        t_cycle = ((math.log(math.pi / PASS_SWITCH_DPHI) + 3.0) / tracking.k
+                   + 3.0 / tracking.gamma)
+        stiffness = t_cycle * max(tracking.k, tracking.gamma)
+        if stiffness <= PASS_MAX_TIME_CONSTANTS:
+            passing = passthrough_run(tracking, W, cycles=2)
+        else:
+            passing = {"skipped": f"one cycle lasts {stiffness:.3g} time constants "
+                                  f"(> {PASS_MAX_TIME_CONSTANTS}): k / gamma = "
+                                  f"{tracking.k / tracking.gamma:.3g} is too extreme to simulate "
+                                  "in check's budget"}
+    if passing and "skipped" not in passing:
         best = max(best, (passing["limsup_rho"], passing["limsup_dphi"],
                           "pursuit-and-pass-through adversary"))
         best = (best[0], max(best[1], passing["limsup_dphi"]), best[2])
@@ -281,6 +292,9 @@ def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float
 #: The pass-through adversary switches from fleeing to charging once |dphi| < this (the next
 #: pass then restarts dphi at pi - this, within 1e-4 of the worst restart).
 PASS_SWITCH_DPHI = 1e-4
+#: ... and is not run when one cycle spans more time constants max(k, gamma) t than this
+#: (about 1e4 integrator steps at rtol 1e-9): extreme gain ratios; the search says so.
+PASS_MAX_TIME_CONSTANTS = 2000.0
 
 
 def passthrough_run(tracking, W: float, *, cycles: int = 3, q0=(0.0, 0.0, 0.0),

@@ -127,14 +127,21 @@ def passthrough_worst_case(k: float, gamma: float, W: float = 1.0, n: int = 4001
     """
     from scipy.integrate import solve_ivp
 
-    def rhs(th, r):
-        return [(W - gamma * r[0] * math.cos(th) ** 2) / (-k * th)]
+    # in units of W / gamma the problem depends on r = k / gamma only; stiff for small r
+    # (LSODA with the exact Jacobian; DOP853 stalls there)
+    r = k / gamma
+
+    def rhs(th, y):
+        return [(1.0 - y[0] * math.cos(th) ** 2) / (-r * th)]
+
+    def jac(th, y):
+        return [[math.cos(th) ** 2 / (r * th)]]
 
     stop = 1e-6
     ths = np.linspace(math.pi, stop, n)
     sol = solve_ivp(rhs, (math.pi, stop), [0.0], t_eval=ths, rtol=1e-11, atol=1e-14,
-                    method="DOP853")
+                    method="LSODA", jac=jac)
     if not sol.success:
         raise RuntimeError(f"pass-through envelope integration failed: {sol.message}")
-    rho = sol.y[0]
+    rho = sol.y[0] * (W / gamma)
     return max(float(np.max(rho)), W / gamma), sol.t, rho

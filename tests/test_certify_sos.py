@@ -61,28 +61,170 @@ def test_trig_constraints_hold_on_the_whole_circle(name, g):
     assert np.min(P.peval(g, X)) >= -1e-12
 
 
-def test_affine_family_reproduces_direct_solves_and_rejects_non_affine_data():
+@pytest.mark.parametrize("backend", P.BACKENDS)
+def test_affine_family_reproduces_direct_solves(backend):
     # max g s.t. x^4 - t x^2 + 2 - g is SOS: data affine in t; the optimum is 2 - t^2/4 (t > 0)
-    def build(t, power=1):
-        prog = P.SOSProgram(["x"])
-        (g,) = prog.free("g", 1)
-        target = P.lin_add(P.lin_const({(4,): 1.0, (2,): -t ** power, (0,): 2.0}),
-                           {(0,): {g: -1.0}})
-        prog.identity("quartic", target, [("sos", "sigma", [(0,), (1,), (2,)], {(0,): 1.0})])
-        return prog
-
-    fam = P.AffineSOSFamily(build, 1.0, 2.0, objective={("f", 0): -1.0})
+    fam = P.AffineSOSFamily(_quartic, 1.0, 2.0, objective={("f", 0): -1.0}, backend=backend)
     for t in (0.5, 3.0, 4.0):
         sol = fam.solve(t)
-        direct = build(t).solve({("f", 0): -1.0})
+        direct = _quartic(t).solve({("f", 0): -1.0}, backend=backend)
         assert sol.status == direct.status == "optimal"
+        assert sol.backend == direct.backend == backend
         assert sol.values[("f", 0)] == pytest.approx(2 - t * t / 4, abs=1e-6)
         assert sol.values[("f", 0)] == pytest.approx(direct.values[("f", 0)], abs=1e-7)
         # the numbers read back belong to build(t)'s identities
         assert sol.identities[0].target[(2,)] == pytest.approx(-t)
-    fam2 = P.AffineSOSFamily(lambda t: build(t, power=2), 1.0, 2.0, objective={("f", 0): -1.0})
+
+
+def test_affine_family_rejects_data_it_cannot_answer():
+    # cvxpy interpolates A(t): data not affine in t are refused
+    fam = P.AffineSOSFamily(lambda t: _quartic(t, power=2), 1.0, 2.0,
+                            objective={("f", 0): -1.0}, backend="cvxpy")
     with pytest.raises(ValueError, match="not affine"):
-        fam2.solve(3.0)
+        fam.solve(3.0)
+    # Clarabel solves build(t)'s own matrices, but only for one variable layout
+    fam = P.AffineSOSFamily(_quartic, 1.0, 2.0, objective={("f", 0): -1.0})
+    assert fam.solve(3.0).status == "optimal"
+    bigger = P.SOSProgram(["x"])
+    bigger.free("g", 2)
+    bigger.identity("q", P.lin_const({(2,): 1.0}), [("sos", "s", [(0,), (1,)], {(0,): 1.0})])
+    with pytest.raises(ValueError, match="same variables"):
+        fam.solve(3.0, bigger)
+    with pytest.raises(ValueError, match="t must be finite"):
+        fam.solve(math.nan)
+    with pytest.raises(ValueError, match="backend"):
+        P.AffineSOSFamily(_quartic, 1.0, 2.0, backend="mosek")
+
+
+def _quartic(t, power=1):
+    """max g s.t. x^4 - t^power x^2 + 2 - g is SOS (optimum 2 - t^2/4 for 0 < t, power 1)."""
+    prog = P.SOSProgram(["x"])
+    (g,) = prog.free("g", 1)
+    target = P.lin_add(P.lin_const({(4,): 1.0, (2,): -t ** power, (0,): 2.0}),
+                       {(0,): {g: -1.0}})
+    prog.identity("quartic", target, [("sos", "sigma", [(0,), (1,), (2,)], {(0,): 1.0})])
+    return prog
+
+
+def _identity_residual(ident) -> float:
+    """max |coefficient| of target - sum sigma g - sum mu h, from the numbers read back."""
+    lhs = dict(ident.target)
+    for _, basis, Q, g in ident.sos:
+        sigma = P.padd(*({tuple(a + b for a, b in zip(za, zb)): Q[i, j]}
+                         for i, za in enumerate(basis) for j, zb in enumerate(basis)))
+        lhs = P.padd(lhs, P.pscale(P.pmul(sigma, g), -1.0))
+    for _, mu, h in ident.free:
+        lhs = P.padd(lhs, P.pscale(P.pmul(mu, h), -1.0))
+    return max(abs(v) for v in lhs.values())
+
+
+def test_scaled_svec_is_clarabels_convention():
+    # Clarabel's PSDTriangleConeT: upper triangle by columns, off-diagonals times sqrt 2, so
+    # that <svec X, svec Y> = trace(X Y); T maps it to the column-major full matrix
+    rng = np.random.default_rng(3)
+    sizes = [1, 2, 5]
+    T, n = P._svec_map(sizes, 2)
+    assert n == 2 + 1 + 3 + 15
+    Xs = [rng.normal(size=(m, m)) for m in sizes]
+    Xs = [X + X.T for X in Xs]
+    Ys = [rng.normal(size=(m, m)) for m in sizes]
+    Ys = [Y + Y.T for Y in Ys]
+    free = rng.normal(size=2)
+
+    def svec(M):
+        m = M.shape[0]
+        return np.array([M[i, j] * (1.0 if i == j else math.sqrt(2.0))
+                         for j in range(m) for i in range(j + 1)])
+
+    x = np.concatenate([free] + [svec(X) for X in Xs])
+    full = T @ x
+    assert np.array_equal(full[:2], free)
+    off = 2
+    for X, Y in zip(Xs, Ys):
+        m = X.shape[0]
+        np.testing.assert_allclose(full[off:off + m * m], X.flatten(order="F"), rtol=1e-15)
+        np.testing.assert_allclose(P._unsvec(svec(X), m), X, rtol=1e-15)
+        # one rounding per product, m^2 terms of size ~ 10: 1e-12 absolute is generous
+        assert svec(X) @ svec(Y) == pytest.approx(np.trace(X @ Y), abs=1e-12)
+        off += m * m
+
+
+@pytest.mark.parametrize("backend", P.BACKENDS)
+def test_small_programs_on_both_backends(backend):
+    # known optimum, and the numbers read back satisfy the identity with PSD Gram matrices
+    sol = _quartic(3.0).solve({("f", 0): -1.0}, backend=backend)
+    assert sol.status == "optimal" and sol.backend == backend
+    # min over x of x^4 - 3x^2 + 2 = -1/4; Clarabel stops at gap and residuals <= 1e-8
+    assert sol.values[("f", 0)] == pytest.approx(-0.25, abs=1e-6)
+    (ident,) = sol.identities
+    assert _identity_residual(ident) <= 1e-7
+    for _, _, Q, _ in ident.sos:
+        assert np.linalg.eigvalsh(Q).min() >= -1e-7
+    # infeasible: x^2 - 1 is not SOS
+    prog = P.SOSProgram(["x"])
+    prog.identity("neg", P.lin_const({(2,): 1.0, (0,): -1.0}),
+                  [("sos", "sigma", [(0,), (1,)], {(0,): 1.0})])
+    sol = prog.solve(backend=backend)
+    assert sol.status == "infeasible" and sol.values == {} and sol.identities == []
+    assert sol.objective == math.inf
+    # unbounded: the objective's variable enters no identity
+    prog = P.SOSProgram(["x"])
+    (g,) = prog.free("g", 1)
+    prog.identity("sq", P.lin_const({(2,): 1.0}), [("sos", "sigma", [(1,)], {(0,): 1.0})])
+    assert prog.solve({g: 1.0}, backend=backend).status == "unbounded"
+
+
+@pytest.mark.parametrize("backend", P.BACKENDS)
+def test_solver_failure_is_a_status_never_an_exception(backend):
+    prog = P.SOSProgram(["x"])
+    (g,) = prog.free("g", 1)
+    prog.identity("nan", P.lin_add(P.lin_const({(2,): math.nan}), {(0,): {g: -1.0}}),
+                  [("sos", "sigma", [(0,), (1,)], {(0,): 1.0})])
+    sol = prog.solve({g: -1.0}, backend=backend)
+    assert sol.status.startswith("solver_error") and sol.values == {}
+    with pytest.raises(ValueError, match="backend"):
+        prog.solve(backend="scs")
+    with pytest.raises(ValueError, match="solver must be 'CLARABEL'"):
+        prog.solve(solver="SCS")
+
+
+def _no_ff_program(rate, **kw):
+    data = polar_polynomial_data(5.0, 5.0, 0.0)
+    return sos._build_program(data.F, data.G, 1.0, rate, p_degree=4, **kw)
+
+
+def test_both_backends_give_the_same_no_ff_optimum(nf_result):
+    # the same equality system through cvxpy's canonical form and straight to Clarabel: two
+    # interior-point runs stopping within Clarabel's gap and feasibility tolerances (1e-8,
+    # relative) of the same optimum. beta is O(1) and its sensitivity to residuals of 1e-8 is
+    # the dual multipliers' size (O(10) here), so 1e-6 relative is a bound with headroom; a
+    # wrong svec scaling changes the feasible set and beta by far more (mutation-checked: no
+    # sqrt 2 moves beta by > 1e-3).
+    rate = nf_result.certificate.rate
+    built = _no_ff_program(rate)
+    a = built.program.solve(built.objective, backend="clarabel")
+    b = built.program.solve(built.objective, backend="cvxpy")
+    assert a.status == b.status == "optimal"
+    assert a.values[built.beta] == pytest.approx(b.values[built.beta], rel=1e-6)
+    assert a.n_equalities == b.n_equalities and a.gram_sizes == b.gram_sizes
+    for ident in a.identities:
+        # the Gram matrices read back from Clarabel's svec reproduce every identity
+        assert _identity_residual(ident) <= 1e-6, ident.name
+    # and the whole search agrees: same rate, same beta, both proved
+    c = result_for(5.0, 5.0, backend="cvxpy")
+    assert c.proof.status == nf_result.proof.status == PASS
+    assert c.certificate.rate == nf_result.certificate.rate
+    assert c.certificate.beta_unit == pytest.approx(nf_result.certificate.beta_unit, rel=1e-6)
+
+
+def test_clarabel_proposal_passes_the_interval_proof(nf_result):
+    data = polar_polynomial_data(5.0, 5.0, 0.0)
+    prop = sos.solve_ultimate_bound(data.F, data.G, 1.0, nf_result.certificate.rate)
+    assert prop.solver_status == "optimal"
+    problem = TrackingProblem(5.0, 5.0, "none", 1.0)
+    proof = prove(problem, prop.certificate(problem))
+    assert proof.status == PASS, proof.message
+    assert proof.d >= prop.beta
 
 
 def test_no_feedforward_is_sound_against_the_adversary(nf_result):

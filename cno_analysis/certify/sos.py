@@ -156,7 +156,8 @@ def _p_theta_lin(p_lin: dict) -> dict:
 
 
 def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: int = 4,
-                         margin: float = MARGIN, symmetric: bool = True) -> SOSProposal:
+                         margin: float = MARGIN, symmetric: bool = True,
+                         backend: str = "clarabel") -> SOSProposal:
     """One SOS solve of (C1)-(C3) on the whole heading range at a fixed rate ``lam``;
     minimises beta. A proposal only (:func:`cno_analysis.certify.verify.prove` decides).
 
@@ -173,10 +174,14 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
     symmetric : bool
         Use the mirror symmetry dphi -> -dphi when the data have it (checked): block-diagonal
         Gram matrices, even p (:func:`_reduce_by_symmetry`). Exact, only faster.
+    backend : str
+        ``"clarabel"`` (Clarabel on the assembled conic data) or ``"cvxpy"`` (the same
+        system through cvxpy; the cross-check); see
+        :meth:`~cno_analysis.certify.polynomial.SOSProgram.solve`.
     """
     t0 = time.perf_counter()
     built = _build_program(F, G, W, rate, p_degree=p_degree, margin=margin, symmetric=symmetric)
-    sol = built.program.solve(built.objective)
+    sol = built.program.solve(built.objective, backend=backend)
     return _proposal(built, sol, rate=rate, t0=t0)
 
 
@@ -259,19 +264,21 @@ def _proposal(built: _Built, sol, *, rate, t0) -> SOSProposal:
     b_val = sol.values.get(built.beta) if ok else None
     return SOSProposal(solver_status=sol.status, p=p_num, rate=rate, beta=b_val,
                        identities=tuple(sol.identities), margins=dict(built.margins),
-                       timings={"build": sol.build_time, "solve": sol.solve_time,
-                                "total": time.perf_counter() - t0})
+                       timings={"build": sol.build_time, "prepare": sol.prepare_time,
+                                "solve": sol.solve_time, "total": time.perf_counter() - t0})
 
 
 def certify_ultimate_bound(problem: TrackingProblem, *, p_degree: int = 4, rates: int = 6,
-                           compile_once: bool = True, prove_it: bool = True) -> SOSResult:
+                           compile_once: bool = True, prove_it: bool = True,
+                           backend: str = "clarabel") -> SOSResult:
     """The smallest d over a golden-section search of the rate lam in (0, gamma], for
     ``problem`` at W = 1, then the interval proof of the best proposal.
 
     ``compile_once`` (default) solves every rate with one
-    :class:`~cno_analysis.certify.polynomial.AffineSOSFamily`; ``False`` builds and solves a
-    fresh program per rate (the baseline of ``benchmarks/bench_sos.py``; same answers).
-    If the best proposal fails its proof, the next best are tried.
+    :class:`~cno_analysis.certify.polynomial.AffineSOSFamily` (with ``backend="cvxpy"`` that
+    canonicalises once; with Clarabel it reuses the conic layout); ``False`` builds and solves a
+    fresh program per rate (same answers). If the best proposal fails its proof, the next best
+    are tried.
 
     Examples
     --------
@@ -283,26 +290,28 @@ def certify_ultimate_bound(problem: TrackingProblem, *, p_degree: int = 4, rates
     t0 = time.perf_counter()
     unit = problem.unit()
     data = polar_polynomial_data(unit.k, unit.gamma, unit.flag)
+    fit = time.perf_counter() - t0
     F, G = data.F, data.G
     W = 1.0
     gamma = unit.gamma
     cache: dict = {}
     lo, hi = 0.02 * gamma, gamma
-    family = None
-    if compile_once:
-        # every lam solves the same program up to data affine in lam: canonicalise it once
-        family = P.AffineSOSFamily(
-            lambda lam: _build_program(F, G, W, lam, p_degree=p_degree).program,
-            lo, hi, objective=_build_program(F, G, W, hi, p_degree=p_degree).objective)
+    family: list = []
 
     def run(lam):
         if lam not in cache:
-            if family is None:
-                cache[lam] = solve_ultimate_bound(F, G, W, lam, p_degree=p_degree)
+            t1 = time.perf_counter()
+            built = _build_program(F, G, W, lam, p_degree=p_degree)
+            if not compile_once:
+                sol = built.program.solve(built.objective, backend=backend)
             else:
-                t1 = time.perf_counter()
-                built = _build_program(F, G, W, lam, p_degree=p_degree)
-                cache[lam] = _proposal(built, family.solve(lam, built.program), rate=lam, t0=t1)
+                if not family:
+                    # every lam solves the same program up to data affine in lam
+                    family.append(P.AffineSOSFamily(
+                        lambda r: _build_program(F, G, W, r, p_degree=p_degree).program,
+                        0.02 * gamma, gamma, objective=built.objective, backend=backend))
+                sol = family[0].solve(lam, built.program)
+            cache[lam] = _proposal(built, sol, rate=lam, t0=t1)
         return cache[lam]
 
     def score(lam):
@@ -321,7 +330,7 @@ def certify_ultimate_bound(problem: TrackingProblem, *, p_degree: int = 4, rates
             lo, x1, f1 = x1, x2, f2
             x2 = lo + g * (hi - lo)
             f2 = score(x2)
-    timings = {"search_total": time.perf_counter() - t0, "n_solves": len(cache)}
+    timings = {"fit": fit, "search_total": time.perf_counter() - t0, "n_solves": len(cache)}
     ranked = sorted((c for c in cache.values() if math.isfinite(score(c.rate))),
                     key=lambda c: score(c.rate))
     if not ranked:

@@ -227,6 +227,28 @@ def test_clarabel_proposal_passes_the_interval_proof(nf_result):
     assert proof.d >= prop.beta
 
 
+def test_c2_multiplier_of_degree_4_loses_nothing(nf_result):
+    # (C2) has degree 2 half + 2 = 6, so mu2 (s^2 + c^2 - 1) can use mu2 of degree 4 only:
+    # a higher top part of mu2 times s^2 + c^2 is a top-degree term nothing else cancels. The
+    # old degree 6 must give the same beta (both to Clarabel's 1e-8 tolerances; 1e-6 as above)
+    # with its extra coefficients at zero, on a larger program
+    rate = nf_result.certificate.rate
+    new, old = _no_ff_program(rate), _no_ff_program(rate, c2_multiplier_degree=6)
+    a = new.program.solve(new.objective)
+    b = old.program.solve(old.objective)
+    assert a.status == b.status == "optimal"
+    assert a.values[new.beta] == pytest.approx(b.values[old.beta], rel=1e-6)
+    assert new.program.n_free < old.program.n_free and a.n_equalities < b.n_equalities
+    (mu2,) = [mu for ident in b.identities if ident.name == "C2_input"
+              for name, mu, _ in ident.free if name == "mu2"]
+    top = max(abs(v) for v in mu2.values())
+    # coefficients the identity forces to 0, solved to ~1e-8 relative residuals
+    assert max(abs(v) for m, v in mu2.items() if sum(m) > 4) <= 1e-6 * max(top, 1.0)
+    (mu2_new,) = [mu for ident in a.identities if ident.name == "C2_input"
+                  for name, mu, _ in ident.free if name == "mu2"]
+    assert max(sum(m) for m in mu2_new) == 4
+
+
 def test_no_feedforward_is_sound_against_the_adversary(nf_result):
     assert nf_result.proof.status == PASS, nf_result.message
     d = nf_result.certificate.beta_unit

@@ -200,9 +200,12 @@ class _Built:
         return {self.beta: 1.0}
 
 
-def _build_program(F, G, W, rate, *, p_degree, margin=MARGIN, symmetric=True) -> _Built:
+def _build_program(F, G, W, rate, *, p_degree, margin=MARGIN, symmetric=True,
+                   c2_multiplier_degree=None) -> _Built:
     """The SOS program of (C1)-(C3) at decay rate ``rate``; its data are affine in ``rate``
-    (:class:`~cno_analysis.certify.polynomial.AffineSOSFamily` relies on that)."""
+    (:class:`~cno_analysis.certify.polynomial.AffineSOSFamily` relies on that).
+    ``c2_multiplier_degree`` overrides the degree of (C2)'s circle multiplier (default: the
+    identity's degree - 2, all it can use; tests compare with the old degree 2 half + 2)."""
     F1, F0 = split_rho(F)
     G1, G0 = split_rho(G)
     prog = P.SOSProgram(VARS)
@@ -241,9 +244,14 @@ def _build_program(F, G, W, rate, *, p_degree, margin=MARGIN, symmetric=True) ->
     b2 = sorted({tuple(x + y for x, y in zip(m, l)) for m in trig for l in lin_u},
                 key=lambda e: (sum(e), e))
     disk = _poly((W * W, {}), (-1.0, {"u_par": 2}), (-1.0, {"u_perp": 2}))
+    # sigma2 and tau2 * disk have degree 2 half + 2 (the target p F0 + p_th G0 one less), so
+    # mu2 (s^2 + c^2 - 1) needs degree 2 half: any higher part of mu2 would leave its top
+    # homogeneous part times s^2 + c^2, which nothing else cancels (it must vanish)
+    top2 = 2 * half + 2
+    mu2_degree = top2 - 2 if c2_multiplier_degree is None else c2_multiplier_degree
     terms2 = [("sos", "sigma2", b2, {_mono(): 1.0}),
               ("sos", "tau2[|u|<=W]", trig, disk),
-              ("free", "mu2", P.monomials(5, 2 * half + 2, among=(S, C, A, B),
+              ("free", "mu2", P.monomials(5, mu2_degree, among=(S, C, A, B),
                                           max_exp={A: 2, B: 2}), CIRCLE)]
     prog.identity("C2_input", c2, reduce(terms2))
 

@@ -291,18 +291,28 @@ def _unsvec(v: np.ndarray, m: int) -> np.ndarray:
 
 @dataclass
 class _ClarabelLayout:
-    """What the conic data of one program layout need besides its equality system: the svec
-    map, the PSD rows -I (s = x_block in each cone) and the cones."""
+    """What the conic data of one variable layout need besides its equality system: the svec
+    map ``T``, the cone rows ``A_psd`` (-I over the Gram columns: Clarabel's slack s = b - A x
+    is then each Gram block itself) and the Gram blocks' cones."""
 
     sizes: list
     n_free: int
     T: object
     n_svec: int
+    A_psd: object
+    psd_cones: list
 
     @classmethod
     def of(cls, sizes, n_free):
+        import clarabel
+        import scipy.sparse as spa
+
         T, n = _svec_map(sizes, n_free)
-        return cls(list(sizes), n_free, T, n)
+        A_psd = spa.hstack([spa.csc_matrix((n - n_free, n_free)),
+                            -spa.identity(n - n_free, format="csc")], format="csc")
+        cones = [clarabel.NonnegativeConeT(1) if m == 1 else clarabel.PSDTriangleConeT(m)
+                 for m in sizes]
+        return cls(list(sizes), n_free, T, n, A_psd, cones)
 
     def solve(self, A_full, b, c_free: np.ndarray):
         """min c^T x_free s.t. A_full T x = b, every Gram block PSD. Returns (status,
@@ -312,15 +322,9 @@ class _ClarabelLayout:
 
         t0 = time.perf_counter()
         n_eq, n_psd = A_full.shape[0], self.n_svec - self.n_free
-        A_eq = (A_full @ self.T).tocsc()
-        # cone rows: s = b - A x, so -I over the Gram columns makes s the Gram block itself
-        A_psd = spa.hstack([spa.csc_matrix((n_psd, self.n_free)),
-                            -spa.identity(n_psd, format="csc")], format="csc")
-        A = spa.vstack([A_eq, A_psd], format="csc")
+        A = spa.vstack([(A_full @ self.T).tocsc(), self.A_psd], format="csc")
         rhs = np.concatenate([b, np.zeros(n_psd)])
-        cones = ([clarabel.ZeroConeT(n_eq)] if n_eq else [])
-        cones += [clarabel.NonnegativeConeT(1) if m == 1 else clarabel.PSDTriangleConeT(m)
-                  for m in self.sizes]
+        cones = ([clarabel.ZeroConeT(n_eq)] if n_eq else []) + self.psd_cones
         q = np.concatenate([c_free, np.zeros(n_psd)])
         P = spa.csc_matrix((self.n_svec, self.n_svec))
         settings = clarabel.DefaultSettings()

@@ -156,7 +156,8 @@ def _p_theta_lin(p_lin: dict) -> dict:
 
 
 def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: int = 4,
-                         margin: float = MARGIN, symmetric: bool = True) -> SOSProposal:
+                         margin: float = MARGIN, symmetric: bool = True,
+                         backend: str = "clarabel") -> SOSProposal:
     """One SOS solve of (C1)-(C3) on the whole heading range at a fixed rate ``lam``;
     minimises beta. A proposal only (:func:`cno_analysis.certify.verify.prove` decides).
 
@@ -173,10 +174,14 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
     symmetric : bool
         Use the mirror symmetry dphi -> -dphi when the data have it (checked): block-diagonal
         Gram matrices, even p (:func:`_reduce_by_symmetry`). Exact, only faster.
+    backend : str
+        ``"clarabel"`` (Clarabel on the assembled conic data) or ``"cvxpy"`` (the same
+        system through cvxpy; the cross-check); see
+        :meth:`~cno_analysis.certify.polynomial.SOSProgram.solve`.
     """
     t0 = time.perf_counter()
     built = _build_program(F, G, W, rate, p_degree=p_degree, margin=margin, symmetric=symmetric)
-    sol = built.program.solve(built.objective)
+    sol = built.program.solve(built.objective, backend=backend)
     return _proposal(built, sol, rate=rate, t0=t0)
 
 
@@ -195,9 +200,12 @@ class _Built:
         return {self.beta: 1.0}
 
 
-def _build_program(F, G, W, rate, *, p_degree, margin=MARGIN, symmetric=True) -> _Built:
+def _build_program(F, G, W, rate, *, p_degree, margin=MARGIN, symmetric=True,
+                   c2_multiplier_degree=None) -> _Built:
     """The SOS program of (C1)-(C3) at decay rate ``rate``; its data are affine in ``rate``
-    (:class:`~cno_analysis.certify.polynomial.AffineSOSFamily` relies on that)."""
+    (:class:`~cno_analysis.certify.polynomial.AffineSOSFamily` relies on that).
+    ``c2_multiplier_degree`` overrides the degree of (C2)'s circle multiplier (default: the
+    identity's degree - 2, all it can use; tests compare with the old degree 2 half + 2)."""
     F1, F0 = split_rho(F)
     G1, G0 = split_rho(G)
     prog = P.SOSProgram(VARS)
@@ -236,9 +244,14 @@ def _build_program(F, G, W, rate, *, p_degree, margin=MARGIN, symmetric=True) ->
     b2 = sorted({tuple(x + y for x, y in zip(m, l)) for m in trig for l in lin_u},
                 key=lambda e: (sum(e), e))
     disk = _poly((W * W, {}), (-1.0, {"u_par": 2}), (-1.0, {"u_perp": 2}))
+    # sigma2 and tau2 * disk have degree 2 half + 2 (the target p F0 + p_th G0 one less), so
+    # mu2 (s^2 + c^2 - 1) needs degree 2 half: any higher part of mu2 would leave its top
+    # homogeneous part times s^2 + c^2, which nothing else cancels (it must vanish)
+    top2 = 2 * half + 2
+    mu2_degree = top2 - 2 if c2_multiplier_degree is None else c2_multiplier_degree
     terms2 = [("sos", "sigma2", b2, {_mono(): 1.0}),
               ("sos", "tau2[|u|<=W]", trig, disk),
-              ("free", "mu2", P.monomials(5, 2 * half + 2, among=(S, C, A, B),
+              ("free", "mu2", P.monomials(5, mu2_degree, among=(S, C, A, B),
                                           max_exp={A: 2, B: 2}), CIRCLE)]
     prog.identity("C2_input", c2, reduce(terms2))
 
@@ -259,19 +272,21 @@ def _proposal(built: _Built, sol, *, rate, t0) -> SOSProposal:
     b_val = sol.values.get(built.beta) if ok else None
     return SOSProposal(solver_status=sol.status, p=p_num, rate=rate, beta=b_val,
                        identities=tuple(sol.identities), margins=dict(built.margins),
-                       timings={"build": sol.build_time, "solve": sol.solve_time,
-                                "total": time.perf_counter() - t0})
+                       timings={"build": sol.build_time, "prepare": sol.prepare_time,
+                                "solve": sol.solve_time, "total": time.perf_counter() - t0})
 
 
 def certify_ultimate_bound(problem: TrackingProblem, *, p_degree: int = 4, rates: int = 6,
-                           compile_once: bool = True, prove_it: bool = True) -> SOSResult:
+                           compile_once: bool = True, prove_it: bool = True,
+                           backend: str = "clarabel") -> SOSResult:
     """The smallest d over a golden-section search of the rate lam in (0, gamma], for
     ``problem`` at W = 1, then the interval proof of the best proposal.
 
     ``compile_once`` (default) solves every rate with one
-    :class:`~cno_analysis.certify.polynomial.AffineSOSFamily`; ``False`` builds and solves a
-    fresh program per rate (the baseline of ``benchmarks/bench_sos.py``; same answers).
-    If the best proposal fails its proof, the next best are tried.
+    :class:`~cno_analysis.certify.polynomial.AffineSOSFamily` (with ``backend="cvxpy"`` that
+    canonicalises once; with Clarabel it reuses the conic layout); ``False`` builds and solves a
+    fresh program per rate (same answers). If the best proposal fails its proof, the next best
+    are tried.
 
     Examples
     --------
@@ -283,26 +298,28 @@ def certify_ultimate_bound(problem: TrackingProblem, *, p_degree: int = 4, rates
     t0 = time.perf_counter()
     unit = problem.unit()
     data = polar_polynomial_data(unit.k, unit.gamma, unit.flag)
+    fit = time.perf_counter() - t0
     F, G = data.F, data.G
     W = 1.0
     gamma = unit.gamma
     cache: dict = {}
     lo, hi = 0.02 * gamma, gamma
-    family = None
-    if compile_once:
-        # every lam solves the same program up to data affine in lam: canonicalise it once
-        family = P.AffineSOSFamily(
-            lambda lam: _build_program(F, G, W, lam, p_degree=p_degree).program,
-            lo, hi, objective=_build_program(F, G, W, hi, p_degree=p_degree).objective)
+    family: list = []
 
     def run(lam):
         if lam not in cache:
-            if family is None:
-                cache[lam] = solve_ultimate_bound(F, G, W, lam, p_degree=p_degree)
+            t1 = time.perf_counter()
+            built = _build_program(F, G, W, lam, p_degree=p_degree)
+            if not compile_once:
+                sol = built.program.solve(built.objective, backend=backend)
             else:
-                t1 = time.perf_counter()
-                built = _build_program(F, G, W, lam, p_degree=p_degree)
-                cache[lam] = _proposal(built, family.solve(lam, built.program), rate=lam, t0=t1)
+                if not family:
+                    # every lam solves the same program up to data affine in lam
+                    family.append(P.AffineSOSFamily(
+                        lambda r: _build_program(F, G, W, r, p_degree=p_degree).program,
+                        0.02 * gamma, gamma, objective=built.objective, backend=backend))
+                sol = family[0].solve(lam, built.program)
+            cache[lam] = _proposal(built, sol, rate=lam, t0=t1)
         return cache[lam]
 
     def score(lam):
@@ -321,7 +338,7 @@ def certify_ultimate_bound(problem: TrackingProblem, *, p_degree: int = 4, rates
             lo, x1, f1 = x1, x2, f2
             x2 = lo + g * (hi - lo)
             f2 = score(x2)
-    timings = {"search_total": time.perf_counter() - t0, "n_solves": len(cache)}
+    timings = {"fit": fit, "search_total": time.perf_counter() - t0, "n_solves": len(cache)}
     ranked = sorted((c for c in cache.values() if math.isfinite(score(c.rate))),
                     key=lambda c: score(c.rate))
     if not ranked:

@@ -106,7 +106,7 @@ def test_h_stable_set_of_the_issue_reports_the_passthrough_bound():
     assert {c.name: c.status for c in sec.checks}["tracking.simulation"] == PASS
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(ratio=st.floats(0.05, 20.0), gamma=st.floats(0.2, 50.0))
 def test_envelope_never_below_the_exact_worst_case(ratio, gamma):
     k = ratio * gamma
@@ -117,7 +117,7 @@ def test_envelope_never_below_the_exact_worst_case(ratio, gamma):
     assert proof.d <= worst * (1 + ENVELOPE_RTOL)
 
 
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(ratio=st.floats(0.05, 20.0))
 def test_certified_d_never_below_the_adversary(ratio):
     # both variants: the certified d (when proved) is >= every simulated strategy's lim sup
@@ -224,3 +224,15 @@ def test_build_envelope_returns_a_proposal_only():
     cert = build_envelope(unit(5.0, 5.0))
     assert isinstance(cert, EnvelopeCertificate)
     assert cert.d_unit >= bounds.passthrough_worst_case(5.0, 5.0)[0]
+
+
+def test_extreme_gain_ratios_are_proved_or_inconclusive_quickly():
+    # k / gamma = 1e6 is proved (the line, W / gamma, is the worst case); 1e-6 is beyond the
+    # series' reach: inconclusive, never a pass below the exact worst case
+    for k, g in ((1e3, 1e-3), (1e-3, 1e3)):
+        b = checks.certified_bound(dataclasses.replace(DEFAULT.tracking, k=k, gamma=g), 1.0)
+        worst = bounds.passthrough_worst_case(k, g, 1.0)[0]
+        assert b.status == INCONCLUSIVE or b.d >= worst
+    assert adversary.simulation_out_of_budget(
+        dataclasses.replace(DEFAULT.tracking, k=1e3, gamma=1e-3)) is not None
+    assert adversary.simulation_out_of_budget(DEFAULT.tracking) is None

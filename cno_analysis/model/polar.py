@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .._blas import limited
 from . import symbolic as sym
 
 __all__ = [
@@ -175,20 +176,37 @@ def polar_polynomial_data(k: float, gamma: float, feedforward: float,
                           n_samples: int = 400, seed: int = 0) -> PolarPolynomials:
     """Fit F = rho' and G = rho dphi' from CasADi on polynomials in (rho, s, c, t, u_par, u_perp).
 
+    Cached per arguments; each call returns fresh dicts, so a caller cannot alter what the
+    next one receives.
+
     Raises
     ------
     ValueError
         If the fit misses CasADi by more than :data:`POLY_FIT_ATOL` (the dynamics would not be
         polynomial of degree <= 3 in these variables) or is not affine in rho.
     """
+    data = _polar_polynomial_data(float(k), float(gamma), float(feedforward), n_samples, seed)
+    return PolarPolynomials(F=dict(data.F), G=dict(data.G), residual=data.residual, k=data.k,
+                            gamma=data.gamma, feedforward=data.feedforward)
+
+
+@functools.lru_cache(maxsize=64)
+def _polar_polynomial_data(k, gamma, feedforward, n_samples, seed) -> PolarPolynomials:
     rng = np.random.default_rng(seed)
     rho = rng.uniform(0.1, 3.0, n_samples)
     th = rng.uniform(-3.1, 3.1, n_samples)
     a = rng.uniform(-2.0, 2.0, n_samples)
     b = rng.uniform(-2.0, 2.0, n_samples)
     rd, pd = polar_rates(rho, th, a, b, k, gamma, feedforward)
-    X = np.column_stack([rho, np.sin(th), np.cos(th), th, a, b])
     basis = trig_monomials(6, 3, c_index=2)
+    with limited():
+        # a 400 x 84 least-squares fit: OpenBLAS threads only busy-wait on a shared machine
+        # (measured 0.03 s with one thread, 0.2-2.7 s with two under load)
+        return _fit(k, gamma, feedforward, rho, th, a, b, rd, pd, basis)
+
+
+def _fit(k, gamma, feedforward, rho, th, a, b, rd, pd, basis) -> PolarPolynomials:
+    X = np.column_stack([rho, np.sin(th), np.cos(th), th, a, b])
     M = np.column_stack([np.prod(X ** np.array(m), axis=1) for m in basis])
     polys = []
     worst = 0.0

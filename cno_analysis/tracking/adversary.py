@@ -35,6 +35,7 @@ __all__ = [
     "worst_case_search",
     "passthrough_run",
     "PASS_SWITCH_DPHI",
+    "simulation_out_of_budget",
 ]
 
 #: lim sup is estimated as the max over the last LIMSUP_TAIL fraction of a run.
@@ -221,6 +222,24 @@ class WorstCase:
                 "circles": [{"omega": o, "limsup_rho": r, "closed_form": c}
                             for o, r, c in self.circles],
                 "adversary": self.adversary, "passthrough": self.passthrough}
+
+
+#: The simulated witnesses run 20 time units at rtol 1e-8: beyond these gains the runs are too
+#: stiff (steps ~ max(k, gamma) t) or too short to settle (1 / min(k, gamma)) for check's budget.
+SIM_MAX_GAIN = 200.0
+SIM_MAX_RATIO = 1e3
+
+
+def simulation_out_of_budget(tracking) -> str | None:
+    """Why the worst-case search is not run for these gains (None when it is)."""
+    k, g = tracking.k, tracking.gamma
+    if max(k, g) > SIM_MAX_GAIN:
+        return (f"max(k, gamma) = {max(k, g):.3g} > {SIM_MAX_GAIN:g}: the closed loop is too "
+                "stiff to simulate within check's budget")
+    if max(k / g, g / k) > SIM_MAX_RATIO:
+        return (f"k / gamma = {k / g:.3g} is outside [1/{SIM_MAX_RATIO:g}, {SIM_MAX_RATIO:g}]: "
+                "the fast and slow time scales cannot both be simulated within check's budget")
+    return None
 
 
 def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float = 20.0,

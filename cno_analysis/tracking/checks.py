@@ -284,6 +284,7 @@ class TrackingAnalysis:
     horizon: dict
     applicable: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
+    simulation_skipped: str | None = None
 
     def to_dict(self) -> dict:
         cert = self.certificate
@@ -302,6 +303,7 @@ class TrackingAnalysis:
             "linearisation": self.linearisation,
             "lmi": self.lmi,
             "simulated_worst": self.worst.to_dict() if self.worst is not None else None,
+            "simulation_skipped": self.simulation_skipped,
             "ratio_certified_to_simulated": (self.d / sim if self.d and sim else None),
             "formation_small_gain": self.small_gain.to_dict() if self.small_gain else None,
             "fig4_horizon": self.horizon,
@@ -372,7 +374,13 @@ def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
         lmi = {"status": INCONCLUSIVE, "message": str(exc), "d": None, "delta": None}
     timings["lmi"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    worst = adversary.worst_case_search(tr, W) if simulate else None
+    skip = adversary.simulation_out_of_budget(tr) if simulate else None
+    if skip:
+        notes_sim = skip
+        worst = None
+    else:
+        notes_sim = None
+        worst = adversary.worst_case_search(tr, W) if simulate else None
     timings["simulation"] = time.perf_counter() - t0
     kappa = (cert.d / W) if (cert.status == PASS and W > 0) else None
     sg = coupled.small_gain(params, kappa) if kappa is not None else None
@@ -382,7 +390,7 @@ def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
                "note": "single robot / leader with exact feed-forward" if ff else
                        "no horizon bound without feed-forward is computed"}
     return TrackingAnalysis(d, delta, cert.method, cert, analytic, lin_info, lmi, worst, sg, horizon,
-                            notes, timings)
+                            notes, timings, notes_sim)
 
 
 def check_section(params) -> CheckSection:

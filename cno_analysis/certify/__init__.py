@@ -10,7 +10,7 @@ Layering (the checker never depends on the programs that produce certificates):
   numbers, in interval arithmetic;
 - :mod:`.envelope` - builds the exact-feed-forward envelope certificate (LP), then asks the checker;
 - :mod:`.polynomial`, :mod:`.sos` - the SOS machinery and the no-feed-forward certificate
-  (cvxpy / Clarabel), then the checker;
+  (Clarabel directly; cvxpy as a cross-check path), then the checker;
 - :mod:`.lmi`, :mod:`.validate` - invariant ellipsoids of linearisations and their re-check;
 - :mod:`.store` - JSON proposals on disk, proved again on every load.
 """

@@ -1,24 +1,35 @@
-"""Simulator speed: robot-steps per second, RK4 with the exact feed-forward (issue 3, "Speed").
+"""Simulator speed without any speed limit: robot-steps per second beside a numpy + cKDTree
+baseline measured in the same run (issue 12).
 
-Run: ``.venv/bin/python benchmarks/bench_simulate.py [--quick] [--threads2]``
+Run: ``.venv/bin/python benchmarks/bench_simulate.py [--quick] [--threads T]``
 
-Set-up (fixed density): N robots uniform on a square of area N / 1.25, the density of the
-paper's Fig. 5 start (20 robots on [-2, 2]^2), headings uniform, the Fig. 5 parameters
-(sensing_distance = 2, k = gamma = 5, alpha1 = 0.5), a static reference at the centre and
-``v_max = 1`` (a robot speed limit: without it the robots far from the centre start at
-gamma * rho ~ 100 units/s and the run measures the neighbour-list rebuilds of that transient,
-not the steady cost). dt = 0.01. Each row times whole ``simulate()`` calls, set-up included.
+Scenarios (RK4, dt = 0.01, exact feed-forward, ``v_max = inf``: a robot far from P_r moves at
+gamma rho, about 2 units per step at the edge of a 1e4-robot swarm, so a neighbour search whose
+cost grew with speed would show here):
 
-Baselines, measured in the same run (at the small N only, few steps):
-- ``python-loop``: a plain per-robot Python loop: for each robot, a loop over its neighbours
-  calling the model's ``pair_force`` Function, then the per-robot kernels, RK4 in numpy;
-- ``all-pairs-numpy``: numpy over all N(N-1)/2 pairs with the CasADi Functions mapped over the
-  pairs and robots (the simulator's ``backend="casadi"`` with an all-pairs list).
+- ``fig5``: the paper's Fig. 5 parameters (s_d = 2, k = gamma = 5, alpha1 = 0.5), N robots
+  uniform on a square at the density of Fig. 5's start (20 robots on [-2, 2]^2, 1.25 per unit
+  area), headings uniform, static reference at the centre. The swarm contracts toward the
+  reference, so the sensed neighbours per robot grow during the run (printed: at the first and
+  the last step); every N runs the same number of steps, hence the same physical time window,
+  and the cost exponent p of time-per-step ~ N^p is fitted over N = 1e3 .. 1e5 on it;
+- ``spread``: the Fig. 5 set spread over [-70, 70]^2 (the issue's N = 20000 start; also 1e4);
+- ``short-range``: c_r = 12, l_r = 0.1, s_d = 1 on the Fig. 5 density square, 40 steps;
+- ``h_stable``: ``reports/sources/h_stable.toml`` (s_d = 4) on the Fig. 5 density square.
 
-Prints a table (whole-run and marginal cost per step, see ``time_compiled``), the speed-up
-ratios against the baselines at equal N, and the cost exponent
-p of time-per-step ~ N^p fitted from N = 1e3 to 1e5 (goal: >= 5e5 robot-steps/s at N = 1e4
-and p <= 1.15).
+Each row times one whole ``simulate()`` call (set-up, stepping and the final metrics; no files
+written) and also reports the rate of its stepping alone (``summary.json`` ``stepping_time_s``)
+and per CPU-second of this process (other jobs on a shared machine take wall time, not CPU).
+
+Baseline ``numpy+cKDTree``: at the same initial state, what a numpy simulator would pay for the
+forces alone: per RK4 stage a ``scipy.spatial.cKDTree.query_pairs(s_d)``, the pair force
+f(d) = d (2 c_r / l_r e^{-r^2/l_r} - 2 c_a / l_a e^{-r^2/l_a}) of (eq. 7) vectorised in numpy
+(checked here against the model's ``pair_force``) and the sums by ``np.bincount``; four per
+step, nothing else (no Jacobian, no tracking law), so it flatters the baseline. The ratio
+compiled / baseline is printed per row.
+
+Goals (issue 12): >= 5e5 robot-steps/s at N = 1e4 for ``fig5`` and ``spread``; N = 1e5 runs to
+the end in < 2 GiB (peak resident memory printed); p <= 1.1.
 """
 
 from __future__ import annotations
@@ -33,198 +44,156 @@ import argparse  # noqa: E402
 import math  # noqa: E402
 import resource  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from scipy.spatial import cKDTree  # noqa: E402
 
+from cno_analysis import params as params_mod  # noqa: E402
+from cno_analysis.model import numeric as num  # noqa: E402
 from cno_analysis.params import DEFAULT  # noqa: E402
-from cno_analysis.simulate import kernels, simulate  # noqa: E402
-from cno_analysis.simulate.backends import CasadiBackend, make_par  # noqa: E402
-from cno_analysis.simulate.neighbours import NeighbourList  # noqa: E402
+from cno_analysis.simulate import simulate  # noqa: E402
+from cno_analysis.simulate.engine import initial_state  # noqa: E402
 
 DENSITY = 1.25
 DT = 0.01
+H_STABLE = Path(__file__).resolve().parents[1] / "reports" / "sources" / "h_stable.toml"
 
 
-def scenario(n: int, steps: int):
+def _square(n: int) -> list[float]:
     half = 0.5 * math.sqrt(n / DENSITY)
-    return DEFAULT.replace(formation={"n_robots": n}, tracking={"v_max": 1.0},
-                           scenario={"duration": steps * DT, "dt": DT, "seed": 0,
-                                     "initial_region": [-half, half, -half, half]})
+    return [-half, half, -half, half]
 
 
-CPU = {}
+def scenario(name: str, n: int, steps: int):
+    """The Params of one benchmark scenario (see the module docstring)."""
+    run = {"duration": steps * DT, "dt": DT, "seed": 0}
+    if name == "fig5":
+        return DEFAULT.replace(formation={"n_robots": n},
+                               scenario={**run, "initial_region": _square(n)})
+    if name == "spread":
+        return DEFAULT.replace(formation={"n_robots": n},
+                               scenario={**run, "initial_region": [-70.0, 70.0, -70.0, 70.0]})
+    if name == "short-range":
+        return DEFAULT.replace(potential={"c_r": 12.0, "l_r": 0.1, "sensing_distance": 1.0},
+                               formation={"n_robots": n},
+                               scenario={**run, "initial_region": _square(n)})
+    if name == "h_stable":
+        return params_mod.load(H_STABLE).replace(formation={"n_robots": n},
+                                                 scenario={**run, "initial_region": _square(n)})
+    raise ValueError(name)
 
 
-def _run(n: int, steps: int, threads: int) -> float:
-    p = scenario(n, steps)
+def sensed_per_robot(P: np.ndarray, s_d: float) -> float:
+    """Mean number of robots within s_d of a robot."""
+    return 2.0 * cKDTree(P[:, :2]).query_pairs(s_d, output_type="ndarray").shape[0] / len(P)
+
+
+def time_compiled(p, threads: int | None = None) -> dict:
+    """One whole ``simulate()`` call: wall and CPU seconds, its timing split, neighbours."""
     t0, c0 = time.perf_counter(), time.process_time()
     r = simulate(p, progress=False, threads=threads)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     assert r.status == "ok", r.message
-    CPU[n, steps, threads] = cpu
-    return wall
+    s_d = p.potential.sensing_distance
+    return {"wall": wall, "cpu": cpu, "stepping": r.summary["stepping_time_s"],
+            "steps": r.summary["steps"], "n": p.formation.n_robots,
+            "sensed0": sensed_per_robot(r.state[0], s_d),
+            "sensed1": sensed_per_robot(r.state[-1], s_d)}
 
 
-def time_compiled(n: int, steps: int, threads: int = 1) -> tuple[float, float]:
-    """(whole-run seconds per step, marginal seconds per step).
-
-    The whole-run figure divides one ``simulate()`` call of ``steps`` steps, set-up and final
-    metrics included, by ``steps``; the marginal one is (T(2 steps) - T(steps)) / steps, the
-    cost of one more step with the set-up removed (neighbour-list rebuilds stay in)."""
-    t1 = _run(n, steps, threads)
-    t2 = _run(n, 2 * steps, threads)
-    return t1 / steps, max(t2 - t1, 1e-12) / steps
+def _pair_force_numpy(d: np.ndarray, pot) -> np.ndarray:
+    r2 = np.einsum("ij,ij->i", d, d)
+    g = 2.0 * pot.c_r / pot.l_r * np.exp(-r2 / pot.l_r) \
+        - 2.0 * pot.c_a / pot.l_a * np.exp(-r2 / pot.l_a)
+    return d * g[:, None]
 
 
-def time_step_only(n: int, reps: int, threads: int = 1) -> tuple[float, float]:
-    """(wall, CPU) seconds of one compiled RK4 step on the fixed initial state (Morton order,
-    neighbour list built once): the C step alone, without set-up and Python glue; best of 5
-    rounds of ``reps`` steps."""
-    from cno_analysis.simulate.backends import CompiledBackend
-    from cno_analysis.simulate.engine import spatial_order
-    p, q = _initial(n)
-    q = np.ascontiguousarray(q[spatial_order(q[:, :2], p.potential.sensing_distance, False)])
-    be = CompiledBackend(make_par(p), n, threads)
-    nl = NeighbourList(n, p.potential.sensing_distance)
-    nl.build(q)
-    so = np.zeros(n)
-    rot = np.column_stack([np.ones(n), np.zeros(n)])
-    ref3 = np.zeros((3, 4))
-    be.rk4(q, DT, ref3, so, rot, nl)
-    wall = cpu = math.inf
-    for _ in range(5):
-        t0, c0 = time.perf_counter(), time.process_time()
-        for _ in range(reps):
-            code = be.rk4(q, DT, ref3, so, rot, nl)[0]
-            assert code == 0
-        wall = min(wall, (time.perf_counter() - t0) / reps)
-        cpu = min(cpu, (time.process_time() - c0) / reps)
-    return wall, cpu
+def check_baseline_formula(pot) -> None:
+    """The baseline's numpy pair force equals the model's ``pair_force`` (so the baseline
+    computes the same forces)."""
+    d = np.random.default_rng(1).uniform(-1.5, 1.5, (64, 2))
+    want, _J = num.pair_force_batch(d, pot)
+    assert np.allclose(_pair_force_numpy(d, pot), want, rtol=1e-12, atol=1e-14)
 
 
-def _initial(n):
-    from cno_analysis.simulate.engine import initial_state
-    p = scenario(n, 1)
-    return p, initial_state(p, np.random.default_rng(np.random.SeedSequence(0).spawn(2)[0]))
+def time_numpy_ckdtree(p, reps: int = 3) -> float:
+    """Seconds per RK4 step of the baseline (four force evaluations at the initial state)."""
+    pot = p.potential
+    check_baseline_formula(pot)
+    q = initial_state(p, np.random.default_rng(np.random.SeedSequence(p.scenario.seed).spawn(2)[0]))
+    P = np.ascontiguousarray(q[:, :2])
+    n = P.shape[0]
+
+    def forces(P):
+        ij = cKDTree(P).query_pairs(pot.sensing_distance, output_type="ndarray")
+        i, j = ij[:, 0], ij[:, 1]
+        f = _pair_force_numpy(P[i] - P[j], pot)
+        Fx = np.bincount(i, f[:, 0], n) - np.bincount(j, f[:, 0], n)
+        Fy = np.bincount(i, f[:, 1], n) - np.bincount(j, f[:, 1], n)
+        return np.column_stack([Fx, Fy])
+
+    forces(P)
+    best = math.inf
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for _stage in range(4):
+            forces(P)
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
-def time_python_loop(n: int, steps: int) -> float:
-    """Per-robot Python loop over a neighbour list, calling the CasADi Functions one by one."""
-    p, q = _initial(n)
-    par = make_par(p)
-    nl = NeighbourList(n, p.potential.sensing_distance)
-    nl.build(q)
-    nbrs = [[] for _ in range(n)]
-    for a, b in zip(nl.pi, nl.pj):
-        nbrs[a].append(b)
-        nbrs[b].append(a)
-    pf, sa, sc = kernels.pair_force(), kernels.stage_a(), kernels.stage_c()
-    theta, sd2 = par[:4], par[4]
-    rot = [1.0, 0.0]
-
-    def rhs(q):
-        F = np.zeros((n, 2))
-        J = {}
-        for i in range(n):
-            for j in nbrs[i]:
-                d = q[i, :2] - q[j, :2]
-                if d @ d < sd2:
-                    f, jac = pf(d, theta)
-                    F[i] += np.asarray(f).ravel()
-                    J[i, j] = np.asarray(jac)
-        Pdot = np.zeros((n, 2))
-        for i in range(n):
-            Pdot[i] = np.asarray(sa(q[i], [0, 0], F[i], 0, rot, 0, par[5:7], par[7:9],
-                                    par[10])[2]).ravel()
-        out = np.zeros((n, 3))
-        for i in range(n):
-            dF = np.zeros(2)
-            for j in nbrs[i]:
-                if (i, j) in J:
-                    dF += J[i, j] @ (Pdot[i] - Pdot[j])
-            out[i] = np.asarray(sc(q[i], [0, 0], [0, 0], F[i], dF, 0, rot, 0, par[5:7],
-                                   par[7:9], par[9], par[10], par[11], Pdot[i])[0]).ravel()
-        return out
-
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        k1 = rhs(q)
-        k2 = rhs(q + 0.5 * DT * k1)
-        k3 = rhs(q + 0.5 * DT * k2)
-        k4 = rhs(q + DT * k3)
-        q = q + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return (time.perf_counter() - t0) / steps
-
-
-def time_all_pairs_numpy(n: int, steps: int) -> float:
-    p, q = _initial(n)
-    be = CasadiBackend(make_par(p), n)
-    nl = NeighbourList(n, math.inf)
-    nl.build(q)
-    so = np.zeros(n)
-    rot = np.column_stack([np.ones(n), np.zeros(n)])
-    ref3 = np.zeros((3, 4))
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        code, q, *_ = be.rk4(q, DT, ref3, so, rot, nl)
-    return (time.perf_counter() - t0) / steps
+ROWS = [  # (scenario, N, steps); --quick keeps N <= 1e4
+    ("fig5", 1_000, 30), ("fig5", 10_000, 30), ("fig5", 100_000, 30),
+    ("spread", 10_000, 30), ("spread", 20_000, 30),
+    ("short-range", 10_000, 40),
+    ("h_stable", 20_000, 10),
+]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="N up to 1e4 only")
-    ap.add_argument("--threads2", action="store_true", help="also time 2 OpenMP threads")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="OpenMP threads (default: the simulator's, 2 from N = 4096)")
     args = ap.parse_args(argv)
-    sizes = [100, 1000, 10_000] + ([] if args.quick else [100_000])
-    steps = {100: 400, 1000: 100, 10_000: 30, 100_000: 10}
-    time_compiled(100, 5)  # compile / load the kernels outside the timings
-    rows = {}
-    print(f"density {DENSITY} robots/unit^2, dt = {DT}, RK4, exact feed-forward, v_max = 1")
-    print(f"{'N':>8} {'method':>16} {'steps':>6} {'s/step':>11} {'robot-steps/s':>14}"
-          f" {'marginal s/step':>16} {'marginal r-s/s':>15} {'r-s per CPU-s':>14}")
-    for n in sizes:
-        for name, thr in (("compiled", 1), ("compiled-2thr", 2)):
-            if thr == 2 and not (args.threads2 and n >= 10_000):
-                continue
-            per, marginal = time_compiled(n, steps[n], threads=thr)
-            rows[n, name] = per
-            rows[n, name + "-marginal"] = marginal
-            cpu_rate = n * steps[n] / CPU[n, steps[n], thr]
-            print(f"{n:>8} {name:>16} {steps[n]:>6} {per:>11.4g} {n / per:>14.4g}"
-                  f" {marginal:>16.4g} {n / marginal:>15.4g} {cpu_rate:>14.4g}", flush=True)
-    print("\nthe compiled RK4 step alone (fixed state, no set-up or Python glue; best of 5):")
-    for n in [n for n in (10_000, 100_000) if n in sizes]:
-        for thr in (1, 2) if args.threads2 else (1,):
-            wall, cpu = time_step_only(n, max(2, 200_000 // n), thr)
-            print(f"{n:>8} {'step-only-' + str(thr) + 'thr':>16} {wall:>11.4g} s/step wall"
-                  f" {n / wall:>11.4g} r-s/s   {cpu:>9.4g} s/step CPU {n / cpu:>11.4g} r-s per"
-                  " CPU-s", flush=True)
-    for n, k in ((100, 2), (1000, 1)):
-        for name, fn in (("python-loop", time_python_loop),
-                         ("all-pairs-numpy", time_all_pairs_numpy)):
-            per = fn(n, k)
-            rows[n, name] = per
-            print(f"{n:>8} {name:>16} {k:>6} {per:>11.4g} {n / per:>14.4g}", flush=True)
-    print("\nspeed-up of compiled at equal N:")
-    for n in (100, 1000):
-        for name in ("python-loop", "all-pairs-numpy"):
-            print(f"  N = {n:>5}: {rows[n, name] / rows[n, 'compiled']:9.1f} x {name}")
-    fit = [n for n in (1000, 10_000, 100_000) if (n, "compiled") in rows]
+    load0 = os.getloadavg()
+    simulate(scenario("fig5", 50, 2), progress=False)  # compile / load the kernels first
+    print(f"RK4, dt = {DT}, exact feed-forward, v_max = inf; load average at start "
+          f"{load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} on {os.cpu_count()} cores")
+    head = (f"{'scenario':>11} {'N':>7} {'steps':>5} {'sensed/robot':>13} {'s/step':>9} "
+            f"{'robot-steps/s':>13} {'stepping r-s/s':>14} {'r-s per CPU-s':>13} "
+            f"{'numpy+cKDTree':>13} {'ratio':>7}")
+    print(head)
+    results = {}
+    for name, n, steps in ROWS:
+        if args.quick and n > 10_000:
+            continue
+        p = scenario(name, n, steps)
+        m = time_compiled(p, args.threads)
+        base = time_numpy_ckdtree(p)
+        results[name, n] = m
+        per = m["wall"] / m["steps"]
+        print(f"{name:>11} {n:>7} {steps:>5} {m['sensed0']:>6.1f}->{m['sensed1']:<6.1f} "
+              f"{per:>9.4g} {n / per:>13.4g} {n * m['steps'] / m['stepping']:>14.4g} "
+              f"{n * m['steps'] / m['cpu']:>13.4g} {n / base:>13.4g} {base / per:>6.1f}x",
+              flush=True)
+    fit = [n for n in (1_000, 10_000, 100_000) if ("fig5", n) in results]
     if len(fit) >= 2:
         x = np.log([float(n) for n in fit])
-        for key, what in (("compiled", "whole run"), ("compiled-marginal", "marginal")):
-            y = np.log([rows[n, key] for n in fit])
-            slope = np.polyfit(x, y, 1)[0]
-            print(f"\ncost exponent p ({what}, time per step ~ N^p, N = {fit[0]:g} .. "
-                  f"{fit[-1]:g}): {slope:.3f}  (goal <= 1.15)", end="")
-        print()
-    print("(r-s per CPU-s: robot-steps per second of this process's CPU time, whole run; on a "
-          "machine shared with other jobs it is closer to what an idle core gives)")
-    if (10_000, "compiled") in rows:
-        print(f"robot-steps/s at N = 1e4: {10_000 / rows[10_000, 'compiled']:.3g} whole run, "
-              f"{10_000 / rows[10_000, 'compiled-marginal']:.3g} marginal  (goal >= 5e5)")
+        for key, what in (("wall", "whole run"), ("stepping", "stepping")):
+            y = np.log([results["fig5", n][key] / results["fig5", n]["steps"] for n in fit])
+            print(f"cost exponent p ({what}, fig5, time per step ~ N^p, N = {fit[0]:g} .. "
+                  f"{fit[-1]:g}): {np.polyfit(x, y, 1)[0]:.3f}  (goal <= 1.1)")
+    for name in ("fig5", "spread"):
+        if (name, 10_000) in results:
+            m = results[name, 10_000]
+            print(f"robot-steps/s at N = 1e4, {name}: {1e4 * m['steps'] / m['wall']:.3g} whole "
+                  f"run, {1e4 * m['steps'] / m['stepping']:.3g} stepping  (goal >= 5e5)")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"peak resident memory: {peak:.0f} MiB")
+    load1 = os.getloadavg()
+    print(f"peak resident memory: {peak:.0f} MiB (goal at N = 1e5: < 2048); load average at "
+          f"end {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
     return 0
 
 

@@ -120,9 +120,11 @@ def _cmd_simulate(args) -> int:
 
     params = params_mod.load(args.scenario)  # refuse bad input before the heavy imports
     check_output_dir(args.out, kind="simulate")  # ... and an unusable --out before the run
+    from . import step_stability
     from .simulate import simulate, write_outputs
 
     result = simulate(params)
+    step_stability.attach(result)  # the step-size diagnostic runs the analyses' code
     write_outputs(result, args.out, animate=args.animate)
     s = result.summary
 

@@ -35,9 +35,11 @@ def check_section(params) -> CheckSection:
             "scenario.collisions", INCONCLUSIVE,
             f"{n} robots x {steps} steps = {n * steps:.3g} robot-steps is more than check "
             f"simulates ({MAX_ROBOT_STEPS:.0e}); run `cno-analysis simulate` on this file")])
+    from . import step_stability
     from .simulate import simulate
 
     r = simulate(params, progress=False)
+    step_stability.attach(r)
     s = r.summary
     data = {"simulated": True, "status": r.status, "message": r.message,
             "collisions": s["collisions"], "obstacle_intrusions": s["obstacle_intrusions"],

@@ -4,7 +4,8 @@
 - both vs a reference assembled here directly from the model's Functions: the all-pairs
   ``n_robot_force`` (eq. 7 with the cut-off) and dF/dt by automatic differentiation of that
   total force (not the simulator's per-pair Jacobian sums);
-- the neighbour list vs all pairs;
+- the cell list (rebuilt at every RK4 stage) vs brute force over all pairs, on layouts chosen to
+  break it and on swarms so fast that every stage has pairs the step's start did not have;
 - the obstacle offset (eq. 8) in both readings vs the rotation written out in numpy;
 - leader following: robot 0 ignores the others.
 """
@@ -23,7 +24,6 @@ from cno_analysis.params import DEFAULT
 from cno_analysis.simulate import kernels
 from cno_analysis.simulate import tolerances as tol
 from cno_analysis.simulate.backends import CasadiBackend, CompiledBackend, make_par
-from cno_analysis.simulate.neighbours import NeighbourList
 
 
 def random_state(n, side, seed):
@@ -80,11 +80,9 @@ def test_rhs_matches_model_functions(feedforward, v_max):
     q = random_state(12, 1.5, seed=1)
     ref4 = np.array([0.3, -0.2, 0.5, 0.1])
     so, rot = no_obstacle(12)
-    nl = NeighbourList(12, 1.2)
-    nl.build(q)
     want_qdot, want_Pd = reference_rhs(p, q, ref4)
     for backend in (CompiledBackend, CasadiBackend):
-        qdot, out, Pd, _r2, _near = backend(make_par(p), 12).rhs(q, ref4, so, rot, nl)
+        qdot, out, Pd, _near = backend(make_par(p), 12).rhs(q, ref4, so, rot)
         assert _rel(qdot, want_qdot) < tol.COMPILED_VS_CASADI, backend.name
         assert _rel(Pd, want_Pd) < tol.COMPILED_VS_CASADI, backend.name
 
@@ -100,13 +98,14 @@ def test_compiled_matches_casadi_backend(leader, mode):
     so = (rng.uniform(size=n) < 0.5).astype(float)
     th = rng.uniform(2.0, 2 * math.pi, n) * so
     rot = np.ascontiguousarray(np.column_stack([np.cos(th), np.sin(th)]))
-    nl = NeighbourList(n, p.potential.sensing_distance)
-    nl.build(q)
     ref4 = np.array([1.0, 0.5, -0.3, 0.8])
-    a = CompiledBackend(make_par(p), n).rhs(q, ref4, so, rot, nl)
-    b = CasadiBackend(make_par(p), n).rhs(q, ref4, so, rot, nl)
-    for x, y in zip(a, b):
+    a = CompiledBackend(make_par(p), n).rhs(q, ref4, so, rot)
+    b = CasadiBackend(make_par(p), n).rhs(q, ref4, so, rot)
+    for x, y in zip(a[:3], b[:3]):
         assert _rel(x, y) < tol.COMPILED_VS_CASADI
+    # near2: the same squared distances (inf beyond the cell radius), both from d = P_i - P_j
+    assert np.array_equal(np.isinf(a[3]), np.isinf(b[3]))
+    assert _rel(a[3][np.isfinite(a[3])], b[3][np.isfinite(b[3])]) < tol.COMPILED_VS_CASADI
 
 
 def test_compiled_rk4_step_matches_casadi_rk4_step():
@@ -114,65 +113,112 @@ def test_compiled_rk4_step_matches_casadi_rk4_step():
     n = 25
     q = random_state(n, 2.0, seed=4)
     so, rot = no_obstacle(n)
-    nl = NeighbourList(n, p.potential.sensing_distance)
-    nl.build(q)
     ref3 = np.array([[0, 0, 0.2, 0], [0.001, 0, 0.2, 0], [0.002, 0, 0.2, 0]], dtype=float)
-    ca_ = CompiledBackend(make_par(p), n).rk4(q, 0.01, ref3, so, rot, nl)
-    cb = CasadiBackend(make_par(p), n).rk4(q, 0.01, ref3, so, rot, nl)
-    assert ca_[0] == cb[0] == 0
-    assert _rel(ca_[1], cb[1]) < tol.COMPILED_VS_CASADI
+    ca_ = CompiledBackend(make_par(p), n).rk4(q, 0.01, ref3, so, rot)
+    cb = CasadiBackend(make_par(p), n).rk4(q, 0.01, ref3, so, rot)
+    assert _rel(ca_[0], cb[0]) < tol.COMPILED_VS_CASADI
 
 
-def test_neighbour_list_matches_all_pairs():
-    """Forces through the cell-free k-d tree list equal the all-pairs sum with the cut-off."""
-    p = DEFAULT.replace(potential={"sensing_distance": 1.0})
-    n = 600
-    q = random_state(n, 8.0, seed=5)
-    so, rot = no_obstacle(n)
-    near = NeighbourList(n, 1.0)
-    near.build(q)
-    full = NeighbourList(n, math.inf)
-    full.build(q)
-    assert near.npairs < full.npairs / 10
-    ref4 = np.zeros(4)
-    be = CompiledBackend(make_par(p), n)
-    a = be.rhs(q, ref4, so, rot, near)
-    b = be.rhs(q, ref4, so, rot, full)
-    assert _rel(a[0], b[0]) < tol.NEIGHBOUR_VS_ALL_PAIRS
-    assert _rel(a[2], b[2]) < tol.NEIGHBOUR_VS_ALL_PAIRS
-    # ... and P_d - P_r = alpha1 F matches an all-pairs sum of the model's pair force.
+def brute_force(q, potential):
+    """All N(N-1)/2 pairs in numpy: F_i = sum over |d| < s_d of the model's pair force, and
+    each robot's smallest squared distance (inf for a lone robot)."""
+    n = q.shape[0]
     i, j = np.triu_indices(n, k=1)
     d = q[i, :2] - q[j, :2]
-    keep = np.hypot(d[:, 0], d[:, 1]) < 1.0
-    f, _J = num.pair_force_batch(d[keep], p.potential)
+    r2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+    keep = r2 < potential.sensing_distance ** 2
     F = np.zeros((n, 2))
-    np.add.at(F, i[keep], f)
-    np.add.at(F, j[keep], -f)
-    assert _rel((a[2] - ref4[:2]) / p.formation.alpha1, F) < tol.NEIGHBOUR_VS_ALL_PAIRS
+    if np.any(keep):
+        f, _J = num.pair_force_batch(d[keep], potential)
+        np.add.at(F, i[keep], f)
+        np.add.at(F, j[keep], -f)
+    near2 = np.full(n, np.inf)
+    np.minimum.at(near2, i, r2)
+    np.minimum.at(near2, j, r2)
+    return F, near2, int(np.count_nonzero(keep))
 
 
-def test_neighbour_list_stays_exact_within_half_skin():
-    """After moving every robot by less than skin/2 the old list still gives the exact force."""
-    p = DEFAULT.replace(potential={"sensing_distance": 1.0})
-    n = 400
-    q = random_state(n, 6.0, seed=6)
-    nl = NeighbourList(n, 1.0)
-    nl.build(q)
-    rng = np.random.default_rng(7)
-    step = rng.normal(size=(n, 2))
-    step *= (0.49 * nl.skin) / np.linalg.norm(step, axis=1, keepdims=True)
-    moved = q.copy()
-    moved[:, :2] += step
-    assert nl.valid(moved)
-    fresh = NeighbourList(n, 1.0)
-    fresh.build(moved)
+def _layout(kind, n, rng):
+    if kind == "uniform":
+        return random_state(n, 8.0, 5)
+    if kind == "clusters":  # dense knots: hundreds of neighbours per robot
+        c = rng.uniform(-20, 20, (6, 2))
+        P = c[rng.integers(0, 6, n)] + rng.normal(0, 0.4, (n, 2))
+    elif kind == "on-cell-edges":  # coordinates on multiples of the cell side, and next to them
+        P = rng.integers(-6, 6, (n, 2)).astype(float) + rng.choice([0.0, 1e-12, -1e-12], (n, 2))
+    elif kind == "far-from-origin":
+        P = 1e5 + rng.uniform(-10, 10, (n, 2))
+    elif kind == "sparse-wide":  # couples scattered so wide that a dense grid needs 1e6 cells
+        base = rng.uniform(-900, 900, (n // 2, 2))
+        P = np.concatenate([base, base + rng.uniform(-0.7, 0.7, base.shape)])
+    elif kind == "duplicates":  # robots on the same spot (d = 0: f = 0, J finite)
+        P = np.repeat(rng.uniform(-3, 3, (n // 4, 2)), 4, axis=0)
+    else:
+        raise ValueError(kind)
+    return np.column_stack([P, rng.uniform(-math.pi, math.pi, P.shape[0])])
+
+
+@pytest.mark.parametrize("kind", ["uniform", "clusters", "on-cell-edges", "far-from-origin",
+                                  "sparse-wide", "duplicates"])
+@pytest.mark.parametrize("sensing", [1.0, math.inf])
+def test_cell_list_finds_every_sensed_pair(kind, sensing):
+    """P_d - P_r = alpha1 F_i: the compiled force over the cell list equals the brute-force sum
+    over all pairs with the cut-off, and near2 each robot's exact nearest squared distance."""
+    p = DEFAULT.replace(potential={"sensing_distance": sensing})
+    q = _layout(kind, 600, np.random.default_rng(5))
+    n = q.shape[0]
     so, rot = no_obstacle(n)
-    be = CompiledBackend(make_par(p), n)
-    a = be.rhs(moved, np.zeros(4), so, rot, nl)
-    b = be.rhs(moved, np.zeros(4), so, rot, fresh)
-    assert _rel(a[2], b[2]) < tol.NEIGHBOUR_VS_ALL_PAIRS
-    moved[0, :2] += nl.skin  # now beyond half the skin: the list must say it expired
-    assert not nl.valid(moved)
+    ref4 = np.zeros(4)
+    F, near2, sensed = brute_force(q, p.potential)
+    assert sensed > 0
+    be = CompiledBackend(make_par(p), n, threads=2)
+    _qdot, _out, Pd, got_near2 = be.rhs(q, ref4, so, rot)
+    assert be.directed_pairs == 2 * sensed
+    assert _rel((Pd - ref4[:2]) / p.formation.alpha1, F) < tol.NEIGHBOUR_VS_ALL_PAIRS
+    # the same subtraction and squares, so the same bits below the cell radius, inf above
+    want = np.where(near2 < sensing ** 2, near2, np.inf)
+    assert np.array_equal(got_near2, want)
+
+
+def _reference_rk4(p, q0, dt, ref3):
+    """One RK4 step with :func:`reference_rhs` (all pairs at every stage) and its stages."""
+    k1 = reference_rhs(p, q0, ref3[0])[0]
+    q2 = q0 + 0.5 * dt * k1
+    k2 = reference_rhs(p, q2, ref3[1])[0]
+    q3 = q0 + 0.5 * dt * k2
+    k3 = reference_rhs(p, q3, ref3[1])[0]
+    q4 = q0 + dt * k3
+    k4 = reference_rhs(p, q4, ref3[2])[0]
+    return q0 + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), (q0, q2, q3, q4)
+
+
+def _sensed(q, s_d):
+    i, j = np.triu_indices(q.shape[0], k=1)
+    d = q[i, :2] - q[j, :2]
+    return {(a, b) for a, b, r in zip(i, j, np.hypot(d[:, 0], d[:, 1])) if r < s_d}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rk4_step_of_a_fast_swarm_senses_every_pair_at_every_stage(seed):
+    """Robots ~50 units from P_r move at gamma rho ~ 250 units/s, 2.5 s_d per step: each RK4
+    stage has sensed pairs that the step's start and the previous stage did not have (checked),
+    so a list built once per step would miss them; the compiled step equals an RK4 step whose
+    every stage sums over all pairs."""
+    p = DEFAULT.replace(potential={"sensing_distance": 1.0})
+    rng = np.random.default_rng(seed)
+    n = 40
+    q = np.column_stack([rng.uniform(-3, 3, n), rng.uniform(-3, 3, n),
+                         rng.uniform(-math.pi, math.pi, n)])
+    ref3 = np.array([[50.0, 0, 0, 0]] * 3)
+    dt = 0.01
+    want, stages = _reference_rk4(p, q, dt, ref3)
+    pairs = [_sensed(s, 1.0) for s in stages]
+    for before, after in zip(pairs, pairs[1:]):
+        assert after - before, "the test needs new pairs at every stage"
+    so, rot = no_obstacle(n)
+    got = CompiledBackend(make_par(p), n).rk4(q, dt, ref3, so, rot)[0]
+    assert np.max(np.hypot(*(want - q)[:, :2].T)) > 2.0  # really fast
+    assert _rel(got, want) < tol.COMPILED_VS_CASADI
 
 
 @pytest.mark.parametrize("literal", [0.0, 1.0])
@@ -196,15 +242,11 @@ def test_leader_ignores_formation_and_followers_track_it():
     n = 6
     q = random_state(n, 0.6, seed=8)
     so, rot = no_obstacle(n)
-    nl = NeighbourList(n, math.inf)
-    nl.build(q)
     ref4 = np.array([3.0, 1.0, 0.5, 0.0])
-    qdot, out, Pd, _, _near = CompiledBackend(make_par(p), n).rhs(q, ref4, so, rot, nl)
+    qdot, out, Pd, _near = CompiledBackend(make_par(p), n).rhs(q, ref4, so, rot)
     # robot 0 alone: the same as a one-robot swarm tracking the reference
     alone = CompiledBackend(make_par(p.replace(leader={"enabled": False})), 1)
-    nl1 = NeighbourList(1, math.inf)
-    nl1.build(q[:1])
-    q0dot, _o, Pd0, _r, _near = alone.rhs(q[:1].copy(), ref4, *no_obstacle(1), nl1)
+    q0dot, _o, Pd0, _near = alone.rhs(q[:1].copy(), ref4, *no_obstacle(1))
     assert np.array_equal(qdot[0], q0dot[0]) and np.array_equal(Pd[0], Pd0[0])
     # followers: P_d = P_0 + alpha1 F_i, F_i including the leader's repulsion/attraction
     F = num.n_robot_force(q[:, :2], p.potential)
@@ -216,10 +258,8 @@ def test_thread_count_does_not_change_the_result():
     n = 300
     q = random_state(n, 6.0, seed=9)
     so, rot = no_obstacle(n)
-    nl = NeighbourList(n, p.potential.sensing_distance)
-    nl.build(q)
-    a = CompiledBackend(make_par(p), n, threads=1).rhs(q, np.zeros(4), so, rot, nl)
-    b = CompiledBackend(make_par(p), n, threads=2).rhs(q, np.zeros(4), so, rot, nl)
+    a = CompiledBackend(make_par(p), n, threads=1).rhs(q, np.zeros(4), so, rot)
+    b = CompiledBackend(make_par(p), n, threads=2).rhs(q, np.zeros(4), so, rot)
     for x, y in zip(a, b):
         assert np.array_equal(x, y)
 
@@ -248,25 +288,28 @@ def test_pair_kernel_of_the_pair_loop_matches_the_model_and_ignores_its_lane_par
         assert np.array_equal(fi[0], f[i]) and np.array_equal(Ji[0], J[i])
 
 
-def test_rk4_step_is_bitwise_the_same_for_any_thread_count_and_skin():
-    """The fused RK4 step: per-robot gathers in CSR order for every thread count, exact zeros
-    from listed pairs beyond the cut-off, so neither the thread count (odd shares included) nor
-    the neighbour list's skin changes a bit of the step."""
+def test_rk4_step_is_bitwise_the_same_for_any_thread_count_cell_and_memory_budget(monkeypatch):
+    """The fused RK4 step: every robot's sums run over its row in an order fixed by the
+    positions (and the cell side), for every thread count (odd shares included); with no memory
+    for the stored Jacobians phase C evaluates them again from the same d. Neither changes a
+    bit of the step; another cell side reorders the sums (round-off only)."""
     p = DEFAULT
     n = 301
     q = random_state(n, 6.0, seed=10)
     so, rot = no_obstacle(n)
     ref3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
     got = []
-    # robots up to ~8 from the reference move up to gamma * 8 * dt ~ 0.4 per step: skins of 3
-    # and more keep the list valid over the step
-    for threads, skin in ((1, 3.0), (2, 3.0), (3, 3.0), (1, 4.5)):
-        nl = NeighbourList(n, p.potential.sensing_distance, skin=skin)
-        nl.build(q)
-        be = CompiledBackend(make_par(p), n, threads=threads)
-        code, q1, out, Pd, _r2, _near2 = be.rk4(q, 0.01, ref3, so, rot, nl)
-        assert code == 0
+    for threads, budget, cell in ((1, None, None), (2, None, None), (3, None, None),
+                                  (2, 0, None), (1, 0, None), (2, None, 3.0), (1, 0, 3.0)):
+        if budget is not None:
+            monkeypatch.setattr(tol, "ROW_JACOBIAN_BUDGET_BYTES", budget)
+        be = CompiledBackend(make_par(p), n, threads=threads, cell=cell)
+        monkeypatch.undo()
+        q1, out, Pd, near2 = be.rk4(q, 0.01, ref3, so, rot)
         got.append((q1.copy(), out.copy(), Pd.copy()))
-    for other in got[1:]:
+    for other in got[1:5]:
         for x, y in zip(got[0], other):
             assert np.array_equal(x, y)
+    for x, y in zip(got[5], got[6]):
+        assert np.array_equal(x, y)
+    assert _rel(got[5][0], got[0][0]) < tol.NEIGHBOUR_VS_ALL_PAIRS

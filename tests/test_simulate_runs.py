@@ -6,6 +6,8 @@ from __future__ import annotations
 import ast
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -226,14 +228,25 @@ def test_fig5_flocks_at_the_origin():
     assert r.summary["final_min_spacing"] > 0.1  # arranged: no two robots on top of each other
 
 
-def test_simulate_package_never_imports_certify():
+def test_simulate_package_imports_only_the_model_of_the_toolkit():
+    """The witness must not run the code it tests: no import of the analyses (certify,
+    formation, closed_loop, tracking, the step-size diagnostic) from cno_analysis/simulate/."""
+    allowed = {"errors", "params", "model", "outdir", "interrupt", "report"}
     for f in (ROOT / "cno_analysis" / "simulate").glob("*.py"):
         tree = ast.parse(f.read_text())
         for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom):
-                assert "certify" not in (node.module or ""), f
+            if isinstance(node, ast.ImportFrom) and node.level >= 2:
+                top = (node.module or "").split(".")[0]
+                names = [top] if top else [a.name for a in node.names]
+                assert set(names) <= allowed, (f.name, node.module, names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                mod = node.module or ""
+                assert not mod.startswith("cno_analysis.") or \
+                    mod.split(".")[1] in allowed | {"simulate"}, (f.name, mod)
             elif isinstance(node, ast.Import):
-                assert all("certify" not in a.name for a in node.names), f
+                for a in node.names:
+                    assert not a.name.startswith("cno_analysis.") or \
+                        a.name.split(".")[1] in allowed | {"simulate"}, (f.name, a.name)
 
 
 def test_progress_bar_goes_to_stderr_only_when_asked(capsys):
@@ -282,13 +295,28 @@ def test_spatial_reordering_of_large_swarms_is_invisible(monkeypatch, leader):
 
 
 def test_benchmark_script_runs_at_tiny_sizes():
-    """benchmarks/bench_simulate.py cannot rot: its three methods run (timings not checked)."""
+    """benchmarks/bench_simulate.py cannot rot: its scenarios, the compiled timing and the
+    numpy + cKDTree baseline (whose force formula it checks against the model) run."""
     import importlib.util
     spec = importlib.util.spec_from_file_location("bench_simulate",
                                                   ROOT / "benchmarks" / "bench_simulate.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    assert all(x > 0 for x in bench.time_compiled(30, 2))
-    assert bench.time_python_loop(8, 1) > 0
-    assert bench.time_all_pairs_numpy(8, 1) > 0
-    assert all(x > 0 for x in bench.time_step_only(30, 1))
+    for name in ("fig5", "spread", "short-range", "h_stable"):
+        p = bench.scenario(name, 30, 2)
+        m = bench.time_compiled(p)
+        assert m["steps"] == 2 and m["wall"] > 0 and m["stepping"] > 0
+        assert bench.time_numpy_ckdtree(p, reps=1) > 0
+
+
+def test_a_run_loads_none_of_the_analyses():
+    """At run time too: simulating loads no module of the analyses (a fresh interpreter)."""
+    code = ("import sys\n"
+            "from cno_analysis.params import DEFAULT\n"
+            "from cno_analysis.simulate import simulate\n"
+            "simulate(DEFAULT.replace(scenario={'duration': 0.05}), progress=False)\n"
+            "print(' '.join(sorted(m for m in sys.modules if m.startswith('cno_analysis'))))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    loaded = {m.split(".")[1] for m in out if "." in m}
+    assert loaded <= {"simulate", "model", "errors", "params", "outdir", "status"}, loaded

@@ -1,5 +1,6 @@
-"""RK4 step limits that ``simulate`` reports (cno_analysis/simulate/step_stability.py), against
-runs that do and do not settle, and the eigenvalue against a finite-difference Hessian."""
+"""RK4 step limits that ``simulate`` reports (cno_analysis/step_stability.py, attached to the
+simulator's result by the commands), against runs that do and do not settle, and the eigenvalue
+against a finite-difference Hessian."""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ import pytest
 
 from cno_analysis import params
 from cno_analysis.formation.equilibrium import phi_terms
+from cno_analysis import step_stability as ss
 from cno_analysis.simulate import simulate
-from cno_analysis.simulate import step_stability as ss
 
 # The Fig. 5 set (static reference) settles at dt = 0.01 and 0.02 (tracking error ~1e-5 after
 # 10 s) and not at 0.03 (error ~4: the formation breaks up). Measured, see the module docstring.
@@ -25,7 +26,9 @@ MOVING = params.DEFAULT.replace(
 
 
 def _run(p, dt, duration):
-    return simulate(p.replace(scenario={"dt": dt, "duration": duration}), progress=False)
+    r = simulate(p.replace(scenario={"dt": dt, "duration": duration}), progress=False)
+    ss.attach(r)
+    return r
 
 
 @pytest.mark.parametrize("dt, settles", [(0.01, True), (0.03, False)])
@@ -141,6 +144,23 @@ def test_large_swarm_bound_shortcut_is_safe_and_exact_when_it_matters(monkeypatc
     assert big["limit_kind"] == "exact"
     assert big["lambda_max"] == pytest.approx(exact, rel=1e-7)
     assert not big["within_limits"] and warnings
+
+
+def test_the_simulator_alone_leaves_the_diagnostic_to_attach():
+    """simulate() reports no step_stability (it does not run the analyses' code); attach() adds
+    it once, its warnings first, and charges its time to output_time_s and wall_time_s."""
+    r = simulate(params.DEFAULT.replace(scenario={"dt": 0.03, "duration": 0.31}), progress=False)
+    assert r.summary["step_stability"] is None
+    assert len(r.warnings) == 1 and "whole number of steps" in r.warnings[0]
+    before = dict(r.summary)
+    info = ss.attach(r)
+    assert r.summary["step_stability"] is info and not info["within_limits"]
+    assert "exceeds the RK4 stability limit" in r.warnings[0] and len(r.warnings) == 2
+    assert r.summary["output_time_s"] > before["output_time_s"]
+    assert r.summary["wall_time_s"] == pytest.approx(
+        r.summary["setup_time_s"] + r.summary["stepping_time_s"] + r.summary["output_time_s"])
+    ss.attach(r)
+    assert len(r.warnings) == 2
 
 
 def test_a_duration_that_is_not_a_whole_number_of_steps_is_reported():

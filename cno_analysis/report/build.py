@@ -563,11 +563,13 @@ def _scenario_key(p) -> tuple:
 
 
 def _run_scenario(ctx: _Context, p, name: str, label: str) -> tuple[dict, list[str]]:
+    from .. import step_stability
     from ..simulate import simulate
     from . import sim_figures
 
     ctx.say(f"simulating {label} ({p.formation.n_robots} robots, {p.scenario.duration:g} s)")
     r = simulate(p, progress=ctx.progress is not None)
+    step_stability.attach(r)
     ctx.cache[f"{name}_run"] = r
     names = [ctx.figure(f"{name}_trajectories", sim_figures.trajectories(r),
                         f"{label}: trajectories (initial robots grey, final black, reference "
@@ -615,7 +617,7 @@ def _summary_rows(data: dict) -> list[tuple[str, str]]:
 
 
 def _step_row(info: dict | None) -> str:
-    """scenario.dt against the RK4 limits of the final configuration (simulate/step_stability)."""
+    """scenario.dt against the RK4 limits of the final configuration (step_stability.py)."""
     if info is None:
         return "not assessed (the run diverged)"
     limits = [f"{info['regime']}-reference limit {_fmt(info['rk4_dt_limit'])}"

@@ -25,11 +25,10 @@ import numpy as np
 
 from ..errors import SimulationError
 from . import kernels
+from . import tolerances as tol
+from .neighbours import nearest_within, pairs_within
 
-__all__ = ["CompiledBackend", "CasadiBackend", "make_par", "LIST_EXPIRED"]
-
-#: Return code of an RK4 step refused because the neighbour list expired.
-LIST_EXPIRED = 1
+__all__ = ["CompiledBackend", "CasadiBackend", "make_par"]
 
 
 def make_par(params) -> np.ndarray:
@@ -42,71 +41,103 @@ def make_par(params) -> np.ndarray:
 
 
 def _flag_error(code: int) -> SimulationError:
+    if code == 51:
+        return SimulationError("out of memory for the neighbour rows of the simulator "
+                               "(too many sensed pairs)")
     where = {1: "pair force", 2: "stage A", 3: "stage C", 4: "unicycle"}.get(code // 10, "?")
     return SimulationError(f"a generated CasADi kernel ({where}) returned error flag {code % 10}")
 
 
 class CompiledBackend:
-    """The closed loop through the compiled C library."""
+    """The closed loop through the compiled C library.
+
+    Parameters
+    ----------
+    par : ndarray
+        :func:`make_par`.
+    n : int
+        Number of robots.
+    threads : int
+        OpenMP threads (the result does not depend on it).
+    cell : float, optional
+        Side of the cell list's cells, at least the sensing distance (default: it); the engine
+        passes max(s_d, 2 robot_radius), the distance below which ``near2`` is exact.
+    """
 
     name = "compiled"
 
-    def __init__(self, par: np.ndarray, n: int, threads: int = 1):
+    def __init__(self, par: np.ndarray, n: int, threads: int = 1, cell: float | None = None):
         from . import compiled
         self.lib = compiled.load()
         self.threads = int(threads)
         self.lib.set_threads(self.threads)
-        self.near2 = np.zeros(n)
         self.par = np.ascontiguousarray(par, dtype=float)
         self.n = n
-        self._np = -1
-        self.qs = np.zeros((n, 3))
-        self.k = np.zeros(4 * 3 * n)
+        self.cell = float(np.sqrt(self.par[4]) if cell is None else cell)
+        if not self.cell >= np.sqrt(self.par[4]):
+            raise ValueError(f"cell {self.cell} is smaller than the sensing distance")
+        self._ctx = self.lib.ctx_new(n, self.cell, tol.ROW_JACOBIAN_BUDGET_BYTES)
+        if not self._ctx:
+            raise SimulationError(f"out of memory for the simulator's work arrays ({n} robots)")
+        self._free = self.lib.ctx_free
         self.out = np.zeros((n, 4))
         self.Pd = np.zeros((n, 2))
+        self.near2 = np.zeros(n)
 
-    def _ensure(self, npairs: int) -> None:
-        if npairs != self._np:
-            self.wk = np.zeros(max(1, self.lib.workspace_size(self.n, npairs)))
-            self.r2 = np.zeros(max(1, npairs))
-            self.k = np.zeros(4 * 3 * self.n)
-            self._np = npairs
+    def __del__(self):
+        ctx, self._ctx = getattr(self, "_ctx", None), None
+        if ctx:
+            self._free(ctx)
 
-    def _csr(self, nl):
-        # every per-robot sum gathers along the CSR rows
-        return nl.rowptr, nl.csr_pair, nl.csr_other, nl.csr_sign
+    @property
+    def builds(self) -> int:
+        """Cell-list builds so far (one per evaluation of the right-hand side)."""
+        return int(self.lib.ctx_builds(self._ctx))
 
-    def rhs(self, q, ref, so, rot, nl):
-        """(q_dot (N,3), out (N,4) = v, w, rho, dphi, P_d (N,2), r2 (npairs,), near2 (N,))
-        at state q; near2 is each robot's smallest squared distance over the listed pairs."""
-        self._ensure(nl.npairs)
+    @property
+    def directed_pairs(self) -> int:
+        """Sensed (robot, neighbour) entries at the last step's first stage (2 x pairs)."""
+        return int(self.lib.ctx_pairs(self._ctx))
+
+    def _set_threads(self):
+        # another backend in this process may have changed the OpenMP thread count
+        self.lib.set_threads(self.threads)
+
+    def rhs(self, q, ref, so, rot):
+        """(q_dot (N,3), out (N,4) = v, w, rho, dphi, P_d (N,2), near2 (N,)) at state q;
+        near2 is each robot's smallest squared distance to another below cell^2, else inf."""
+        self._set_threads()
         qdot = np.zeros((self.n, 3))
         out = np.zeros((self.n, 4))
         Pd = np.zeros((self.n, 2))
         near2 = np.zeros(self.n)
-        code = self.lib.rhs(self.n, nl.npairs, nl.pi, nl.pj, *self._csr(nl),
-                            np.ascontiguousarray(q), np.ascontiguousarray(ref, dtype=float), so,
-                            rot, self.par, self.wk, qdot, out, Pd, self.r2, near2)
+        code = self.lib.rhs(self._ctx, np.ascontiguousarray(q, dtype=float),
+                            np.ascontiguousarray(ref, dtype=float), so, rot, self.par, qdot,
+                            out, Pd, near2)
         if code:
             raise _flag_error(code)
-        return qdot, out, Pd, self.r2[:nl.npairs].copy(), near2
+        return qdot, out, Pd, near2
 
-    def rk4(self, q0, dt, ref3, so, rot, nl):
-        """One RK4 step; returns (code, q1, out, P_d, r2, near2) with the stage-1 outputs."""
-        self._ensure(nl.npairs)
+    def rk4(self, q0, dt, ref3, so, rot):
+        """One RK4 step; returns (q1, out, P_d, near2) with the stage-1 outputs (buffers reused
+        by the next call)."""
+        self._set_threads()
         q1 = np.empty((self.n, 3))
-        code = self.lib.rk4(self.n, nl.npairs, nl.pi, nl.pj, *self._csr(nl), q0, dt, ref3, so,
-                            rot, self.par,
-                            self.wk, nl.built_at, nl.half_skin2, self.qs, self.k, q1, self.out,
-                            self.Pd, self.r2, self.near2)
-        if code > LIST_EXPIRED:
+        code = self.lib.rk4(self._ctx, np.ascontiguousarray(q0, dtype=float), dt,
+                            np.ascontiguousarray(ref3, dtype=float), so, rot, self.par, q1,
+                            self.out, self.Pd, self.near2)
+        if code:
             raise _flag_error(code)
-        return code, q1, self.out, self.Pd, self.r2[:nl.npairs], self.near2
+        return q1, self.out, self.Pd, self.near2
 
     def hold_rk4(self, q0, dt, vw):
         """One RK4 step of (eq. 3) with held commands ``vw`` (N, 2)."""
+        self._set_threads()
         q1 = np.empty((self.n, 3))
-        code = self.lib.hold_rk4(self.n, q0, dt, np.ascontiguousarray(vw), self.qs, self.k, q1)
+        qs = np.empty((self.n, 3))
+        k = np.empty(12 * self.n)
+        code = self.lib.hold_rk4(self.n, np.ascontiguousarray(q0, dtype=float), dt,
+                                 np.ascontiguousarray(vw), qs, k, q1)
         if code:
             raise _flag_error(code)
         return q1
@@ -118,38 +149,41 @@ def _mapped(name: str, m: int) -> ca.Function:
 
 
 class CasadiBackend:
-    """The same closed loop, with the kernels evaluated by CasADi (mapped Functions)."""
+    """The same closed loop, with the kernels evaluated by CasADi (mapped Functions); the
+    neighbour pairs come from a k-d tree at every evaluation (:mod:`.neighbours`)."""
 
     name = "casadi"
 
-    def __init__(self, par: np.ndarray, n: int, threads: int = 1):
+    def __init__(self, par: np.ndarray, n: int, threads: int = 1, cell: float | None = None):
         self.par = np.asarray(par, dtype=float)
         self.n = n
+        self.cell = float(np.sqrt(self.par[4]) if cell is None else cell)
+        self.builds = 0
 
-    def _forces(self, P, nl):
+    def _forces(self, P):
         par = self.par
-        d = P[nl.pi] - P[nl.pj]
-        r2 = np.einsum("ij,ij->i", d, d)
-        m = r2 < par[4]
+        pi, pj = pairs_within(P, float(np.sqrt(par[4])))
+        self.builds += 1
+        d = P[pi] - P[pj]
         F = np.zeros((self.n, 2))
         J = np.zeros((0, 2, 2))
-        if np.any(m):
-            M = int(np.count_nonzero(m))
-            f, jac = _mapped("pair_force", M)(d[m].T, np.tile(par[:4, None], (1, M)))
+        if pi.size:
+            M = pi.size
+            f, jac = _mapped("pair_force", M)(d.T, np.tile(par[:4, None], (1, M)))
             f = np.asarray(f).T
             J = np.asarray(jac).reshape(2, M, 2).transpose(1, 0, 2)
-            np.add.at(F, nl.pi[m], f)
-            np.add.at(F, nl.pj[m], -f)
-        return F, J, m, r2
+            np.add.at(F, pi, f)
+            np.add.at(F, pj, -f)
+        return F, J, pi, pj
 
-    def rhs(self, q, ref, so, rot, nl):
-        """(q_dot (N,3), out (N,4) = v, w, rho, dphi, P_d (N,2), r2 (npairs,), near2 (N,))."""
+    def rhs(self, q, ref, so, rot):
+        """(q_dot (N,3), out (N,4) = v, w, rho, dphi, P_d (N,2), near2 (N,))."""
         par, n = self.par, self.n
         q = np.asarray(q, dtype=float)
         ref = np.asarray(ref, dtype=float)
         leader = par[13] != 0.0
         P = q[:, :2]
-        F, J, m, r2 = self._forces(P, nl)
+        F, J, pi, pj = self._forces(P)
         if leader:
             F[0] = 0.0
         Pr = np.tile(ref[:2], (n, 1))
@@ -165,36 +199,25 @@ class CasadiBackend:
             Prdot[1:] = Pdot[0]
         dF = np.zeros((n, 2))
         if J.shape[0]:
-            u = Pdot[nl.pi[m]] - Pdot[nl.pj[m]]
+            u = Pdot[pi] - Pdot[pj]
             t = np.einsum("pab,pb->pa", J, u)
-            np.add.at(dF, nl.pi[m], t)
-            np.add.at(dF, nl.pj[m], -t)
+            np.add.at(dF, pi, t)
+            np.add.at(dF, pj, -t)
         if leader:
             dF[0] = 0.0
         res = _mapped("stage_c", n)(q.T, Pr.T, Prdot.T, F.T, dF.T, so[None, :], rot.T,
                                          lit, alpha, gains, par[9], vmax, par[11], Pdot.T)
         qdot = np.asarray(res[0]).T
         out = np.column_stack([np.asarray(x).ravel() for x in res[1:5]])
-        return qdot, out, Pd, r2, nl.nearest_r2(r2)
+        return qdot, out, Pd, nearest_within(P, self.cell)
 
-    def rk4(self, q0, dt, ref3, so, rot, nl):
-        """One RK4 step; returns (code, q1, out, P_d, r2, near2) with the stage-1 outputs."""
-        if not nl.valid(q0):
-            return LIST_EXPIRED, None, None, None, None, None
-        k1, out, Pd, r2, near2 = self.rhs(q0, ref3[0], so, rot, nl)
-        qs = q0 + 0.5 * dt * k1
-        if not nl.valid(qs):
-            return LIST_EXPIRED, None, None, None, None, None
-        k2 = self.rhs(qs, ref3[1], so, rot, nl)[0]
-        qs = q0 + 0.5 * dt * k2
-        if not nl.valid(qs):
-            return LIST_EXPIRED, None, None, None, None, None
-        k3 = self.rhs(qs, ref3[1], so, rot, nl)[0]
-        qs = q0 + dt * k3
-        if not nl.valid(qs):
-            return LIST_EXPIRED, None, None, None, None, None
-        k4 = self.rhs(qs, ref3[2], so, rot, nl)[0]
-        return 0, q0 + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), out, Pd, r2, near2
+    def rk4(self, q0, dt, ref3, so, rot):
+        """One RK4 step; returns (q1, out, P_d, near2) with the stage-1 outputs."""
+        k1, out, Pd, near2 = self.rhs(q0, ref3[0], so, rot)
+        k2 = self.rhs(q0 + 0.5 * dt * k1, ref3[1], so, rot)[0]
+        k3 = self.rhs(q0 + 0.5 * dt * k2, ref3[1], so, rot)[0]
+        k4 = self.rhs(q0 + dt * k3, ref3[2], so, rot)[0]
+        return q0 + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), out, Pd, near2
 
     def hold_rk4(self, q0, dt, vw):
         """One RK4 step of (eq. 3) with held commands ``vw`` (N, 2)."""

@@ -1,36 +1,49 @@
 /* Hand-written loops of the compiled simulator backend (cno_analysis/simulate/compiled.py).
  *
- * This file holds glue only: loops over a neighbour pair list and over robots, the leader
+ * This file holds glue only: a cell list, loops over robots and their neighbours, the leader
  * bookkeeping, the sensing cut-off test and the RK4 stages. Every formula of the paper is
  * evaluated by calling the C functions that CasADi generated from the model's Functions
  * (cno_pair_force = eq. 7, cno_stage_lin = eq. 3, 4, 8, 10, cno_unicycle = eq. 3);
  * the generated code is prepended to this file before compilation, together with the macros
  * SZ_ARG, SZ_RES, SZ_IW, SZ_W (the largest work sizes of those functions).
  *
- * Structure: one evaluation of the right-hand side is three phases, each ending in a barrier:
- * (1) per listed pair, the pair force f and Jacobian J (eq. 7), once per unordered pair (the
- * sensed pairs are compacted first, so the cut-off test is not a mispredicted branch);
- * (2) per robot, F_i gathered from its CSR row, then stage_lin; (3) per robot, dF_i/dt gathered
- * from its row (J (Pdot_i - Pdot_j): f is odd and J even in d, so robot j reuses pair (i, j)'s
- * values), w, q_dot and that robot's RK4 stage update. An RK4 step is one parallel region with
- * 12 barriers (no fork/join per loop), so a thread descheduled by a busy machine stalls the
- * others at most 12 times per step.
+ * Neighbour search: a cell list rebuilt at every evaluation of the right-hand side (every RK4
+ * stage), from the stage's own positions. Cells are squares of side `cell` = max(s_d,
+ * 2 robot_radius) anchored at the origin; a robot's cell (floor(x / cell), floor(y / cell)) is
+ * hashed into 2^b >= 2 n buckets and the robots are counting-sorted by bucket (stable, so in
+ * index order inside a bucket). Every pair closer than `cell` lies in the 3 x 3 block of cells
+ * around either robot; a candidate is kept only if its own cell is the block's cell (two cells
+ * sharing a bucket never give a robot twice) and r^2 < s_d^2 (the exact cut-off). So the list
+ * is exact at every stage, whatever the robots' speeds: there is no skin, nothing expires, and
+ * the cost of a stage is O(n + candidates), independent of how far a robot moves per step.
  *
- * Determinism: every sum is a per-robot gather in the fixed order of the robot's CSR row
- * (ascending other index), computed by the same code for any thread count; each pair's f, J
- * depend only on its d. So no result depends on the thread count or schedule (bitwise), nor on
- * the neighbour list's skin (unsensed listed pairs contribute exact zeros), and a run is
- * bitwise reproducible on one machine.
+ * Structure of one evaluation (inside one parallel region, barriers between phases):
+ * (0) per robot its cell and bucket; one thread counting-sorts the robots into the buckets;
+ * (A) per robot i: scan the 3 x 3 cells, collect the sensed neighbours j (in scan order), the
+ *     pair force f(P_i - P_j) and Jacobian J (eq. 7) by the generated kernel on chunks of
+ *     CHUNK neighbours, F_i = sum f in that order, the nearest squared distance, then
+ *     stage_lin (eq. 3, 4, 8, 10); j and J are kept in the thread's row buffer (J only while
+ *     the buffer is within its memory budget; beyond it the row keeps j and phase C evaluates
+ *     J again from the same d, bitwise the same values);
+ * (C) per robot i: dF_i/dt = sum_j J (Pdot_i - Pdot_j) over its row, w, q_dot and that robot's
+ *     RK4 stage update.
+ * Each unordered pair is evaluated from both ends (f is odd, J even in d); the price of that is
+ * one kernel call per directed pair, the gain is that every sum is a per-robot gather with no
+ * shared pair arrays and no second barrier.
  *
- * Layout: q is (n, 3) row-major; per-robot 2-vectors are (n, 2) row-major; the pair list is
- * (pi[p], pj[p]), p < np, each unordered pair once, sorted by (pi, pj); robot r's entries are
- * e = rowptr[r] .. rowptr[r+1]-1 with pair cpair[e], other robot cother[e] and sign csign[e]
- * (+1 when r = pi[p], -1 when r = pj[p]). rot = (cos theta_oi, sin theta_oi) per robot.
- * par (doubles):
+ * Determinism: a robot's row is scanned in an order fixed by the positions alone (cells, then
+ * buckets in index order), by the same code for any thread count; each pair's values depend
+ * only on its d. So no result depends on the thread count or schedule (bitwise), and a run is
+ * bitwise reproducible on one machine and build.
+ *
+ * Layout: q is (n, 3) row-major; per-robot 2-vectors are (n, 2) row-major;
+ * rot = (cos theta_oi, sin theta_oi) per robot. par (doubles):
  *   0-3 potential [c_a, l_a, c_r, l_r], 4 sensing_distance^2, 5-6 alpha1, alpha2,
  *   7-8 k, gamma, 9 feedforward (1/0), 10 v_max, 11 w_max, 12 literal (1/0), 13 leader (1/0).
  */
 
+#include <stdlib.h>
+#include <string.h>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -39,19 +52,17 @@
   const casadi_real* arg[SZ_ARG]; casadi_real* res[SZ_RES]; \
   casadi_int iw[SZ_IW + 1]; casadi_real w[SZ_W + 1]
 
-/* Workspace layout inside wk (doubles): per robot, then per pair. */
-#define WK_PDOT(n)   (0)
-#define WK_PDTMP(n)  (2 * (n))
-#define WK_OUTTMP(n) (4 * (n))
-#define WK_LIN(n)    (8 * (n))
-#define LIN_W        11
-#define WK_PAIR(n)   (19 * (n))
-/* per pair: fJ (6 np: f0, f1, J00, J10, J01, J11), r2tmp (np), compacted sensed pairs (3 np) */
-#define FJ_W         6
+/* f0, f1, J00, J10, J01, J11 per pair, as the generated pair kernel writes them */
+#define FJ_W 6
+#define LIN_W 11
+/* neighbours evaluated per kernel batch (a robot's row is processed in chunks of this size) */
+#define CHUNK 64
 
-CASADI_SYMBOL_EXPORT long long cno_workspace_size(long long n, long long np) {
-  return 19 * n + 10 * np;
-}
+/* Error codes (returned; the Python side names them). */
+#define ERR_PAIR 11
+#define ERR_STAGE_A 21
+#define ERR_UNICYCLE 41
+#define ERR_MEMORY 51
 
 static int g_threads = 1;
 
@@ -71,33 +82,12 @@ CASADI_SYMBOL_EXPORT int cno_threads(void) {
 #endif
 }
 
-/* Everything one evaluation of the right-hand side reads besides the state. */
-typedef struct {
-  long long n, np;
-  const int *pi, *pj;
-  const long long* rowptr;
-  const int *cpair, *cother;  /* CSR entries: pair index, other robot */
-  const double* csign;         /* +1 (row robot is pi[p]) or -1 (it is pj[p]) */
-  const double *so, *rot, *par;
-  double* wk;
-  /* Flags, one per RK4 stage and phase: each is written only inside its phase's work-shared
-   * loop and read only after that loop's barrier, so every thread takes the same branch. */
-  volatile int err_pairs[4], err_a[4], expired[4];
-} rhs_ctx;
-
-/* What phase 3 does with robot i's q_dot (k = the stage's slope, qs = the next stage's state). */
-enum { COMBINE_NONE, COMBINE_STAGE, COMBINE_FINAL };
-
-/* The contiguous share [lo, hi) of m items of the calling thread, as schedule(static) would
- * give it (the whole range outside a parallel region). */
-static void thread_range(long long m, long long* lo, long long* hi) {
+static int thread_id(void) {
 #ifdef _OPENMP
-  const long long t = omp_get_thread_num(), nt = omp_get_num_threads();
+  return omp_get_thread_num();
 #else
-  const long long t = 0, nt = 1;
+  return 0;
 #endif
-  *lo = m * t / nt;
-  *hi = m * (t + 1) / nt;
 }
 
 /* The pair kernel on the compacted entries e = lo .. hi-1 of cd = (dx, dy, p): f and J of pair p
@@ -145,118 +135,304 @@ CASADI_SYMBOL_EXPORT int cno_pair_values(long long m, const double* d, const dou
   return CNO_PAIR_V2;
 }
 
-/* Phase 1 (each thread its share of the pairs, then a barrier; call from inside a parallel
- * region or serially): r2[p] = |P_a - P_b|^2 and, for sensed pairs, f(P_a - P_b) and J (zeros
- * otherwise). A first loop writes r2, zeros and d, and compacts the sensed pairs' indices
- * without a branch; a second evaluates the pair kernel on them (no mispredicted cut-off test).
- * Each pair's values depend only on its d, not on the share it falls in. */
-static void phase_pairs(rhs_ctx* c, const double* q, double* r2, volatile int* err) {
-  double* fJ = c->wk + WK_PAIR(c->n);
-  double* cd = fJ + 7 * c->np;  /* compacted sensed pairs: (dx, dy, p) */
-  const int* pi = c->pi;
-  const int* pj = c->pj;
-  const double sd2 = c->par[4];
-  long long p, lo, hi, cnt = 0;
-  const double theta[4] = {c->par[0], c->par[1], c->par[2], c->par[3]};
-  thread_range(c->np, &lo, &hi);
-  for (p = lo; p < hi; ++p) {
-    const int a = pi[p], b = pj[p];
-    const double dx = q[3 * a] - q[3 * b], dy = q[3 * a + 1] - q[3 * b + 1];
-    const double rr = dx * dx + dy * dy;
-    double* out = fJ + FJ_W * p;
-    r2[p] = rr;
-    out[0] = 0.0; out[1] = 0.0; out[2] = 0.0; out[3] = 0.0; out[4] = 0.0; out[5] = 0.0;
-    cd[3 * (lo + cnt)] = dx; cd[3 * (lo + cnt) + 1] = dy; cd[3 * (lo + cnt) + 2] = (double) p;
-    cnt += rr < sd2;  /* an unsensed pair's entry is overwritten by the next pair's */
-  }
-  if (eval_sensed(cd, lo, lo + cnt, theta, fJ)) *err = 11;
-#pragma omp barrier
+
+/* One robot in the bucket-sorted cell list. */
+typedef struct { double x, y; long long cx, cy; long long j; } cell_entry;
+
+/* A thread's rows: neighbour indices and (within budget) their Jacobians. */
+typedef struct {
+  int* j; double* J;
+  long long cap_j, cap_J, used_j, used_J;
+} row_buffer;
+
+/* Everything an evaluation needs besides its inputs; allocated once per swarm (cno_ctx_new). */
+typedef struct {
+  long long n, nb;           /* robots, buckets (a power of two >= 2 n) */
+  unsigned shift;            /* 64 - log2(nb): the hash's top bits pick the bucket */
+  double cell;               /* cell side: max(s_d, 2 robot_radius), may be inf */
+  long long J_budget;        /* doubles of J storage per thread */
+  long long *cx, *cy, *bucket, *bstart, *rowstart, *rowJ;
+  int *rowlen, *rowthr;
+  cell_entry* ent;
+  double *Pdot, *lin, *Pdtmp, *outtmp, *qs, *k;  /* qs: two stage states (3 n each) */
+  row_buffer* tb; int ntb;
+  long long builds, pairs_last;  /* cell-list builds; directed sensed pairs of the last one */
+  /* flags, written only inside a work-shared loop and read after its barrier */
+  volatile int err;
+} cno_ctx;
+
+CASADI_SYMBOL_EXPORT void cno_ctx_free(cno_ctx* c) {
+  int t;
+  if (!c) return;
+  for (t = 0; t < c->ntb; ++t) { free(c->tb[t].j); free(c->tb[t].J); }
+  free(c->tb); free(c->cx); free(c->cy); free(c->bucket); free(c->bstart); free(c->rowstart);
+  free(c->rowJ); free(c->rowlen); free(c->rowthr); free(c->ent); free(c->Pdot); free(c->lin);
+  free(c->Pdtmp); free(c->outtmp); free(c->qs); free(c->k); free(c);
 }
 
-/* Phase 2 (work-shared over robots): F_i (eq. 7) gathered in CSR order, the references, and
- * one evaluation of stage_lin: desired point (eq. 10), velocity (eq. 3, 4), w at zero rates
- * and its gradient over the rates (P_r_dot, F_dot). near2 (may be NULL): smallest listed r2. */
-static void phase_robots_a(rhs_ctx* c, const double* q, const double* ref, const double* r2,
-                           double* out, double* Pd, double* near2, volatile int* err) {
+/* A context for n robots and cells of side `cell`; J_budget_bytes caps the Jacobian storage of
+ * all threads together. NULL when out of memory. */
+CASADI_SYMBOL_EXPORT cno_ctx* cno_ctx_new(long long n, double cell, long long J_budget_bytes) {
+  cno_ctx* c = (cno_ctx*) calloc(1, sizeof(cno_ctx));
+  long long m = n > 0 ? n : 1, nb = 2;
+  unsigned bits = 1;
+  if (!c) return 0;
+  while (nb < 2 * m) { nb *= 2; ++bits; }
+  c->n = n; c->nb = nb; c->shift = 64 - bits; c->cell = cell;
+  c->J_budget = J_budget_bytes / (long long) sizeof(double);
+  c->cx = (long long*) malloc(m * sizeof(long long));
+  c->cy = (long long*) malloc(m * sizeof(long long));
+  c->bucket = (long long*) malloc(m * sizeof(long long));
+  c->bstart = (long long*) malloc((nb + 1) * sizeof(long long));
+  c->rowstart = (long long*) malloc(m * sizeof(long long));
+  c->rowJ = (long long*) malloc(m * sizeof(long long));
+  c->rowlen = (int*) malloc(m * sizeof(int));
+  c->rowthr = (int*) malloc(m * sizeof(int));
+  c->ent = (cell_entry*) malloc(m * sizeof(cell_entry));
+  c->Pdot = (double*) malloc(2 * m * sizeof(double));
+  c->lin = (double*) malloc(LIN_W * m * sizeof(double));
+  c->Pdtmp = (double*) malloc(2 * m * sizeof(double));
+  c->outtmp = (double*) malloc(4 * m * sizeof(double));
+  c->qs = (double*) malloc(6 * m * sizeof(double));
+  c->k = (double*) malloc(12 * m * sizeof(double));
+  if (!c->cx || !c->cy || !c->bucket || !c->bstart || !c->rowstart || !c->rowJ || !c->rowlen
+      || !c->rowthr || !c->ent || !c->Pdot || !c->lin || !c->Pdtmp || !c->outtmp || !c->qs
+      || !c->k) {
+    cno_ctx_free(c);
+    return 0;
+  }
+  return c;
+}
+
+/* Cell-list builds so far, and directed sensed pairs (2 x unordered) at the last build. */
+CASADI_SYMBOL_EXPORT long long cno_ctx_builds(const cno_ctx* c) { return c->builds; }
+CASADI_SYMBOL_EXPORT long long cno_ctx_pairs(const cno_ctx* c) { return c->pairs_last; }
+
+/* Per-thread row buffers for `nt` threads (called outside a parallel region). */
+static int ensure_buffers(cno_ctx* c, int nt) {
+  int t;
+  row_buffer* tb;
+  if (nt <= c->ntb) return 0;
+  tb = (row_buffer*) realloc(c->tb, nt * sizeof(row_buffer));
+  if (!tb) return ERR_MEMORY;
+  for (t = c->ntb; t < nt; ++t) memset(tb + t, 0, sizeof(row_buffer));
+  c->tb = tb; c->ntb = nt;
+  return 0;
+}
+
+static int grow_j(row_buffer* b, long long need) {
+  if (b->used_j + need > b->cap_j) {
+    long long cap = 2 * (b->used_j + need) + 1024;
+    int* p = (int*) realloc(b->j, cap * sizeof(int));
+    if (!p) return ERR_MEMORY;
+    b->j = p; b->cap_j = cap;
+  }
+  return 0;
+}
+
+/* Room for `need` more J doubles within `budget`; 0 when the row must not store its J. */
+static int grow_J(row_buffer* b, long long need, long long budget) {
+  if (b->used_J + need > budget) return 0;
+  if (b->used_J + need > b->cap_J) {
+    long long cap = 2 * (b->used_J + need) + 4096;
+    double* p;
+    if (cap > budget) cap = budget;
+    p = (double*) realloc(b->J, cap * sizeof(double));
+    if (!p) return 0;  /* no memory for J: the row falls back to evaluating it again */
+    b->J = p; b->cap_J = cap;
+  }
+  return 1;
+}
+
+static inline long long cell_coord(double x, double cell) {
+  const double c = x / cell;  /* x / inf = 0: one cell holds everyone */
+  /* non-finite or absurd coordinates (a diverging step, reported after it) share one cell */
+  if (!(c > -4e18 && c < 4e18)) return 0x3fffffffffffffffLL;
+  return (long long) floor(c);
+}
+
+static inline long long bucket_of(const cno_ctx* c, long long cx, long long cy) {
+  const unsigned long long h = (unsigned long long) cx * 0x9E3779B97F4A7C15ULL
+                             ^ (unsigned long long) cy * 0xC2B2AE3D27D4EB4FULL;
+  return (long long) ((h ^ (h >> 29)) * 0xBF58476D1CE4E5B9ULL >> c->shift);
+}
+
+/* Phase 0: the cell list at positions q (work-shared; ends with a barrier). */
+static void build_cells(cno_ctx* c, const double* q) {
   const long long n = c->n;
-  const double* fJ = c->wk + WK_PAIR(n);
-  double* Pdot = c->wk + WK_PDOT(n);
-  double* lin = c->wk + WK_LIN(n);
-  const long long* rowptr = c->rowptr;
-  const int* cpair = c->cpair;
-  const double* csign = c->csign;
-  const double* par = c->par;
-  const int leader = par[13] != 0.0;
   long long i;
-  DECLARE_WORK;
-  double F[2], Pr[2];
 #pragma omp for schedule(static)
   for (i = 0; i < n; ++i) {
-    double* L = lin + LIN_W * i;
+    const long long cx = cell_coord(q[3 * i], c->cell), cy = cell_coord(q[3 * i + 1], c->cell);
+    c->cx[i] = cx; c->cy[i] = cy; c->bucket[i] = bucket_of(c, cx, cy);
+  }
+#pragma omp single
+  {
+    long long b, s = 0;
+    for (b = 0; b <= c->nb; ++b) c->bstart[b] = 0;
+    for (i = 0; i < n; ++i) c->bstart[c->bucket[i] + 1]++;
+    for (b = 0; b < c->nb; ++b) { s += c->bstart[b + 1]; c->bstart[b + 1] = s; }
+    /* stable scatter: bstart[b] walks through bucket b, then the starts are restored */
+    for (i = 0; i < n; ++i) {
+      cell_entry* e = c->ent + c->bstart[c->bucket[i]]++;
+      e->x = q[3 * i]; e->y = q[3 * i + 1]; e->cx = c->cx[i]; e->cy = c->cy[i]; e->j = i;
+    }
+    for (b = c->nb; b > 0; --b) c->bstart[b] = c->bstart[b - 1];
+    c->bstart[0] = 0;
+    c->builds++;
+  }
+}
+
+/* f and J of the chunk's cnt pairs (cd = dx, dy, local index) into fJ (cnt x FJ_W). */
+static int eval_chunk(const double* cd, long long cnt, const double* theta, double* fJ) {
+  return eval_sensed(cd, 0, cnt, theta, fJ);
+}
+
+/* One chunk of robot i's sensed neighbours: f and J by the pair kernel, f added to (a0, a1)
+ * in row order, j (and J while the row is within the budget) appended to the thread's row. */
+static void flush_chunk(cno_ctx* c, row_buffer* b, const double* cd, const int* jc,
+                        long long cnt, const double* theta, double* fJ, int* store,
+                        long long J0, double* a0, double* a1) {
+  long long e;
+  if (eval_chunk(cd, cnt, theta, fJ)) { c->err = ERR_PAIR; return; }
+  if (grow_j(b, cnt)) { c->err = ERR_MEMORY; return; }
+  if (*store && !grow_J(b, 4 * cnt, c->J_budget)) { *store = 0; b->used_J = J0; }
+  for (e = 0; e < cnt; ++e) {
+    const double* o = fJ + FJ_W * e;
+    *a0 += o[0]; *a1 += o[1];
+    b->j[b->used_j++] = jc[e];
+    if (*store) { memcpy(b->J + b->used_J, o + 2, 4 * sizeof(double)); b->used_J += 4; }
+  }
+}
+
+/* Phase A (work-shared over robots; ends with a barrier): row, F_i, nearest r^2 and stage_lin
+ * of every robot at positions q. near2 may be NULL. */
+static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const double* par,
+                           const double* so, const double* rot, double* out, double* Pd,
+                           double* near2) {
+  const long long n = c->n;
+  const double sd2 = par[4];
+  const int leader = par[13] != 0.0;
+  const double theta[4] = {par[0], par[1], par[2], par[3]};
+  const int t = thread_id();
+  row_buffer* b = c->tb + t;
+  long long i;
+  double cd[3 * CHUNK], fJ[FJ_W * CHUNK];
+  int jc[CHUNK];
+  DECLARE_WORK;
+  double F[2], Pr[2];
+  b->used_j = 0; b->used_J = 0;
+#pragma omp for schedule(static)
+  for (i = 0; i < n; ++i) {
+    const double xi = q[3 * i], yi = q[3 * i + 1];
+    const long long cx = c->cx[i], cy = c->cy[i];
     double a0 = 0.0, a1 = 0.0, m = INFINITY;
-    long long e;
-    /* a + (-1) f is a - f exactly: the sign is applied by multiplication, without a branch. */
-    for (e = rowptr[i]; e < rowptr[i + 1]; ++e) {
-      const double* f = fJ + FJ_W * cpair[e];
-      a0 += csign[e] * f[0]; a1 += csign[e] * f[1];
-    }
-    if (near2) {
-      for (e = rowptr[i]; e < rowptr[i + 1]; ++e) {
-        const double rr = r2[cpair[e]];
-        m = rr < m ? rr : m;
+    long long cnt = 0, row0 = b->used_j, J0 = b->used_J, len = 0;
+    int store = 1, dx, dy;
+    double* L = c->lin + LIN_W * i;
+    if (c->err) continue;
+    for (dy = -1; dy <= 1; ++dy) {
+      for (dx = -1; dx <= 1; ++dx) {
+        const long long ccx = cx + dx, ccy = cy + dy;
+        const long long bk = bucket_of(c, ccx, ccy);
+        long long k;
+        for (k = c->bstart[bk]; k < c->bstart[bk + 1]; ++k) {
+          const cell_entry* en = c->ent + k;
+          double ex, ey, rr;
+          if (en->cx != ccx || en->cy != ccy || en->j == i) continue;
+          ex = xi - en->x; ey = yi - en->y;
+          rr = ex * ex + ey * ey;
+          m = rr < m ? rr : m;
+          if (!(rr < sd2)) continue;
+          cd[3 * cnt] = ex; cd[3 * cnt + 1] = ey; cd[3 * cnt + 2] = (double) cnt;
+          jc[cnt] = (int) en->j;
+          if (++cnt == CHUNK) {
+            flush_chunk(c, b, cd, jc, cnt, theta, fJ, &store, J0, &a0, &a1);
+            len += cnt; cnt = 0;
+          }
+        }
       }
-      near2[i] = m;
     }
+    if (cnt) {
+      flush_chunk(c, b, cd, jc, cnt, theta, fJ, &store, J0, &a0, &a1);
+      len += cnt;
+    }
+    c->rowstart[i] = row0; c->rowlen[i] = (int) len; c->rowthr[i] = t;
+    c->rowJ[i] = store ? J0 : -1;
+    if (near2) near2[i] = m < c->cell * c->cell ? m : INFINITY;
     /* The leader (robot 0) ignores the formation and tracks P_r; the others track it. */
     if (leader && i == 0) { a0 = 0.0; a1 = 0.0; }
     F[0] = a0; F[1] = a1;
     if (leader && i > 0) { Pr[0] = q[0]; Pr[1] = q[1]; }
     else { Pr[0] = ref[0]; Pr[1] = ref[1]; }
-    arg[0] = q + 3 * i; arg[1] = Pr; arg[2] = F; arg[3] = c->so + i;
-    arg[4] = c->rot + 2 * i; arg[5] = par + 12; arg[6] = par + 5; arg[7] = par + 7;
+    arg[0] = q + 3 * i; arg[1] = Pr; arg[2] = F; arg[3] = so + i;
+    arg[4] = rot + 2 * i; arg[5] = par + 12; arg[6] = par + 5; arg[7] = par + 7;
     arg[8] = par + 9; arg[9] = par + 10;
-    res[0] = Pd + 2 * i; res[1] = Pdot + 2 * i; res[2] = L; res[3] = L + 1; res[4] = L + 5;
+    res[0] = Pd + 2 * i; res[1] = c->Pdot + 2 * i; res[2] = L; res[3] = L + 1; res[4] = L + 5;
     res[5] = L + 8; res[6] = out + 4 * i + 2; res[7] = out + 4 * i + 3; res[8] = out + 4 * i;
-    if (cno_stage_lin(arg, res, iw, w, 0)) *err = 21;
+    if (cno_stage_lin(arg, res, iw, w, 0)) c->err = ERR_STAGE_A;
   }
 }
 
-/* Phase 3 (work-shared over robots): dF_i/dt = sum_j J(P_i - P_j) (Pdot_i - Pdot_j) gathered
- * in CSR order (J is even in d, so robot j uses pair (i, j)'s J with Pdot_j - Pdot_i: the same
- * bits as minus robot i's term); then w = w0 + (dw/drates) . (P_r_dot, F_dot), exact because w
- * is affine in the rates; saturation; q_dot = q_dot0 + (dq_dot/dw) w, exact because eq. 3 is
- * linear in w. Then, per robot, the RK4 combination `mode`:
+/* What phase C does with robot i's q_dot (k = the stage's slope, qs = the next stage's state). */
+enum { COMBINE_NONE, COMBINE_STAGE, COMBINE_FINAL };
+
+/* Phase C (work-shared over robots): dF_i/dt = sum_j J(P_i - P_j) (Pdot_i - Pdot_j) over the
+ * row (J even in d); w = w0 + (dw/drates) . (P_r_dot, F_dot), exact because w is affine in the
+ * rates; saturation; q_dot = q_dot0 + (dq_dot/dw) w, exact because eq. 3 is linear in w. Then
+ * the RK4 combination `mode`:
  *   COMBINE_NONE:  qdot = q_dot;
- *   COMBINE_STAGE: k = q_dot, qs = q0 + h k, and *expired = 1 if qs left the list's region;
- *   COMBINE_FINAL: k = q_dot (the k4 slope), qs = q0 + dt/6 (k1 + 2 k2 + 2 k3 + k4) (ks). */
-static void phase_robots_c(rhs_ctx* c, const double* ref, const double* r2, double* out,
-                           double* qdot, int mode, const double* q0, double h,
-                           const double* ks, double* qs, const double* Pb,
-                           double half_skin2, volatile int* expired) {
+ *   COMBINE_STAGE: k = q_dot, qs = q0 + h k;
+ *   COMBINE_FINAL: k = q_dot (the k4 slope), qs = q0 + h/6 (k1 + 2 k2 + 2 k3 + k4) (ks). */
+static void phase_robots_c(cno_ctx* c, const double* q, const double* ref, const double* par,
+                           double* out, double* qdot, int mode, const double* q0, double h,
+                           const double* ks, double* qs) {
   const long long n = c->n;
-  const double* fJ = c->wk + WK_PAIR(n);
-  const double* Pdot = c->wk + WK_PDOT(n);
-  const double* lin = c->wk + WK_LIN(n);
-  const long long* rowptr = c->rowptr;
-  const int* cpair = c->cpair;
-  const int* cother = c->cother;
-  const double wmax = c->par[11];
-  const int leader = c->par[13] != 0.0;
+  const double* Pdot = c->Pdot;
+  const double wmax = par[11];
+  const int leader = par[13] != 0.0;
+  const double theta[4] = {par[0], par[1], par[2], par[3]};
   const long long m3 = 3 * n;
+  double cd[3 * CHUNK], fJ[FJ_W * CHUNK];
   long long i;
 #pragma omp for schedule(static)
   for (i = 0; i < n; ++i) {
-    const double* L = lin + LIN_W * i;
+    const double* L = c->lin + LIN_W * i;
     const double px = Pdot[2 * i], py = Pdot[2 * i + 1];
+    const row_buffer* b = c->tb + c->rowthr[i];
+    const int* js = b->j + c->rowstart[i];
+    const long long len = c->rowlen[i];
     double a0 = 0.0, a1 = 0.0, prx, pry, wi;
     long long e;
-    /* Unsensed pairs have J = 0 (phase 1), so they add 0 without a branch. */
-    for (e = rowptr[i]; e < rowptr[i + 1]; ++e) {
-      const double* J = fJ + FJ_W * cpair[e] + 2;  /* column-major: J00, J10, J01, J11 */
-      const int o = cother[e];
-      const double u0 = px - Pdot[2 * o], u1 = py - Pdot[2 * o + 1];
-      a0 += J[0] * u0 + J[2] * u1;
-      a1 += J[1] * u0 + J[3] * u1;
+    if (c->err) continue;
+    if (c->rowJ[i] >= 0) {
+      const double* Js = b->J + c->rowJ[i];
+      for (e = 0; e < len; ++e) {
+        const double* J = Js + 4 * e;  /* column-major: J00, J10, J01, J11 */
+        const int o = js[e];
+        const double u0 = px - Pdot[2 * o], u1 = py - Pdot[2 * o + 1];
+        a0 += J[0] * u0 + J[2] * u1;
+        a1 += J[1] * u0 + J[3] * u1;
+      }
+    } else {
+      /* J again from the same d = P_i - P_j (bitwise the values phase A had), CHUNK at a time */
+      long long e0;
+      for (e0 = 0; e0 < len; e0 += CHUNK) {
+        const long long cnt = len - e0 < CHUNK ? len - e0 : CHUNK;
+        for (e = 0; e < cnt; ++e) {
+          const int o = js[e0 + e];
+          cd[3 * e] = q[3 * i] - q[3 * o]; cd[3 * e + 1] = q[3 * i + 1] - q[3 * o + 1];
+          cd[3 * e + 2] = (double) e;
+        }
+        if (eval_chunk(cd, cnt, theta, fJ)) { c->err = ERR_PAIR; break; }
+        for (e = 0; e < cnt; ++e) {
+          const double* J = fJ + FJ_W * e + 2;
+          const int o = js[e0 + e];
+          const double u0 = px - Pdot[2 * o], u1 = py - Pdot[2 * o + 1];
+          a0 += J[0] * u0 + J[2] * u1;
+          a1 += J[1] * u0 + J[3] * u1;
+        }
+      }
     }
     if (leader && i == 0) { a0 = 0.0; a1 = 0.0; }
     if (leader && i > 0) { prx = Pdot[0]; pry = Pdot[1]; }
@@ -270,10 +446,6 @@ static void phase_robots_c(rhs_ctx* c, const double* ref, const double* r2, doub
     if (mode == COMBINE_STAGE) {
       int k;
       for (k = 0; k < 3; ++k) qs[3 * i + k] = q0[3 * i + k] + h * qdot[3 * i + k];
-      {
-        const double dx = qs[3 * i] - Pb[2 * i], dy = qs[3 * i + 1] - Pb[2 * i + 1];
-        if (!(dx * dx + dy * dy <= half_skin2)) *expired = 1;
-      }
     } else if (mode == COMBINE_FINAL) {
       const double* k1 = ks; const double* k2 = ks + m3; const double* k3 = ks + 2 * m3;
       int k;
@@ -285,105 +457,82 @@ static void phase_robots_c(rhs_ctx* c, const double* ref, const double* r2, doub
   }
 }
 
-static void ctx_init(rhs_ctx* c, long long n, long long np, const int* pi, const int* pj,
-                     const long long* rowptr, const int* cpair, const int* cother,
-                     const double* csign, const double* so,
-                     const double* rot, const double* par, double* wk) {
-  c->n = n; c->np = np; c->pi = pi; c->pj = pj; c->rowptr = rowptr;
-  c->cpair = cpair; c->cother = cother; c->csign = csign;
-  int s;
-  c->so = so; c->rot = rot; c->par = par; c->wk = wk;
-  for (s = 0; s < 4; ++s) { c->err_pairs[s] = 0; c->err_a[s] = 0; c->expired[s] = 0; }
+/* Directed sensed pairs of the last phase A (one thread, after it). */
+static void count_pairs(cno_ctx* c) {
+  long long i, s = 0;
+  for (i = 0; i < c->n; ++i) s += c->rowlen[i];
+  c->pairs_last = s;
+}
+
+static int prepare(cno_ctx* c) {
+  c->err = 0;
+#ifdef _OPENMP
+  return ensure_buffers(c, omp_get_max_threads());
+#else
+  return ensure_buffers(c, 1);
+#endif
 }
 
 /* One evaluation of the closed-loop right-hand side at state q.
  * ref = [P_r(2), P_r_dot(2)] of the scenario; so, rot = obstacle switch and rotation per robot.
- * Outputs: qdot (n,3); out (n,4) = v, w, rho, dphi; Pd (n,2); r2 (np) squared pair distances;
- * near2 (n, may be NULL) each robot's smallest r2 over its listed pairs (inf if none). */
-CASADI_SYMBOL_EXPORT int cno_rhs(long long n, long long np, const int* pi, const int* pj,
-                                 const long long* rowptr, const int* cpair,
-                                 const int* cother, const double* csign,
-                                 const double* q, const double* ref, const double* so,
-                                 const double* rot, const double* par, double* wk,
-                                 double* qdot, double* out, double* Pd, double* r2,
-                                 double* near2) {
-  rhs_ctx c;
-  ctx_init(&c, n, np, pi, pj, rowptr, cpair, cother, csign, so, rot, par, wk);
+ * Outputs: qdot (n,3); out (n,4) = v, w, rho, dphi; Pd (n,2); near2 (n, may be NULL) each
+ * robot's smallest squared distance to another robot when it is below cell^2 (every such
+ * robot is in the 3 x 3 cells), else inf. */
+CASADI_SYMBOL_EXPORT int cno_rhs(cno_ctx* c, const double* q, const double* ref,
+                                 const double* so, const double* rot, const double* par,
+                                 double* qdot, double* out, double* Pd, double* near2) {
+  int flag = prepare(c);
+  if (flag) return flag;
 #pragma omp parallel
   {
-    phase_pairs(&c, q, r2, &c.err_pairs[0]);
-    if (!c.err_pairs[0]) phase_robots_a(&c, q, ref, r2, out, Pd, near2, &c.err_a[0]);
-    if (!c.err_pairs[0] && !c.err_a[0])
-      phase_robots_c(&c, ref, r2, out, qdot, COMBINE_NONE, 0, 0.0, 0, 0, 0, 0.0,
-                     &c.expired[0]);
+    build_cells(c, q);
+    phase_robots_a(c, q, ref, par, so, rot, out, Pd, near2);
+#pragma omp barrier
+    if (!c->err) phase_robots_c(c, q, ref, par, out, qdot, COMBINE_NONE, 0, 0.0, 0, 0);
   }
-  return c.err_pairs[0] ? c.err_pairs[0] : c.err_a[0];
-}
-
-static int list_invalid(long long n, const double* q, const double* Pb, double half_skin2) {
-  long long i;
-  for (i = 0; i < n; ++i) {
-    const double dx = q[3 * i] - Pb[2 * i], dy = q[3 * i + 1] - Pb[2 * i + 1];
-    if (!(dx * dx + dy * dy <= half_skin2)) return 1;
-  }
-  return 0;
+  count_pairs(c);
+  return c->err;
 }
 
 /* One classical RK4 step of the closed loop from q0 over dt. ref3 = the reference at t,
  * t + dt/2, t + dt (4 doubles each). The obstacle switches so, rot are held over the step.
- * Pb = positions at which the neighbour list was built; the step is refused (return 1) when a
- * stage position has moved more than half the skin from them (sqrt(half_skin2)).
- * The outputs out, Pd, r2, near2 are those of the evaluation at q0.
- * k must hold 4 * 3n doubles and qs 3n doubles. The whole step is one parallel region; the
- * stage arithmetic (q0 + dt/2 k1, ..., q0 + dt/6 (k1 + 2 k2 + 2 k3 + k4)) is per robot. */
-CASADI_SYMBOL_EXPORT int cno_rk4(long long n, long long np, const int* pi, const int* pj,
-                                 const long long* rowptr, const int* cpair,
-                                 const int* cother, const double* csign,
-                                 const double* q0, double dt, const double* ref3,
+ * The outputs out, Pd, near2 are those of the evaluation at q0. The whole step is one
+ * parallel region; every stage rebuilds the cell list at its own positions. */
+CASADI_SYMBOL_EXPORT int cno_rk4(cno_ctx* c, const double* q0, double dt, const double* ref3,
                                  const double* so, const double* rot, const double* par,
-                                 double* wk, const double* Pb, double half_skin2, double* qs,
-                                 double* k, double* q1, double* out, double* Pd, double* r2,
-                                 double* near2) {
-  double* Pdtmp = wk + WK_PDTMP(n);
-  double* outtmp = wk + WK_OUTTMP(n);
-  double* r2tmp = wk + WK_PAIR(n) + FJ_W * np;
-  const long long m = 3 * n;
-  rhs_ctx c;
-  if (list_invalid(n, q0, Pb, half_skin2)) return 1;
-  ctx_init(&c, n, np, pi, pj, rowptr, cpair, cother, csign, so, rot, par, wk);
+                                 double* q1, double* out, double* Pd, double* near2) {
+  const long long m = 3 * c->n;
+  double* k = c->k;
+  int flag = prepare(c);
+  if (flag) return flag;
 #pragma omp parallel
   {
     int s;
     for (s = 0; s < 4; ++s) {
-      const double* qin = s == 0 ? q0 : qs;
+      /* Stage states alternate between two buffers: phase C writes the next stage's state
+       * while phase C of other robots may still read this stage's positions (J again). */
+      const double* qin = s == 0 ? q0 : c->qs + ((s - 1) % 2) * m;
+      double* qnext = c->qs + (s % 2) * m;
       const double* rs = ref3 + (s == 0 ? 0 : s == 3 ? 8 : 4);
-      double* r2s = s == 0 ? r2 : r2tmp;
-      double* outs = s == 0 ? out : outtmp;
+      double* outs = s == 0 ? out : c->outtmp;
       const double h = s == 2 ? dt : 0.5 * dt;  /* qs = q0 + h k_{s+1} */
-      phase_pairs(&c, qin, r2s, &c.err_pairs[s]);
-      if (c.err_pairs[s]) break;
-      phase_robots_a(&c, qin, rs, r2s, outs, s == 0 ? Pd : Pdtmp, s == 0 ? near2 : 0,
-                     &c.err_a[s]);
-      if (c.err_a[s]) break;
-      if (s < 3) {
-        phase_robots_c(&c, rs, r2s, outs, k + s * m, COMBINE_STAGE, q0, h, 0, qs, Pb,
-                       half_skin2, &c.expired[s]);
-      } else {
-        phase_robots_c(&c, rs, r2s, outs, k + s * m, COMBINE_FINAL, q0, dt, k, q1, Pb,
-                       half_skin2, &c.expired[s]);
+      build_cells(c, qin);
+      phase_robots_a(c, qin, rs, par, so, rot, outs, s == 0 ? Pd : c->Pdtmp,
+                     s == 0 ? near2 : 0);
+      if (c->err) break;  /* read after phase A's barrier: every thread breaks */
+      if (s == 0) {
+#pragma omp single nowait
+        count_pairs(c);
       }
-      if (c.expired[s]) break;
+      if (s < 3) {
+        phase_robots_c(c, qin, rs, par, outs, k + s * m, COMBINE_STAGE, q0, h, 0, qnext);
+      } else {
+        phase_robots_c(c, qin, rs, par, outs, k + s * m, COMBINE_FINAL, q0, dt, k, q1);
+      }
+      if (c->err) break;
     }
   }
-  {
-    int s;
-    for (s = 0; s < 4; ++s) {
-      if (c.err_pairs[s]) return c.err_pairs[s];
-      if (c.err_a[s]) return c.err_a[s];
-      if (c.expired[s]) return 1;
-    }
-  }
-  return 0;
+  return c->err;
 }
 
 static void axpy(long long m, const double* x, double a, const double* y, double* z) {

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -20,12 +19,12 @@ import numpy as np
 
 from ..errors import InputError, ParameterError, SimulationError
 from . import tolerances as tol
-from .backends import LIST_EXPIRED, CasadiBackend, CompiledBackend, make_par
+from .backends import CasadiBackend, CompiledBackend, make_par
 from .metrics import Metrics
-from .neighbours import NeighbourList
+from .neighbours import check_all_pairs_size
 from .obstacles import EncounterState
+from .progress import ProgressBar
 from .references import checked, from_params
-from .step_stability import step_stability
 
 __all__ = ["simulate", "SimulationResult", "OK", "DIVERGED", "initial_state"]
 
@@ -89,6 +88,7 @@ class SimulationResult:
     neighbour_builds: int = 0
     encounters: int = 0
     warnings: list = field(default_factory=list)
+    final_reference: np.ndarray = field(default_factory=lambda: np.zeros(4))
 
     @property
     def success(self) -> bool:
@@ -108,27 +108,6 @@ def initial_state(params, rng: np.random.Generator) -> np.ndarray:
     q[:, 1] = rng.uniform(y0, y1, n)
     q[:, 2] = math.pi - rng.uniform(0.0, 2.0 * math.pi, n)
     return q
-
-
-class _Progress:
-    def __init__(self, enabled: bool, steps: int):
-        self.enabled = enabled and steps > 0
-        self.steps = steps
-        self.last = 0.0
-
-    def __call__(self, k: int) -> None:
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if now - self.last < 0.25 and k < self.steps:
-            return
-        self.last = now
-        frac = k / self.steps
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\rsimulate [{bar:<30}] {100 * frac:5.1f}% ({k}/{self.steps} steps)")
-        if k >= self.steps:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
 
 
 def _pack(ref: Callable, t: float) -> np.ndarray:
@@ -152,7 +131,7 @@ class _Recorder:
         self.sample_t: list[float] = []
         self.min_dist: list[float] = []
 
-    def sample(self, k, t, q, Pd, ref4, smallest, near2, nl, final=False):
+    def sample(self, k, t, q, Pd, ref4, smallest, near2, radius, final=False):
         self.sample_t.append(t)
         self.min_dist.append(smallest)
         if final or k % self.stride == 0:
@@ -166,7 +145,7 @@ class _Recorder:
                 self.desired[i] = Pd[self.inverse]
             self.reference[i] = ref4[:2]
             near = np.sqrt(near2)
-            near = near[near < nl.covered()]
+            near = near[near < radius]
             self.mean_nearest[i] = float(np.mean(near)) if near.size else np.nan
             self.count += 1
 
@@ -321,130 +300,117 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
                 from None
     if not (isinstance(threads, int) and threads >= 1):
         raise InputError(f"`threads` must be an integer >= 1, got {threads!r}")
-    impl = BACKENDS[backend](make_par(params), n, threads)
-    nl = NeighbourList(n, math.inf if integrator == "solve_ivp" else radius)
-    nl.build(q)
+    check_all_pairs_size(n, params.potential.sensing_distance)
+    impl = BACKENDS[backend](make_par(params), n, threads, cell=radius)
     enc = EncounterState(n, params.obstacles, params.obstacle_avoidance,
                          np.random.default_rng(seeds[1]))
     metrics = Metrics(n, params.formation.robot_radius, params.obstacles,
-                      0.9 * steps * dt)
+                      0.9 * steps * dt, radius)
     rec = _Recorder(n, steps, record_every, inverse)
-    bar = _Progress(sys.stderr.isatty() if progress is None else bool(progress), steps)
+    bar = ProgressBar(steps, n, enabled=progress)
     status, message, failed_step, failed_robot = OK, "", -1, -1
 
-    def sample(k, t, q, out, Pd, r2, ref4, final=False, near2=None):
-        smallest = metrics.observe(t, q, out[:, 2], r2, nl)
-        if near2 is None:
-            near2 = nl.nearest_r2(r2)
-        rec.sample(k, t, q, Pd, ref4, smallest, near2, nl, final=final)
-
-    def ensure_list(q):
-        if not nl.valid(q):
-            nl.build(q)
+    def sample(k, t, q, out, Pd, near2, ref4, final=False):
+        smallest = metrics.observe(t, q, out[:, 2], near2)
+        rec.sample(k, t, q, Pd, ref4, smallest, near2, radius, final=final)
 
     k_done = 0
-    if integrator == "solve_ivp":
-        q, k_done = _run_solve_ivp(impl, q, ref, dt, steps, enc, nl, sample)
-        if k_done < steps:
-            status = DIVERGED
-            failed_step, failed_robot = k_done, max(0, _bad_robot(q))
-            message = f"solve_ivp stopped at step {k_done}"
-    else:
-        vw = Pd_hold = None
-        for k in range(steps):
-            t = k * dt
-            enc.update(q[:, :2])
-            if hold == 0:
-                ref3 = np.array([_pack(ref, t), _pack(ref, t + 0.5 * dt), _pack(ref, t + dt)])
-                code, q1, out, Pd, r2, near2 = impl.rk4(q, dt, ref3, enc.s_o, enc.rot, nl)
-                if code == LIST_EXPIRED:
-                    code, q1, out, Pd, r2, near2 = _retry_with_fresh_list(impl, q, dt, ref3, enc,
-                                                                          nl, k)
-                ref4 = ref3[0]
-            else:
-                ref4 = _pack(ref, t)
-                ensure_list(q)
-                if k % hold == 0:
-                    _qd, out_c, Pd_c, r2, _near2 = impl.rhs(q, ref4, enc.s_o, enc.rot, nl)
-                    vw = np.ascontiguousarray(out_c[:, :2])
-                    Pd_hold = Pd_c.copy()
+    t_setup = time.perf_counter() - wall0
+    with bar:  # the progress line is closed before any error propagates
+        bar.update(0)
+        if integrator == "solve_ivp":
+            q, k_done = _run_solve_ivp(impl, q, ref, dt, steps, enc, sample)
+            if k_done < steps:
+                status = DIVERGED
+                failed_step, failed_robot = k_done, max(0, _bad_robot(q))
+                message = f"solve_ivp stopped at step {k_done}"
+            bar.update(k_done)
+        else:
+            vw = Pd_hold = None
+            for k in range(steps):
+                t = k * dt
+                enc.update(q[:, :2])
+                if hold == 0:
+                    ref3 = np.array([_pack(ref, t), _pack(ref, t + 0.5 * dt),
+                                     _pack(ref, t + dt)])
+                    q1, out, Pd, near2 = impl.rk4(q, dt, ref3, enc.s_o, enc.rot)
+                    ref4 = ref3[0]
                 else:
-                    r2 = nl.squared_distances(q)
-                out = np.zeros((n, 4))
-                out[:, 2] = np.hypot(*(Pd_hold - q[:, :2]).T)
-                Pd = Pd_hold
-                q1 = impl.hold_rk4(q, dt, vw)
-                near2 = None
-            sample(k, t, q, out, Pd, r2, ref4, near2=near2)
-            bad = _bad_robot(q1)
-            if bad >= 0:
-                robot = int(order[bad]) if order is not None else bad
-                status, failed_step, failed_robot = DIVERGED, k + 1, robot
-                message = (f"diverged: the state of robot {robot} became "
-                           f"{'non-finite' if not np.isfinite(q1[bad]).all() else 'unbounded'} "
-                           f"at step {k + 1} (t = {(k + 1) * dt:g}); kept the {k + 1} steps "
-                           "before it")
-                break
-            q = q1
-            k_done = k + 1
-            bar(k_done)
+                    ref4 = _pack(ref, t)
+                    _qd, out_c, Pd_c, near2 = impl.rhs(q, ref4, enc.s_o, enc.rot)
+                    if k % hold == 0:
+                        vw = np.ascontiguousarray(out_c[:, :2])
+                        Pd_hold = Pd_c.copy()
+                    out = np.zeros((n, 4))
+                    out[:, 2] = np.hypot(*(Pd_hold - q[:, :2]).T)
+                    Pd = Pd_hold
+                    q1 = impl.hold_rk4(q, dt, vw)
+                sample(k, t, q, out, Pd, near2, ref4)
+                bad = _bad_robot(q1)
+                if bad >= 0:
+                    robot = int(order[bad]) if order is not None else bad
+                    status, failed_step, failed_robot = DIVERGED, k + 1, robot
+                    message = (f"diverged: the state of robot {robot} became "
+                               f"{'non-finite' if not np.isfinite(q1[bad]).all() else 'unbounded'}"
+                               f" at step {k + 1} (t = {(k + 1) * dt:g}); kept the {k + 1} steps "
+                               "before it")
+                    break
+                q = q1
+                k_done = k + 1
+                bar.update(k_done)
+    t_stepping = time.perf_counter() - wall0 - t_setup
     t_end = k_done * dt
     if status == OK or integrator == "rk4":
         # Final sample at the last good state.
         enc.update(q[:, :2])
-        ensure_list(q)
         ref4 = _pack(ref, t_end)
-        _qd, out, Pd, r2, near2 = impl.rhs(q, ref4, enc.s_o, enc.rot, nl)
+        _qd, out, Pd, near2 = impl.rhs(q, ref4, enc.s_o, enc.rot)
         if hold:
             out = out.copy()
             out[:, 2] = np.hypot(*(Pd_hold - q[:, :2]).T) if Pd_hold is not None else out[:, 2]
             Pd = Pd_hold if Pd_hold is not None else Pd
-        sample(k_done, t_end, q, out, Pd, r2, ref4, final=True, near2=None if hold else near2)
+        sample(k_done, t_end, q, out, Pd, near2, ref4, final=True)
     if status == OK:
         message = f"completed {k_done} steps of dt = {dt:g} ({n} robots)"
     t_arr, state, desired, reference_arr, mean_near = rec.arrays()
-    wall = time.perf_counter() - wall0
-    stability, warnings = None, []
-    if np.all(np.isfinite(q)):
-        ref_end = _pack(ref, t_end)
-        stability, warnings = step_stability(params, q, ref_end[:2], ref_end[2:])
+    warnings = []
     if abs(steps * dt - sc.duration) > 1e-9 * sc.duration:
         warnings.append(f"scenario.duration = {sc.duration:g} is not a whole number of steps of "
                         f"dt = {dt:g}: the run has {steps} steps and ends at t = {steps * dt:g}")
-    summary = metrics.summary(n, t_end, k_done, q, wall, stability)
+    q_final = q[inverse] if inverse is not None else q
+    summary = metrics.summary(n, t_end, k_done, q_final)
+    t_output = time.perf_counter() - wall0 - t_setup - t_stepping
+    summary.update(timings(t_setup, t_stepping, t_output))
     return SimulationResult(
         t=t_arr, state=state, desired=desired, reference=reference_arr, summary=summary,
         status=status, message=message, params=params, sample_t=np.array(rec.sample_t),
         min_distance_t=np.array(rec.min_dist), mean_nearest_t=mean_near,
         failed_step=failed_step, failed_robot=failed_robot, backend=backend,
-        integrator=integrator, neighbour_builds=nl.builds, encounters=enc.encounters,
-        warnings=warnings)
+        integrator=integrator, neighbour_builds=impl.builds, encounters=enc.encounters,
+        warnings=warnings, final_reference=_pack(ref, t_end))
 
 
-def _retry_with_fresh_list(impl, q, dt, ref3, enc, nl, k):
-    """Rebuild an expired neighbour list at ``q`` and redo the step; while a stage still moves a
-    robot more than half the skin, double the skin (more pairs, still exact) and retry."""
-    nl.reset_skin()
-    for _ in range(tol.MAX_SKIN_DOUBLINGS + 1):
-        nl.build(q)
-        result = impl.rk4(q, dt, ref3, enc.s_o, enc.rot, nl)
-        if result[0] != LIST_EXPIRED:
-            return result
-        nl.skin *= 2.0
-    raise SimulationError(
-        f"at step {k} (t = {k * dt:g}) a robot moves more than half the neighbour-list skin "
-        f"({0.5 * nl.skin:g}) within one step even after {tol.MAX_SKIN_DOUBLINGS} doublings; "
-        "reduce scenario.dt or bound the speed with tracking.v_max", step=k)
+def timings(setup: float, stepping: float, output: float) -> dict:
+    """The summary.json timing keys: ``wall_time_s`` is the sum of the three parts."""
+    return {"wall_time_s": float(setup + stepping + output), "setup_time_s": float(setup),
+            "stepping_time_s": float(stepping), "output_time_s": float(output)}
 
 
-def _run_solve_ivp(impl, q0, ref, dt, steps, enc, nl, sample):
+def add_output_time(summary: dict, seconds: float) -> None:
+    """Charge ``seconds`` of work after the run (writing files, diagnostics) to
+    ``output_time_s`` and to the total ``wall_time_s``."""
+    summary["output_time_s"] = float(summary.get("output_time_s", 0.0) + seconds)
+    summary["wall_time_s"] = float(summary.get("wall_time_s", 0.0) + seconds)
+
+
+def _run_solve_ivp(impl, q0, ref, dt, steps, enc, sample):
     """Second integrator: solve_ivp over the whole run, sampled at the RK4 step times."""
     from scipy.integrate import solve_ivp
 
     n = q0.shape[0]
 
     def fun(t, y):
-        return impl.rhs(y.reshape(n, 3), _pack(ref, t), enc.s_o, enc.rot, nl)[0].ravel()
+        return impl.rhs(y.reshape(n, 3), _pack(ref, t), enc.s_o, enc.rot)[0].ravel()
 
     t_eval = np.arange(steps + 1) * dt
     sol = solve_ivp(fun, (0.0, steps * dt), q0.ravel(), method=tol.SOLVE_IVP_METHOD,
@@ -453,6 +419,6 @@ def _run_solve_ivp(impl, q0, ref, dt, steps, enc, nl, sample):
     for k in range(done):
         qk = sol.y[:, k].reshape(n, 3)
         ref4 = _pack(ref, t_eval[k])
-        _qd, out, Pd, r2, near2 = impl.rhs(qk, ref4, enc.s_o, enc.rot, nl)
-        sample(k, t_eval[k], qk, out, Pd, r2, ref4, near2=near2)
+        _qd, out, Pd, near2 = impl.rhs(qk, ref4, enc.s_o, enc.rot)
+        sample(k, t_eval[k], qk, out, Pd, near2, ref4)
     return sol.y[:, done].reshape(n, 3).copy(), done

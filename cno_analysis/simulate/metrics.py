@@ -1,9 +1,11 @@
 """Run metrics of summary.json (CONTRACT.md s. 3), accumulated sample by sample.
 
-A *sample* is the state at the start of every integration step and the final state. Pair
-distances come from the neighbour list, which holds every pair closer than its interaction
-radius (>= 2 robot_radius), so the smallest distance and the collisions are exact; when no
-listed pair is closer than that radius, the smallest distance is found with a k-d tree.
+A *sample* is the state at the start of every integration step and the final state. Each
+robot's nearest squared distance comes from the backend (``near2``: exact below the cell radius
+r = max(s_d, 2 robot_radius), inf above), so the smallest distance is exact; when no robot has
+a neighbour closer than r it is found with a k-d tree. Collisions (pairs closer than
+2 robot_radius <= r) are listed with a k-d tree only at samples whose smallest distance is below
+2 robot_radius.
 """
 
 from __future__ import annotations
@@ -14,13 +16,15 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from . import obstacles as obst
+from .neighbours import pairs_within
 
 __all__ = ["Metrics", "SUMMARY_KEYS", "SCHEMA"]
 
 SCHEMA = "cno-analysis/simulate/1"
 SUMMARY_KEYS = ("schema", "n_robots", "duration", "steps", "min_distance", "final_min_spacing",
                 "final_mean_nearest_spacing", "max_tracking_error_final", "collisions",
-                "obstacle_intrusions", "wall_time_s", "step_stability")
+                "obstacle_intrusions", "wall_time_s", "step_stability", "setup_time_s",
+                "stepping_time_s", "output_time_s")
 
 
 def exact_nearest(P: np.ndarray) -> np.ndarray:
@@ -34,9 +38,12 @@ def exact_nearest(P: np.ndarray) -> np.ndarray:
 class Metrics:
     """Accumulates min distance, collisions, intrusions and the final-window tracking error."""
 
-    def __init__(self, n: int, robot_radius: float, obstacles, final_window_start: float):
+    def __init__(self, n: int, robot_radius: float, obstacles, final_window_start: float,
+                 radius: float):
         self.n = n
-        self.collide2 = (2.0 * robot_radius) ** 2
+        self.collide = 2.0 * robot_radius
+        self.collide2 = self.collide ** 2
+        self.radius2 = radius ** 2
         self.obstacles = tuple(obstacles)
         self.window_start = final_window_start
         self.min_r2 = math.inf
@@ -44,29 +51,28 @@ class Metrics:
         self.intrusions = 0
         self.max_rho_final = 0.0
 
-    def observe(self, t: float, q: np.ndarray, rho: np.ndarray, r2: np.ndarray, nl) -> float:
+    def observe(self, t: float, q: np.ndarray, rho: np.ndarray, near2: np.ndarray) -> float:
         """Fold in one sample; returns its smallest pair distance (inf for N = 1)."""
         smallest = math.inf
         if self.n >= 2:
-            smallest2 = float(np.min(r2)) if r2.size else math.inf
-            if not smallest2 < nl.covered() ** 2:
+            smallest2 = float(np.min(near2))
+            if not smallest2 < self.radius2:
                 smallest2 = float(np.min(exact_nearest(q))) ** 2
             smallest = math.sqrt(smallest2)
             self.min_r2 = min(self.min_r2, smallest2)
-            if smallest2 < self.collide2:  # else no listed pair is closer (skip the scan)
-                hit = np.flatnonzero(r2 < self.collide2)
-                for p in hit:
-                    self.colliding.add((int(nl.pi[p]), int(nl.pj[p])))
+            if smallest2 < self.collide2:  # else no pair is closer (skip the search)
+                i, j = pairs_within(q, self.collide)
+                self.colliding.update(zip(i.tolist(), j.tolist()))
         if self.obstacles:
             self.intrusions += int(np.count_nonzero(obst.inside(q[:, :2], self.obstacles)))
         if t >= self.window_start - 1e-12 * max(1.0, abs(t)):
             self.max_rho_final = max(self.max_rho_final, float(np.max(rho)))
         return smallest
 
-    def summary(self, n: int, duration: float, steps: int, q_final: np.ndarray,
-                wall_time: float, step_stability: dict | None = None) -> dict:
-        """The summary.json mapping, exactly :data:`SUMMARY_KEYS` (``step_stability``, a
-        contract extension, from :mod:`cno_analysis.simulate.step_stability`)."""
+    def summary(self, n: int, duration: float, steps: int, q_final: np.ndarray) -> dict:
+        """The summary.json mapping of the run's metrics: :data:`SUMMARY_KEYS` but the timings
+        (the engine adds them) and ``step_stability`` (None: the step-size diagnostic,
+        :mod:`cno_analysis.step_stability`, is run by the commands that report it)."""
         nearest = exact_nearest(q_final)
         finite = nearest[np.isfinite(nearest)]
         return {
@@ -80,6 +86,9 @@ class Metrics:
             "max_tracking_error_final": float(self.max_rho_final),
             "collisions": len(self.colliding),
             "obstacle_intrusions": int(self.intrusions),
-            "wall_time_s": float(wall_time),
-            "step_stability": step_stability,
+            "wall_time_s": None,   # the timings are filled in by the engine
+            "step_stability": None,
+            "setup_time_s": None,
+            "stepping_time_s": None,
+            "output_time_s": None,
         }

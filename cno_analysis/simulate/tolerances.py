@@ -13,14 +13,12 @@ from ..params import COORDINATE_BOUND
 #: below where float64 loses the unit-scale resolution of the dynamics).
 DIVERGENCE_BOUND = COORDINATE_BOUND
 
-#: Verlet skin added to the interaction radius of the neighbour list, as a fraction of that
-#: radius. The list stays exact while every robot has moved less than half the skin since the
-#: list was built (then no pair can have crossed from outside radius+skin to inside radius).
-SKIN_FRACTION = 0.25
-
-#: How often an RK4 step may double the skin when robots move more than half of it within one
-#: step (fast transients); each doubling keeps the list exact, only longer.
-MAX_SKIN_DOUBLINGS = 8
+#: Memory the compiled backend may use for the pair Jacobians of its neighbour rows (all
+#: threads together; 32 bytes per sensed robot-neighbour entry). Within it phase A stores each
+#: J for phase C; beyond it (a swarm collapsed so that every robot senses thousands of others)
+#: a row keeps only its neighbours' indices and phase C evaluates J again, bitwise the same, so
+#: memory stays O(N x neighbours x 4 bytes) at the price of a second kernel call per pair.
+ROW_JACOBIAN_BUDGET_BYTES = 512 << 20
 
 #: Memory allowed for the recorded frames (state, desired) before the engine records every
 #: k-th step instead of every step (the metrics are still computed at every step).

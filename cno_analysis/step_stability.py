@@ -1,5 +1,11 @@
 """Was ``scenario.dt`` inside RK4's stability interval for the swarm it simulated? (eq. 4, 10)
 
+This diagnostic uses the analyses (:mod:`cno_analysis.formation.equilibrium` for Phi's Hessian,
+:mod:`cno_analysis.closed_loop` for RK4's stability interval), so it lives beside them and not
+in :mod:`cno_analysis.simulate`, which stays an independent witness of those analyses (it
+imports only the model). The commands that report it (``simulate``, ``check``'s scenario run,
+``report``) call :func:`attach` on the simulator's result.
+
 Fixed-step RK4 integrates x' = -a x stably iff a dt <= 2.7853
 (:data:`cno_analysis.closed_loop.RK4_REAL_STABILITY`). Near the formation a run ends in, the
 stiffest rate a depends on how the robots move there:
@@ -24,12 +30,14 @@ obstacle terms are left out).
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
-from ..closed_loop import RK4_REAL_STABILITY, rk4_limit
+from .closed_loop import RK4_REAL_STABILITY, rk4_limit
 
 __all__ = ["DENSE_MAX", "stiffness_matrix", "largest_eigenvalue", "gershgorin_bound",
-           "step_stability"]
+           "step_stability", "attach"]
 
 #: Up to this many unknowns the spectrum is computed densely; above, a Gershgorin bound first
 #: and ARPACK's Lanczos only when the bound cannot settle the question.
@@ -43,7 +51,7 @@ def stiffness_matrix(P, potential, alpha1: float, reference, headings=None):
     :data:`DENSE_MAX` unknowns, else scipy.sparse csr."""
     import scipy.sparse as spa
 
-    from ..formation.equilibrium import phi_terms
+    from .formation.equilibrium import phi_terms
 
     P = np.asarray(P, dtype=float)
     n = P.shape[0]
@@ -134,3 +142,29 @@ def step_stability(params, q_final, reference_point, reference_velocity
             f"use dt < {info['heading_dt_limit']:.4g}")
     info["within_limits"] = not warnings
     return info, warnings
+
+
+def attach(result) -> dict | None:
+    """Run :func:`step_stability` on a :class:`~cno_analysis.simulate.SimulationResult`'s final
+    frame and store it in the result: ``summary["step_stability"]`` (None when the final state
+    is not finite), its warnings appended to ``result.warnings`` (once, however often this is
+    called) and its time charged to ``output_time_s`` and ``wall_time_s``.
+
+    Returns the ``step_stability`` object.
+    """
+    from .simulate.engine import add_output_time
+
+    if result.summary.get("step_stability") is not None:  # attached already
+        return result.summary["step_stability"]
+    t0 = time.perf_counter()
+    q = np.asarray(result.state[-1], dtype=float) if len(result.state) else np.zeros((0, 3))
+    info = None
+    if q.size and np.all(np.isfinite(q)):
+        ref = np.asarray(result.final_reference, dtype=float)
+        info, warnings = step_stability(result.params, q, ref[:2], ref[2:4])
+        # the simulator's own warnings (a duration that is not a whole number of steps) stay
+        # after the step limits, as before the diagnostic moved out of the simulator
+        result.warnings[:0] = warnings
+    result.summary["step_stability"] = info
+    add_output_time(result.summary, time.perf_counter() - t0)
+    return info

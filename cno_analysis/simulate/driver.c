@@ -55,6 +55,9 @@
 /* f0, f1, J00, J10, J01, J11 per pair, as the generated pair kernel writes them */
 #define FJ_W 6
 #define LIN_W 11
+/* A dense grid (padded by one empty cell on every side) is used while it has at most this many
+ * cells; a wider, sparser swarm is hashed instead. */
+#define DENSE_SLOTS(n) (4 * (n) + 64)
 /* neighbours evaluated per kernel batch (a robot's row is processed in chunks of this size) */
 #define CHUNK 64
 
@@ -136,8 +139,6 @@ CASADI_SYMBOL_EXPORT int cno_pair_values(long long m, const double* d, const dou
 }
 
 
-/* One robot in the bucket-sorted cell list. */
-typedef struct { double x, y; long long cx, cy; long long j; } cell_entry;
 
 /* A thread's rows: neighbour indices and (within budget) their Jacobians. */
 typedef struct {
@@ -153,7 +154,11 @@ typedef struct {
   long long J_budget;        /* doubles of J storage per thread */
   long long *cx, *cy, *bucket, *bstart, *rowstart, *rowJ;
   int *rowlen, *rowthr;
-  cell_entry* ent;
+  /* the robots sorted by bucket (structure of arrays): position, cell, index */
+  double *sx, *sy; long long *scx, *scy; int* sj;
+  long long nslots;          /* bstart holds nslots + 1 entries: max(nb, DENSE_SLOTS(n)) */
+  int dense;                 /* this build: 1 = dense grid (bucket = padded row-major cell) */
+  long long gx0, gy0, gw;    /* dense grid: the cell (gx0, gy0) is slot gw + 1; row length gw */
   double *Pdot, *lin, *Pdtmp, *outtmp, *qs, *k;  /* qs: two stage states (3 n each) */
   row_buffer* tb; int ntb;
   long long builds, pairs_last;  /* cell-list builds; directed sensed pairs of the last one */
@@ -166,7 +171,8 @@ CASADI_SYMBOL_EXPORT void cno_ctx_free(cno_ctx* c) {
   if (!c) return;
   for (t = 0; t < c->ntb; ++t) { free(c->tb[t].j); free(c->tb[t].J); }
   free(c->tb); free(c->cx); free(c->cy); free(c->bucket); free(c->bstart); free(c->rowstart);
-  free(c->rowJ); free(c->rowlen); free(c->rowthr); free(c->ent); free(c->Pdot); free(c->lin);
+  free(c->rowJ); free(c->rowlen); free(c->rowthr); free(c->sx); free(c->sy); free(c->scx);
+  free(c->scy); free(c->sj); free(c->Pdot); free(c->lin);
   free(c->Pdtmp); free(c->outtmp); free(c->qs); free(c->k); free(c);
 }
 
@@ -183,12 +189,17 @@ CASADI_SYMBOL_EXPORT cno_ctx* cno_ctx_new(long long n, double cell, long long J_
   c->cx = (long long*) malloc(m * sizeof(long long));
   c->cy = (long long*) malloc(m * sizeof(long long));
   c->bucket = (long long*) malloc(m * sizeof(long long));
-  c->bstart = (long long*) malloc((nb + 1) * sizeof(long long));
+  c->nslots = DENSE_SLOTS(m) > nb ? DENSE_SLOTS(m) : nb;
+  c->bstart = (long long*) malloc((c->nslots + 1) * sizeof(long long));
   c->rowstart = (long long*) malloc(m * sizeof(long long));
   c->rowJ = (long long*) malloc(m * sizeof(long long));
   c->rowlen = (int*) malloc(m * sizeof(int));
   c->rowthr = (int*) malloc(m * sizeof(int));
-  c->ent = (cell_entry*) malloc(m * sizeof(cell_entry));
+  c->sx = (double*) malloc(m * sizeof(double));
+  c->sy = (double*) malloc(m * sizeof(double));
+  c->scx = (long long*) malloc(m * sizeof(long long));
+  c->scy = (long long*) malloc(m * sizeof(long long));
+  c->sj = (int*) malloc(m * sizeof(int));
   c->Pdot = (double*) malloc(2 * m * sizeof(double));
   c->lin = (double*) malloc(LIN_W * m * sizeof(double));
   c->Pdtmp = (double*) malloc(2 * m * sizeof(double));
@@ -196,7 +207,7 @@ CASADI_SYMBOL_EXPORT cno_ctx* cno_ctx_new(long long n, double cell, long long J_
   c->qs = (double*) malloc(6 * m * sizeof(double));
   c->k = (double*) malloc(12 * m * sizeof(double));
   if (!c->cx || !c->cy || !c->bucket || !c->bstart || !c->rowstart || !c->rowJ || !c->rowlen
-      || !c->rowthr || !c->ent || !c->Pdot || !c->lin || !c->Pdtmp || !c->outtmp || !c->qs
+      || !c->rowthr || !c->sx || !c->sy || !c->scx || !c->scy || !c->sj || !c->Pdot || !c->lin || !c->Pdtmp || !c->outtmp || !c->qs
       || !c->k) {
     cno_ctx_free(c);
     return 0;
@@ -257,27 +268,47 @@ static inline long long bucket_of(const cno_ctx* c, long long cx, long long cy) 
   return (long long) ((h ^ (h >> 29)) * 0xBF58476D1CE4E5B9ULL >> c->shift);
 }
 
-/* Phase 0: the cell list at positions q (work-shared; ends with a barrier). */
+/* Phase 0: the cell list at positions q (work-shared; ends with a barrier). Dense mode when
+ * the cells' bounding box, padded by one cell, has at most nslots cells: then a robot's 3 x 3
+ * block is three runs of three consecutive slots and no cell check is needed; otherwise the
+ * cells are hashed into nb buckets and a candidate's own cell is compared. */
 static void build_cells(cno_ctx* c, const double* q) {
   const long long n = c->n;
   long long i;
 #pragma omp for schedule(static)
   for (i = 0; i < n; ++i) {
-    const long long cx = cell_coord(q[3 * i], c->cell), cy = cell_coord(q[3 * i + 1], c->cell);
-    c->cx[i] = cx; c->cy[i] = cy; c->bucket[i] = bucket_of(c, cx, cy);
+    c->cx[i] = cell_coord(q[3 * i], c->cell);
+    c->cy[i] = cell_coord(q[3 * i + 1], c->cell);
   }
 #pragma omp single
   {
-    long long b, s = 0;
-    for (b = 0; b <= c->nb; ++b) c->bstart[b] = 0;
+    long long b, s = 0, x0 = c->cx[0], x1 = c->cx[0], y0 = c->cy[0], y1 = c->cy[0], nslots;
+    for (i = 1; i < n; ++i) {
+      x0 = c->cx[i] < x0 ? c->cx[i] : x0; x1 = c->cx[i] > x1 ? c->cx[i] : x1;
+      y0 = c->cy[i] < y0 ? c->cy[i] : y0; y1 = c->cy[i] > y1 ? c->cy[i] : y1;
+    }
+    /* (x1 - x0 + 3) (y1 - y0 + 3) without overflow: compare each side first */
+    c->dense = (x1 - x0 < c->nslots && y1 - y0 < c->nslots
+                && (double) (x1 - x0 + 3) * (double) (y1 - y0 + 3) <= (double) c->nslots);
+    if (c->dense) {
+      c->gx0 = x0; c->gy0 = y0; c->gw = x1 - x0 + 3;
+      nslots = c->gw * (y1 - y0 + 3);
+      for (i = 0; i < n; ++i)
+        c->bucket[i] = (c->cy[i] - y0 + 1) * c->gw + (c->cx[i] - x0 + 1);
+    } else {
+      nslots = c->nb;
+      for (i = 0; i < n; ++i) c->bucket[i] = bucket_of(c, c->cx[i], c->cy[i]);
+    }
+    for (b = 0; b <= nslots; ++b) c->bstart[b] = 0;
     for (i = 0; i < n; ++i) c->bstart[c->bucket[i] + 1]++;
-    for (b = 0; b < c->nb; ++b) { s += c->bstart[b + 1]; c->bstart[b + 1] = s; }
+    for (b = 0; b < nslots; ++b) { s += c->bstart[b + 1]; c->bstart[b + 1] = s; }
     /* stable scatter: bstart[b] walks through bucket b, then the starts are restored */
     for (i = 0; i < n; ++i) {
-      cell_entry* e = c->ent + c->bstart[c->bucket[i]]++;
-      e->x = q[3 * i]; e->y = q[3 * i + 1]; e->cx = c->cx[i]; e->cy = c->cy[i]; e->j = i;
+      const long long e = c->bstart[c->bucket[i]]++;
+      c->sx[e] = q[3 * i]; c->sy[e] = q[3 * i + 1]; c->sj[e] = (int) i;
+      c->scx[e] = c->cx[i]; c->scy[e] = c->cy[i];
     }
-    for (b = c->nb; b > 0; --b) c->bstart[b] = c->bstart[b - 1];
+    for (b = nslots; b > 0; --b) c->bstart[b] = c->bstart[b - 1];
     c->bstart[0] = 0;
     c->builds++;
   }
@@ -297,11 +328,24 @@ static void flush_chunk(cno_ctx* c, row_buffer* b, const double* cd, const int* 
   if (eval_chunk(cd, cnt, theta, fJ)) { c->err = ERR_PAIR; return; }
   if (grow_j(b, cnt)) { c->err = ERR_MEMORY; return; }
   if (*store && !grow_J(b, 4 * cnt, c->J_budget)) { *store = 0; b->used_J = J0; }
-  for (e = 0; e < cnt; ++e) {
-    const double* o = fJ + FJ_W * e;
-    *a0 += o[0]; *a1 += o[1];
-    b->j[b->used_j++] = jc[e];
-    if (*store) { memcpy(b->J + b->used_J, o + 2, 4 * sizeof(double)); b->used_J += 4; }
+  {
+    /* locals, so that the stores below do not make the compiler reload the buffer state */
+    int* restrict js = b->j + b->used_j;
+    double s0 = *a0, s1 = *a1;
+    for (e = 0; e < cnt; ++e) {
+      s0 += fJ[FJ_W * e]; s1 += fJ[FJ_W * e + 1];
+      js[e] = jc[e];
+    }
+    if (*store) {
+      double* restrict Js = b->J + b->used_J;
+      for (e = 0; e < cnt; ++e) {
+        Js[4 * e] = fJ[FJ_W * e + 2]; Js[4 * e + 1] = fJ[FJ_W * e + 3];
+        Js[4 * e + 2] = fJ[FJ_W * e + 4]; Js[4 * e + 3] = fJ[FJ_W * e + 5];
+      }
+      b->used_J += 4 * cnt;
+    }
+    b->used_j += cnt;
+    *a0 = s0; *a1 = s1;
   }
 }
 
@@ -331,24 +375,51 @@ static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const
     int store = 1, dx, dy;
     double* L = c->lin + LIN_W * i;
     if (c->err) continue;
-    for (dy = -1; dy <= 1; ++dy) {
-      for (dx = -1; dx <= 1; ++dx) {
-        const long long ccx = cx + dx, ccy = cy + dy;
-        const long long bk = bucket_of(c, ccx, ccy);
+    if (c->dense) {
+      /* three runs of three consecutive cells: every entry is in the block. Branch-free:
+       * every candidate is written to the chunk and kept (cnt advances) only when sensed, so
+       * the cut-off test is not a mispredicted branch (robot i itself counts as r^2 = inf). */
+      const long long slot = c->bucket[i], gw = c->gw;
+      const double* restrict sx = c->sx;
+      const double* restrict sy = c->sy;
+      const int* restrict sj = c->sj;
+      const long long* restrict bs = c->bstart;
+      for (dy = -1; dy <= 1; ++dy) {
+        const long long k1 = bs[slot + dy * gw + 2];
         long long k;
-        for (k = c->bstart[bk]; k < c->bstart[bk + 1]; ++k) {
-          const cell_entry* en = c->ent + k;
-          double ex, ey, rr;
-          if (en->cx != ccx || en->cy != ccy || en->j == i) continue;
-          ex = xi - en->x; ey = yi - en->y;
-          rr = ex * ex + ey * ey;
+        for (k = bs[slot + dy * gw - 1]; k < k1; ++k) {
+          const double ex = xi - sx[k], ey = yi - sy[k];
+          const int j = sj[k];
+          const double rr = j == i ? INFINITY : ex * ex + ey * ey;
           m = rr < m ? rr : m;
-          if (!(rr < sd2)) continue;
           cd[3 * cnt] = ex; cd[3 * cnt + 1] = ey; cd[3 * cnt + 2] = (double) cnt;
-          jc[cnt] = (int) en->j;
-          if (++cnt == CHUNK) {
+          jc[cnt] = j;
+          cnt += rr < sd2;
+          if (cnt == CHUNK) {
             flush_chunk(c, b, cd, jc, cnt, theta, fJ, &store, J0, &a0, &a1);
             len += cnt; cnt = 0;
+          }
+        }
+      }
+    } else {
+      for (dy = -1; dy <= 1; ++dy) {
+        for (dx = -1; dx <= 1; ++dx) {
+          const long long ccx = cx + dx, ccy = cy + dy;
+          const long long bk = bucket_of(c, ccx, ccy);
+          long long k;
+          for (k = c->bstart[bk]; k < c->bstart[bk + 1]; ++k) {
+            double ex, ey, rr;
+            if (c->scx[k] != ccx || c->scy[k] != ccy || c->sj[k] == i) continue;
+            ex = xi - c->sx[k]; ey = yi - c->sy[k];
+            rr = ex * ex + ey * ey;
+            m = rr < m ? rr : m;
+            if (!(rr < sd2)) continue;
+            cd[3 * cnt] = ex; cd[3 * cnt + 1] = ey; cd[3 * cnt + 2] = (double) cnt;
+            jc[cnt] = c->sj[k];
+            if (++cnt == CHUNK) {
+              flush_chunk(c, b, cd, jc, cnt, theta, fJ, &store, J0, &a0, &a1);
+              len += cnt; cnt = 0;
+            }
           }
         }
       }

@@ -21,12 +21,13 @@ Each row times one whole ``simulate()`` call (set-up, stepping and the final met
 written) and also reports the rate of its stepping alone (``summary.json`` ``stepping_time_s``)
 and per CPU-second of this process (other jobs on a shared machine take wall time, not CPU).
 
-Baseline ``numpy+cKDTree``: at the same initial state, what a numpy simulator would pay for the
-forces alone: per RK4 stage a ``scipy.spatial.cKDTree.query_pairs(s_d)``, the pair force
+Baseline ``numpy+cKDTree``: on the same run's states (ten frames spread over it, so at the
+same growing neighbour counts), what a numpy simulator would pay for the forces alone: per RK4
+stage a ``scipy.spatial.cKDTree.query_pairs(s_d)``, the pair force
 f(d) = d (2 c_r / l_r e^{-r^2/l_r} - 2 c_a / l_a e^{-r^2/l_a}) of (eq. 7) vectorised in numpy
 (checked here against the model's ``pair_force``) and the sums by ``np.bincount``; four per
-step, nothing else (no Jacobian, no tracking law), so it flatters the baseline. The ratio
-compiled / baseline is printed per row.
+step, nothing else (no Jacobian, no tracking law, no RK4 update), so it flatters the baseline.
+The ratio compiled / baseline (whole run) is printed per row.
 
 Goals (issue 12): >= 5e5 robot-steps/s at N = 1e4 for ``fig5`` and ``spread``; N = 1e5 runs to
 the end in < 2 GiB (peak resident memory printed); p <= 1.1.
@@ -97,7 +98,7 @@ def time_compiled(p, threads: int | None = None) -> dict:
     assert r.status == "ok", r.message
     s_d = p.potential.sensing_distance
     return {"wall": wall, "cpu": cpu, "stepping": r.summary["stepping_time_s"],
-            "steps": r.summary["steps"], "n": p.formation.n_robots,
+            "steps": r.summary["steps"], "n": p.formation.n_robots, "frames": r.state,
             "sensed0": sensed_per_robot(r.state[0], s_d),
             "sensed1": sensed_per_robot(r.state[-1], s_d)}
 
@@ -117,13 +118,12 @@ def check_baseline_formula(pot) -> None:
     assert np.allclose(_pair_force_numpy(d, pot), want, rtol=1e-12, atol=1e-14)
 
 
-def time_numpy_ckdtree(p, reps: int = 3) -> float:
-    """Seconds per RK4 step of the baseline (four force evaluations at the initial state)."""
+def time_numpy_ckdtree(p, frames: np.ndarray, samples: int = 10) -> float:
+    """Seconds per RK4 step of the baseline: four force evaluations at each of ``samples``
+    frames spread over ``frames`` (T, N, 3), averaged."""
     pot = p.potential
     check_baseline_formula(pot)
-    q = initial_state(p, np.random.default_rng(np.random.SeedSequence(p.scenario.seed).spawn(2)[0]))
-    P = np.ascontiguousarray(q[:, :2])
-    n = P.shape[0]
+    n = frames.shape[1]
 
     def forces(P):
         ij = cKDTree(P).query_pairs(pot.sensing_distance, output_type="ndarray")
@@ -133,14 +133,14 @@ def time_numpy_ckdtree(p, reps: int = 3) -> float:
         Fy = np.bincount(i, f[:, 1], n) - np.bincount(j, f[:, 1], n)
         return np.column_stack([Fx, Fy])
 
-    forces(P)
-    best = math.inf
-    for _ in range(reps):
-        t0 = time.perf_counter()
+    picks = np.unique(np.linspace(0, len(frames) - 1, samples).round().astype(int))
+    states = [np.ascontiguousarray(frames[k, :, :2]) for k in picks]
+    forces(states[0])  # warm up
+    t0 = time.perf_counter()
+    for P in states:
         for _stage in range(4):
             forces(P)
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return (time.perf_counter() - t0) / len(states)
 
 
 ROWS = [  # (scenario, N, steps); --quick keeps N <= 1e4
@@ -171,7 +171,7 @@ def main(argv=None) -> int:
             continue
         p = scenario(name, n, steps)
         m = time_compiled(p, args.threads)
-        base = time_numpy_ckdtree(p)
+        base = time_numpy_ckdtree(p, m.pop("frames"))
         results[name, n] = m
         per = m["wall"] / m["steps"]
         print(f"{name:>11} {n:>7} {steps:>5} {m['sensed0']:>6.1f}->{m['sensed1']:<6.1f} "

@@ -1,6 +1,7 @@
 """Command line: argument parsing and I/O only (CONTRACT.md s. 2-4).
 
-Exit codes: 0 = success / verdict ``pass``; 1 = verdict ``fail`` or ``inconclusive``;
+Exit codes: 0 = success / verdict ``pass``; 1 = verdict ``fail`` or ``inconclusive``, or an
+output that could not be written (full disk, file-size limit: one line, no traceback);
 2 = unusable input (one line on stderr naming the field, the value and the rule; no traceback);
 130 = interrupted (Ctrl-C), one line, no traceback.
 """
@@ -8,7 +9,9 @@ Exit codes: 0 = success / verdict ``pass``; 1 = verdict ``fail`` or ``inconclusi
 from __future__ import annotations
 
 import argparse
+import errno
 import json
+import os
 import sys
 from typing import Sequence
 
@@ -52,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
                          help="parameter file (TOML); default: the paper's Fig. 5 set")
     p_check.add_argument("--json", action="store_true",
                          help="print exactly one JSON object (schema cno-analysis/check/1)")
+    _add_quiet(p_check)
 
     p_sim = sub.add_parser(
         "simulate", help="simulate a scenario file",
@@ -63,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_sim.add_argument("--out", default="sim-out", metavar="DIR",
                        help="output directory (default ./sim-out)")
     p_sim.add_argument("--animate", action="store_true", help="also write trajectories.gif")
+    _add_quiet(p_sim)
 
     p_report = sub.add_parser(
         "report", help="write the analysis report of a parameter set",
@@ -76,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_report.add_argument("--out", default="report", metavar="DIR",
                           help="output directory (default ./report), replaced whole: it must be new, "
                                "empty or an earlier report")
+    _add_quiet(p_report)
 
     p_prove = sub.add_parser(
         "prove", help="derive a verdict on every claim of the paper",
@@ -85,7 +91,13 @@ def build_parser() -> argparse.ArgumentParser:
                     "directory.")
     p_prove.add_argument("--json", action="store_true",
                          help="print exactly one JSON object (schema cno-analysis/prove/1)")
+    _add_quiet(p_prove)
     return parser
+
+
+def _add_quiet(p) -> None:
+    p.add_argument("--quiet", "-q", action="store_true",
+                   help="no progress on stderr (it is shown only on a terminal anyway)")
 
 
 def _cmd_check(args) -> int:
@@ -95,7 +107,7 @@ def _cmd_check(args) -> int:
     from .check import run_check
     from .status import PASS
 
-    result = run_check(params, progress=_progress_printer())
+    result = run_check(params, progress=_progress_printer(args))
     if args.json:
         print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
     else:
@@ -121,11 +133,14 @@ def _cmd_simulate(args) -> int:
     params = params_mod.load(args.scenario)  # refuse bad input before the heavy imports
     check_output_dir(args.out, kind="simulate")  # ... and an unusable --out before the run
     from . import step_stability
+    from .outdir import OutputLock
     from .simulate import simulate, write_outputs
 
-    result = simulate(params)
-    step_stability.attach(result)  # the step-size diagnostic runs the analyses' code
-    write_outputs(result, args.out, animate=args.animate)
+    # locked before the run, so that a concurrent run into the same folder is refused at once
+    with OutputLock(args.out) as lock:
+        result = simulate(params, progress=False if args.quiet else None)
+        step_stability.attach(result)  # the step-size diagnostic runs the analyses' code
+        write_outputs(result, args.out, animate=args.animate, lock=lock)
     s = result.summary
 
     def fmt(x):  # pair metrics are null for a single robot
@@ -144,9 +159,10 @@ def _cmd_simulate(args) -> int:
     return EXIT_PASS
 
 
-def _progress_printer():
-    """A progress callback writing to stderr when it is a terminal, else ``None`` (silent)."""
-    if not sys.stderr.isatty():
+def _progress_printer(args=None):
+    """A progress callback writing to stderr when it is a terminal and ``--quiet`` is not given,
+    else ``None`` (silent)."""
+    if getattr(args, "quiet", False) or not sys.stderr.isatty():
         return None
 
     def show(line: str) -> None:
@@ -162,7 +178,7 @@ def _cmd_report(args) -> int:
     from .report.build import build_report
     from .status import PASS
 
-    report = build_report(params, args.out, progress=_progress_printer(),
+    report = build_report(params, args.out, progress=_progress_printer(args),
                           source=args.file)
     failing = [c for c in report.check.checks if c.status != PASS]
     print(f"verdict: {report.check.verdict} ({len(report.check.checks)} checks, "
@@ -174,7 +190,7 @@ def _cmd_report(args) -> int:
 def _cmd_prove(args) -> int:
     from . import prove
 
-    result = prove.run_all(progress=_progress_printer())
+    result = prove.run_all(progress=_progress_printer(args))
     if args.json:
         print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
     else:
@@ -200,7 +216,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if main_thread:
         interrupt.install()
     try:
-        return _COMMANDS[args.command](args)
+        code = _COMMANDS[args.command](args)
+        try:
+            sys.stdout.flush()  # a full stdout (`check > /dev/full`) fails here, not at exit
+        except OSError as exc:
+            if exc.errno not in _WRITE_ERRNOS:
+                raise
+            exc.filename = exc.filename or "standard output"
+            return _cannot_write(args.command, exc)
+        return code
     except InputError as exc:
         print(f"cno-analysis {args.command}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -211,6 +235,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_NOT_PASS
     except KeyboardInterrupt:
         return _interrupted(args.command)
+    except OSError as exc:
+        if exc.errno not in _WRITE_ERRNOS:
+            raise
+        return _cannot_write(args.command, exc)
     except Exception:
         # a library may have turned Ctrl-C into another exception (CasADi, ctypes)
         if interrupt.requested():
@@ -219,6 +247,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if main_thread:
             signal.signal(signal.SIGINT, previous)
+
+
+#: Write failures that are the environment's, not a bug: one line and exit 1.
+_WRITE_ERRNOS = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EIO}
+
+
+def _cannot_write(command: str, exc: OSError) -> int:
+    """A full disk, a file-size limit (``ulimit -f``), a read-only or broken output: one line
+    on stderr, exit 1; stdout is pointed at /dev/null so the interpreter's own final flush
+    does not fail again with a traceback."""
+    where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
+    try:
+        print(f"cno-analysis {command}: cannot write the output: {exc.strerror or exc}{where}",
+              file=sys.stderr)
+    except OSError:
+        pass
+    return EXIT_NOT_PASS
 
 
 def _interrupted(command: str) -> int:

@@ -140,3 +140,150 @@ def check_output_dir(path, *, kind: str, inputs=(), option: str = "--out") -> Pa
                          "written by cno-analysis report); the report replaces its output "
                          "directory whole, so give an empty or new directory")
     return out
+
+
+# --------------------------------------------------------------------------- writer's lock
+
+#: Prefix of every temporary that ``simulate`` leaves next to or inside its output directory
+#: while it writes; anything with it found under the lock is stale (a killed run's).
+SIM_TMP_TAG = ".cno-sim-"
+
+#: Temporaries of earlier versions (one file at a time: ``.<name>.<random>.tmp`` and
+#: ``.trajectories.gif.<random>.tmp.gif``), removed too.
+LEGACY_TMP_NAMES = ("trajectory.npz", "summary.json", "trajectories.png", "spacing.png",
+                    "trajectories.gif")
+
+
+class OutputLock:
+    """An exclusive ``flock`` on an output directory, held while one run writes into it.
+
+    The directory is created if missing (and removed again by :meth:`release` when it was
+    created here and is still empty, so a failed first run leaves nothing behind). A second
+    writer, in this process or another, is refused at once with :class:`InputError`; the lock
+    dies with its process (SIGKILL included), so it is never stale.
+    """
+
+    def __init__(self, path, *, kind: str = "simulate", option: str = "--out"):
+        import fcntl
+
+        self.path = Path(os.fspath(path)).resolve()
+        self.option = option
+        self.kind = kind
+        self.fd = None
+        self.created = False
+        for _ in range(5):
+            try:
+                self.path.mkdir(parents=True)
+                self.created = True
+            except FileExistsError:
+                pass
+            except OSError as exc:
+                raise InputError(f"{option} {os.fspath(path)!r}: cannot create the output "
+                                 f"directory: {exc.strerror or exc}") from None
+            try:
+                fd = os.open(self.path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+            except FileNotFoundError:
+                continue  # swapped away between mkdir and open: try again
+            except OSError as exc:
+                raise InputError(f"{option} {os.fspath(path)!r}: cannot open the output "
+                                 f"directory: {exc.strerror or exc}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                raise InputError(
+                    f"{option} {os.fspath(path)!r}: another cno-analysis {kind} is writing into "
+                    "this directory right now; wait for it to finish or give another --out") \
+                    from None
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self.fd = fd
+                return
+            os.close(fd)  # the directory was swapped while we locked the old one: again
+        raise InputError(f"{option} {os.fspath(path)!r}: the directory keeps being replaced by "
+                         "another writer")
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+        return False
+
+    @property
+    def held(self) -> bool:
+        return self.fd is not None
+
+    def release(self) -> None:
+        """Unlock (idempotent); remove the directory if this lock created it and it is empty."""
+        if self.fd is None:
+            return
+        fd, self.fd = self.fd, None
+        if self.created:
+            try:
+                os.rmdir(self.path)  # only succeeds while empty
+            except OSError:
+                pass
+        os.close(fd)
+
+    def remove_stale_temporaries(self) -> list[Path]:
+        """Delete what killed writers of this directory left: ``.<name>.cno-sim-*`` beside it,
+        ``.cno-sim-*`` and the older per-file temporaries inside it. Safe only under the lock
+        (no live writer of this directory exists). Returns what was removed."""
+        import shutil
+
+        removed = []
+        candidates = []
+        try:
+            candidates += [p for p in self.path.parent.iterdir()
+                           if p.name.startswith(f".{self.path.name}{SIM_TMP_TAG}")]
+        except OSError:
+            pass
+        try:
+            for p in self.path.iterdir():
+                legacy = any(p.name.startswith(f".{n}.") and
+                             (p.name.endswith(".tmp") or p.name.endswith(".tmp.gif"))
+                             for n in LEGACY_TMP_NAMES)
+                if p.name.startswith(SIM_TMP_TAG) or legacy:
+                    candidates.append(p)
+        except OSError:
+            pass
+        for p in candidates:
+            try:
+                if p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p)
+                else:
+                    p.unlink()
+                removed.append(p)
+            except OSError:
+                pass
+        return removed
+
+
+def exchange_directories(a, b) -> bool:
+    """Atomically swap two directories (Linux ``renameat2(RENAME_EXCHANGE)``): afterwards the
+    path ``a`` holds what ``b`` held and vice versa, with no moment where either is missing.
+    Returns False when the system cannot (then nothing changed)."""
+    import ctypes
+    import ctypes.util
+    import errno
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                          ctypes.c_uint]
+    renameat2.restype = ctypes.c_int
+    AT_FDCWD, RENAME_EXCHANGE = -100, 2
+    if renameat2(AT_FDCWD, os.fsencode(os.fspath(a)), AT_FDCWD, os.fsencode(os.fspath(b)),
+                 RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP if hasattr(errno, "ENOTSUP") else -1):
+        return False
+    raise OSError(err, os.strerror(err), os.fspath(a))

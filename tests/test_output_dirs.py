@@ -1,6 +1,7 @@
 """``--out`` of ``report`` and ``simulate``: refused before any work when unusable, a report never
-deletes a directory that is not an earlier report, and ``simulate`` writes its files with
-unique temporaries, the umask's modes and no stale animation."""
+deletes a directory that is not an earlier report, and ``simulate`` leaves one run's complete
+set or the previous one unchanged (interrupted, killed, concurrent, full disk), with the
+umask's modes, no stale animation and no stale temporaries."""
 
 from __future__ import annotations
 
@@ -309,33 +310,40 @@ def test_write_outputs_removes_a_stale_animation_and_keeps_other_files(tmp_path,
     assert sorted(p.name for p in out.iterdir()) == sorted([f.name for f in files] + ["notes.txt"])
 
 
-def test_gif_temporaries_are_unique_and_end_in_gif(tmp_path):
-    target = tmp_path / "trajectories.gif"
-    names = {outputs._temp_path(target, suffix=".tmp.gif") for _ in range(5)}
-    assert len(names) == 5
-    for n in names:
-        assert n.parent == tmp_path and n.name.startswith(".trajectories.gif.")
-        assert n.suffix == ".gif"  # the GIF writer picks the format from the extension
-
-
-def test_two_overlapping_animated_writes_into_one_directory(tmp_path, monkeypatch, tiny_run):
-    # the second write runs while the first is saving its GIF, as two concurrent runs would;
-    # with one fixed temporary name the inner write removed the outer one's file
+def test_the_animation_is_written_under_a_gif_name(tmp_path, monkeypatch, tiny_run):
+    # the GIF writer picks the format from the extension
     from cno_analysis.report import sim_figures
 
-    out = tmp_path / "out"
     seen = []
 
     def save(result, path):
         seen.append(Path(path))
-        Path(path).write_bytes(b"GIF89a" + bytes([len(seen)]))
-        if len(seen) == 1:
+        Path(path).write_bytes(b"GIF89a")
+    monkeypatch.setattr(sim_figures, "save_animation", save)
+    write_outputs(tiny_run, tmp_path / "out", animate=True)
+    assert seen[0].suffix == ".gif" and seen[0].parent != tmp_path / "out"
+    assert (tmp_path / "out" / "trajectories.gif").read_bytes() == b"GIF89a"
+
+
+def test_a_second_writer_into_the_same_directory_is_refused(tmp_path, monkeypatch, tiny_run):
+    # the second write starts while the first is saving its GIF, as two concurrent runs would;
+    # it is refused with a clear message and the first one's set is whole
+    from cno_analysis.report import sim_figures
+
+    out = tmp_path / "out"
+    refused = []
+
+    def save(result, path):
+        Path(path).write_bytes(b"GIF89a first")
+        with pytest.raises(InputError, match="another cno-analysis simulate is writing") as e:
             write_outputs(tiny_run, out, animate=True)
+        refused.append(str(e.value))
     monkeypatch.setattr(sim_figures, "save_animation", save)
     write_outputs(tiny_run, out, animate=True)
-    assert len(seen) == 2 and seen[0] != seen[1]
-    assert (out / "trajectories.gif").read_bytes() == b"GIF89a\x01"  # the last to finish
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    assert len(refused) == 1
+    assert (out / "trajectories.gif").read_bytes() == b"GIF89a first"
+    assert sorted(p.name for p in out.iterdir()) == sorted(outputs.OUTPUT_NAMES)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
 @pytest.mark.parametrize("where", ["spacing", "save_animation"])
@@ -359,7 +367,144 @@ def test_a_failed_or_interrupted_write_leaves_no_temporaries(tmp_path, monkeypat
     out = tmp_path / "out"
     with pytest.raises(KeyboardInterrupt):
         write_outputs(tiny_run, out, animate=True)
+    assert not out.exists()  # created for this run, nothing written: removed again
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+@pytest.fixture
+def earlier_run(tmp_path, tiny_run):
+    """A folder holding a complete earlier run (with its animation), and its bytes."""
+    out = tmp_path / "out"
+    write_outputs(tiny_run, out, animate=True)
+    return out, _snapshot(out)
+
+
+@pytest.mark.parametrize("where", ["spacing", "save_animation", "summary"])
+def test_an_interrupted_write_leaves_the_earlier_run_unchanged(tmp_path, monkeypatch,
+                                                               tiny_run, earlier_run, where):
+    """Ctrl-C while the new set is being written: the folder still holds the earlier set, byte
+    for byte (no new trajectory.npz beside old PNGs), and no temporary anywhere."""
+    from cno_analysis.report import sim_figures
+    out, before = earlier_run
+
+    def interrupt(*a, **k):
+        raise KeyboardInterrupt
+    if where == "summary":
+        monkeypatch.setattr(outputs.json, "dumps", interrupt)
+    else:
+        monkeypatch.setattr(sim_figures, where, interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        write_outputs(tiny_run, out, animate=True)
+    assert _snapshot(out) == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
+
+
+def test_a_new_run_replaces_an_earlier_one_whole(tmp_path, earlier_run):
+    """A folder of an earlier run is swapped for the new set: a new directory (inode), the
+    new files only (the earlier animation gone with a run that has none)."""
+    out, before = earlier_run
+    inode = out.stat().st_ino
+    other = simulate(TINY.replace(scenario={"seed": 7}), progress=False)
+    write_outputs(other, out, animate=False)
+    assert out.stat().st_ino != inode
+    after = _snapshot(out)
+    assert sorted(after) == sorted(set(outputs.OUTPUT_NAMES) - {"trajectories.gif"})
+    assert after["trajectory.npz"] != before["trajectory.npz"]
+    assert json.loads(after["summary.json"])["wall_time_s"] == pytest.approx(
+        sum(json.loads(after["summary.json"])[k]
+            for k in ("setup_time_s", "stepping_time_s", "output_time_s")))
+
+
+_KILLED_WRITER = textwrap.dedent("""
+    import sys, time
+    from pathlib import Path
+    from cno_analysis import params
+    from cno_analysis.report import sim_figures
+    from cno_analysis.simulate import simulate, write_outputs
+    def save(result, path):
+        Path(path).write_bytes(b"GIF89a partial")
+        print("writing", flush=True)
+        time.sleep(60)
+    sim_figures.save_animation = save
+    r = simulate(params.DEFAULT.replace(formation={"n_robots": 3}, scenario={"duration": 0.05}),
+                 progress=False)
+    write_outputs(r, sys.argv[1], animate=True)
+""")
+
+
+def test_sigkill_during_animate_leaves_the_earlier_run_and_a_rerun_cleans_up(tmp_path,
+                                                                            tiny_run,
+                                                                            earlier_run):
+    import signal
+
+    out, before = earlier_run
+    proc = subprocess.Popen([sys.executable, "-c", _KILLED_WRITER, str(out)],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "writing"
+        # while it writes, a concurrent CLI run into the folder is refused before any work
+        r = _cli("simulate", str(ROOT / "examples" / "static.toml"), "--out", str(out))
+        assert r.returncode == 2 and "another cno-analysis simulate" in r.stderr, r.stderr
+        assert r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert _snapshot(out) == before
+    stale = [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    assert stale  # what the killed writer left: its temporary set beside the folder
+    write_outputs(tiny_run, out, animate=False)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        set(outputs.OUTPUT_NAMES) - {"trajectories.gif"})
+
+
+def test_temporaries_of_older_versions_are_removed(tmp_path, tiny_run):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    for name in (".trajectories.gif.abc123.tmp.gif", ".trajectories.png.x1y2.tmp",
+                 ".summary.json.q.tmp"):
+        (out / name).write_bytes(b"partial")
+    write_outputs(tiny_run, out)
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        set(outputs.OUTPUT_NAMES) - {"trajectories.gif"} | {"notes.txt"})
+
+
+def _limited(nbytes):
+    import resource
+
+    def set_limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, nbytes))
+    return set_limit
+
+
+def test_a_file_size_limit_gives_one_line_exit_1_and_keeps_the_earlier_run(tmp_path,
+                                                                           earlier_run):
+    """``ulimit -f``: the write fails with EFBIG (Python ignores SIGXFSZ); one line, exit 1,
+    the earlier run untouched, no temporary."""
+    out, before = earlier_run
+    scenario = tmp_path / "s.toml"
+    scenario.write_text("[formation]\nn_robots = 30\n[scenario]\nduration = 0.3\n")
+    r = subprocess.run([sys.executable, "-m", "cno_analysis", "simulate", str(scenario),
+                        "--out", str(out)], capture_output=True, text=True, timeout=300,
+                       preexec_fn=_limited(20_000))
+    assert r.returncode == 1, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr and r.stderr.strip().count("\n") == 0, r.stderr
+    assert "File too large" in r.stderr
+    assert _snapshot(out) == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+@pytest.mark.parametrize("args", [["check"], ["check", "--json"]])
+def test_check_into_a_full_stdout_gives_one_line_and_exit_1(args):
+    with open("/dev/full", "w") as full:
+        r = subprocess.run([sys.executable, "-m", "cno_analysis", *args], stdout=full,
+                           stderr=subprocess.PIPE, text=True, timeout=300)
+    assert r.returncode == 1, r.stderr
+    assert "Traceback" not in r.stderr and r.stderr.strip().count("\n") == 0, r.stderr
+    assert "No space left on device" in r.stderr
 
 
 def test_write_outputs_refuses_an_empty_path(tiny_run, tmp_path, monkeypatch):

@@ -306,7 +306,7 @@ def test_benchmark_script_runs_at_tiny_sizes():
         p = bench.scenario(name, 30, 2)
         m = bench.time_compiled(p)
         assert m["steps"] == 2 and m["wall"] > 0 and m["stepping"] > 0
-        assert bench.time_numpy_ckdtree(p, reps=1) > 0
+        assert bench.time_numpy_ckdtree(p, m["frames"], samples=2) > 0
 
 
 def test_a_run_loads_none_of_the_analyses():
@@ -320,3 +320,79 @@ def test_a_run_loads_none_of_the_analyses():
                          check=True).stdout.split()
     loaded = {m.split(".")[1] for m in out if "." in m}
     assert loaded <= {"simulate", "model", "errors", "params", "outdir", "status"}, loaded
+
+
+def test_progress_line_starts_before_the_first_step_and_shows_rate_and_eta(capsys):
+    simulate(SHORT, progress=True)
+    err = capsys.readouterr().err
+    first = err.split("\r")[1]
+    assert "  0.0% (0/100 steps)" in first  # drawn before any step is taken
+    last = err.rstrip("\n").split("\r")[-1]
+    assert "(100/100 steps)" in last and "elapsed" in last and "done" in last
+    assert "steps/s" in last and "robot-steps/s" in last
+    assert err.endswith("\n") and err.count("\n") == 1
+
+
+def test_progress_line_shows_an_eta_while_running():
+    import io
+
+    from cno_analysis.simulate.progress import ProgressBar, format_duration
+    buf = io.StringIO()
+    bar = ProgressBar(100, 10, enabled=True, stream=buf)
+    line = bar.line(25, bar.t0 + 5.0)  # 25 steps in 5 s: 75 left at 5 steps/s
+    assert "ETA 0:15" in line and "5 steps/s (50 robot-steps/s)" in line and "0:05 elapsed" in line
+    assert format_duration(3725) == "1:02:05" and format_duration(float("nan")) == "?"
+
+
+def test_progress_line_is_closed_before_an_error_propagates(capsys, monkeypatch):
+    """A failing run ends the progress line with a newline, so the CLI's error (or
+    "interrupted") message starts on its own line."""
+    from cno_analysis.simulate import backends
+
+    calls = []
+    real = backends.CompiledBackend.rk4
+
+    def failing(self, *a):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(self, *a)
+    monkeypatch.setattr(backends.CompiledBackend, "rk4", failing)
+    with pytest.raises(KeyboardInterrupt):
+        simulate(SHORT, progress=True)
+    err = capsys.readouterr().err
+    assert err.startswith("\rsimulate [") and err.endswith("\n") and err.count("\n") == 1
+
+
+def _cli_on_a_terminal(*args):
+    """Run the CLI with stderr on a pseudo-terminal; returns (exit code, what it drew)."""
+    import os
+    import pty
+
+    master, slave = pty.openpty()
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "cno_analysis", *args],
+                                stdout=subprocess.DEVNULL, stderr=slave)
+        os.close(slave)
+        chunks = []
+        while True:
+            try:
+                data = os.read(master, 65536)
+            except OSError:  # EIO: the child closed the terminal
+                break
+            if not data:
+                break
+            chunks.append(data)
+        return proc.wait(), b"".join(chunks).decode(errors="replace")
+    finally:
+        os.close(master)
+
+
+def test_cli_progress_on_a_terminal_and_quiet(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text("[scenario]\nduration = 0.5\n")
+    code, drawn = _cli_on_a_terminal("simulate", str(f), "--out", str(tmp_path / "a"))
+    assert code == 0 and "simulate [" in drawn and "elapsed" in drawn
+    code, drawn = _cli_on_a_terminal("simulate", str(f), "--out", str(tmp_path / "b"),
+                                     "--quiet")
+    assert code == 0 and "simulate [" not in drawn

@@ -264,28 +264,35 @@ def test_thread_count_does_not_change_the_result():
         assert np.array_equal(x, y)
 
 
-def test_pair_kernel_of_the_pair_loop_matches_the_model_and_ignores_its_lane_partner():
-    """The pair loop evaluates the generated pair kernel two pairs at a time (libmvec's exp when
-    available): its f and J equal the model's ``pair_force`` evaluated by CasADi, and a pair's
-    bits do not depend on which pair shares its vector (so not on the thread's share either)."""
+@pytest.mark.parametrize("four", [False, True])
+def test_pair_kernel_of_the_pair_loop_matches_the_model_and_ignores_its_lane_partner(four):
+    """The pair loop evaluates the generated pair kernel two (SSE2) or four (AVX2, where the
+    CPU has it) pairs at a time with libmvec's exp: its f and J equal the model's
+    ``pair_force`` evaluated by CasADi, and a pair's bits do not depend on which pairs share
+    its vector (so not on the thread's share or the chunking either)."""
     from cno_analysis.simulate import compiled
 
     lib = compiled.load()
-    rng = np.random.default_rng(12)
-    d = rng.uniform(-2.0, 2.0, (257, 2))  # odd: the last pair fills both lanes
-    theta = sym.potential_vector(DEFAULT.potential)
-    f, J, _two_lane = lib.pair_values(d, theta)
-    m = d.shape[0]
-    fm, Jm = sym.pair_force().map(m)(d.T, np.tile(np.array(theta)[:, None], (1, m)))
-    fm = np.asarray(fm).T
-    Jm = np.asarray(Jm).reshape(2, m, 2).transpose(1, 0, 2)
-    assert _rel(f, fm) < tol.COMPILED_VS_CASADI
-    assert _rel(J, Jm) < tol.COMPILED_VS_CASADI
-    fr, Jr, _ = lib.pair_values(d[::-1], theta)
-    assert np.array_equal(fr[::-1], f) and np.array_equal(Jr[::-1], J)
-    for i in (0, 1, 100, m - 1):
-        fi, Ji, _ = lib.pair_values(d[i:i + 1], theta)
-        assert np.array_equal(fi[0], f[i]) and np.array_equal(Ji[0], J[i])
+    lanes = lib.set_lanes(four)
+    try:
+        rng = np.random.default_rng(12)
+        d = rng.uniform(-2.0, 2.0, (257, 2))  # not a multiple of 4: the last group is short
+        theta = sym.potential_vector(DEFAULT.potential)
+        f, J, used = lib.pair_values(d, theta)
+        assert used == lanes
+        m = d.shape[0]
+        fm, Jm = sym.pair_force().map(m)(d.T, np.tile(np.array(theta)[:, None], (1, m)))
+        fm = np.asarray(fm).T
+        Jm = np.asarray(Jm).reshape(2, m, 2).transpose(1, 0, 2)
+        assert _rel(f, fm) < tol.COMPILED_VS_CASADI
+        assert _rel(J, Jm) < tol.COMPILED_VS_CASADI
+        fr, Jr, _ = lib.pair_values(d[::-1], theta)
+        assert np.array_equal(fr[::-1], f) and np.array_equal(Jr[::-1], J)
+        for i in (0, 1, 2, 3, 100, m - 1):
+            fi, Ji, _ = lib.pair_values(d[i:i + 1], theta)
+            assert np.array_equal(fi[0], f[i]) and np.array_equal(Ji[0], J[i])
+    finally:
+        lib.set_lanes(True)  # back to the default: the widest the CPU has
 
 
 def test_rk4_step_is_bitwise_the_same_for_any_thread_count_cell_and_memory_budget(monkeypatch):

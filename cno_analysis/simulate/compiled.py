@@ -79,10 +79,10 @@ static inline cno_v2d cno_vsq(cno_v2d x) { return x * x; }
 """
 
 
-def pair_kernel_v2() -> str:
-    """C source of ``cno_pair_force_v2(d0, d1, theta, out)`` (see :data:`V2_PRELUDE`), and
-    ``#define CNO_PAIR_V2 1``; or ``#define CNO_PAIR_V2 0`` when the generated code has a form
-    this mechanical rewrite does not know (then the driver calls the scalar kernel)."""
+def _pair_kernel_body() -> str | None:
+    """The body of the generated ``pair_force`` C with the lanes' type left as ``VEC`` and
+    the broadcast of parameter k as ``BCAST(k)``; None for a construct the rewrite does not
+    know."""
     import re
 
     f = kernels.pair_force()
@@ -96,23 +96,54 @@ def pair_kernel_v2() -> str:
         body = src[src.index(head) + len(head):]
         body = body[:body.index("\n}\n")]
     except ValueError:
-        return "#define CNO_PAIR_V2 0\n"
-    body = body.replace("casadi_real a", "cno_v2d a").replace("  return 0;", "")
+        return None
+    body = body.replace("casadi_real a", "VEC a").replace("  return 0;", "")
     body = re.sub(r"arg\[0\]\? arg\[0\]\[([01])\] : 0", r"d\1[0]", body)
-    body = re.sub(r"arg\[1\]\? arg\[1\]\[([0-3])\] : 0", r"((cno_v2d){th[\1], th[\1]})", body)
+    body = re.sub(r"arg\[1\]\? arg\[1\]\[([0-3])\] : 0", r"BCAST(\1)", body)
     body = re.sub(r"if \(res\[0\]!=0\) res\[0\]\[([01])\]=", r"out[\1]=", body)
     body = re.sub(r"if \(res\[1\]!=0\) res\[1\]\[([0-3])\]=",
                   lambda m: f"out[{2 + int(m.group(1))}]=", body)
-    body = body.replace("casadi_sq(", "cno_vsq(").replace("exp(", "cno_vexp(")
-    # Only locals, the inputs d0, d1, th, the outputs out[0..5], arithmetic and the two helpers
+    body = body.replace("casadi_sq(", "VSQ(").replace("exp(", "VEXP(")
+    # Only locals, the inputs d0, d1, th, the outputs out[0..5], arithmetic and the helpers
     # may remain; anything else (a new CasADi idiom) falls back to the scalar kernel.
-    rest = re.sub(r"\b(a\d+|d[01]|th|out|cno_v2d|cno_vexp|cno_vsq)\b", "", body)
+    rest = re.sub(r"\b(a\d+|d[01]|th|out|VEC|VEXP|VSQ|BCAST)\b", "", body)
     if re.search(r"[A-Za-z_]", rest.replace("e", "").replace("E", "")) or \
             len(set(re.findall(r"out\[(\d)\]=", body))) != 6:
+        return None
+    return body
+
+
+def pair_kernel_v2() -> str:
+    """C source of ``cno_pair_force_v2(d0, d1, theta, out)`` (see :data:`V2_PRELUDE`) and of
+    its four-lane AVX2 twin ``cno_pair_force_v4`` (:data:`V4_PRELUDE`, compiled for AVX2 only
+    inside its own functions and chosen at run time when the CPU has AVX2), with
+    ``#define CNO_PAIR_V2 1``; or ``#define CNO_PAIR_V2 0`` when the generated code has a form
+    this mechanical rewrite does not know (then the driver calls the scalar kernel)."""
+    body = _pair_kernel_body()
+    if body is None:
         return "#define CNO_PAIR_V2 0\n"
-    return (V2_PRELUDE + "static inline void cno_pair_force_v2(const cno_v2d* d0, "
-            "const cno_v2d* d1, const double* th, cno_v2d* out) {\n" + body + "\n}\n"
-            "#define CNO_PAIR_V2 1\n")
+
+    def lanes(vec, n, vexp, vsq, attr):
+        b = body.replace("VEC", vec).replace("VEXP(", vexp + "(").replace("VSQ(", vsq + "(")
+        import re
+        b = re.sub(r"BCAST\(([0-3])\)",
+                   lambda m: "((" + vec + "){" + ", ".join([f"th[{m.group(1)}]"] * n) + "})", b)
+        return (f"static inline {attr}void cno_pair_force_v{n}(const {vec}* d0, "
+                f"const {vec}* d1, const double* th, {vec}* out) {{\n" + b + "\n}\n")
+    return (V2_PRELUDE + lanes("cno_v2d", 2, "cno_vexp", "cno_vsq", "")
+            + V4_PRELUDE + lanes("cno_v4d", 4, "cno_vexp4", "cno_vsq4", "CNO_AVX2 ")
+            + "#define CNO_PAIR_V2 1\n")
+
+
+#: The four-lane twin: AVX2 vectors and libmvec's AVX2 exp, in functions compiled for AVX2 only
+#: (``target("avx2")``: no FMA, so the arithmetic is the generated code's, operation for
+#: operation), called only when the CPU reports AVX2.
+V4_PRELUDE = """#define CNO_AVX2 __attribute__((target("avx2")))
+typedef double cno_v4d __attribute__((vector_size(32)));
+extern cno_v4d _ZGVdN4v_exp(cno_v4d);
+static inline CNO_AVX2 cno_v4d cno_vexp4(cno_v4d x) { return _ZGVdN4v_exp(x); }
+static inline CNO_AVX2 cno_v4d cno_vsq4(cno_v4d x) { return x * x; }
+"""
 
 
 #: OpenMP parallelises the loops over pairs and robots; ``simulate(..., threads=...)`` sets the
@@ -207,12 +238,23 @@ class CompiledKernels:
         lib.cno_pair_values.argtypes = [_ll, _dbl, _dbl, _dbl, _dbl]
         lib.cno_pair_values.restype = ctypes.c_int
         self._pair_values = lib.cno_pair_values
+        try:
+            lib.cno_set_lanes.argtypes = [ctypes.c_int]
+            lib.cno_set_lanes.restype = ctypes.c_int
+            self._set_lanes = lib.cno_set_lanes
+        except AttributeError:  # the scalar build has no vector kernels
+            self._set_lanes = None
+
+    def set_lanes(self, four: bool) -> int:
+        """Test hook: use the four-lane AVX2 pair kernel (where the CPU has AVX2) or the
+        two-lane one; returns the lanes now in use (1 for the scalar build)."""
+        return self._set_lanes(1 if four else 0) if self._set_lanes else 1
 
     def pair_values(self, d: np.ndarray, potential) -> tuple[np.ndarray, np.ndarray, bool]:
         """The pair kernel exactly as the pair loop evaluates it (a test hook).
 
         ``d`` (m, 2) relative positions, ``potential`` [c_a, l_a, c_r, l_r]. Returns
-        ``f`` (m, 2), ``J`` (m, 2, 2) and whether the two-lane kernel was used."""
+        ``f`` (m, 2), ``J`` (m, 2, 2) and the lanes of the kernel used (4, 2 or 1)."""
         d = np.ascontiguousarray(d, dtype=float).reshape(-1, 2)
         m = d.shape[0]
         out = np.zeros((max(m, 1), 6))
@@ -222,7 +264,7 @@ class CompiledKernels:
             raise SimulationError(f"the pair kernel returned error flag {-code}")
         out = out[:m]
         return out[:, :2].copy(), out[:, 2:].reshape(m, 2, 2).transpose(0, 2, 1).copy(), \
-            bool(code)
+            int(code)
 
 
 @functools.cache

@@ -58,6 +58,10 @@
 /* A dense grid (padded by one empty cell on every side) is used while it has at most this many
  * cells; a wider, sparser swarm is hashed instead. */
 #define DENSE_SLOTS(n) (4 * (n) + 64)
+/* Cells have side cell / REACH, so every pair closer than `cell` lies in the
+ * (2 REACH + 1)^2 block around either robot. REACH = 2 scans 6.25 cell^2 instead of 9, but in
+ * five runs per robot instead of three: measured no faster (N = 1e4, 15 and 60 neighbours). */
+#define REACH 1
 /* neighbours evaluated per kernel batch (a robot's row is processed in chunks of this size) */
 #define CHUNK 64
 
@@ -93,14 +97,48 @@ static int thread_id(void) {
 #endif
 }
 
+#if CNO_PAIR_V2
+/* Four pairs per call on AVX2 (a short last group repeats its last pair in the free lanes). */
+static CNO_AVX2 void eval_sensed_v4(const double* cd, long long lo, long long hi,
+                                    const double* theta, double* fJ) {
+  long long e;
+  for (e = lo; e < hi; e += 4) {
+    const long long e1 = e + 1 < hi ? e + 1 : hi - 1, e2 = e + 2 < hi ? e + 2 : hi - 1;
+    const long long e3 = e + 3 < hi ? e + 3 : hi - 1;
+    const cno_v4d d0 = {cd[3 * e], cd[3 * e1], cd[3 * e2], cd[3 * e3]};
+    const cno_v4d d1 = {cd[3 * e + 1], cd[3 * e1 + 1], cd[3 * e2 + 1], cd[3 * e3 + 1]};
+    cno_v4d o[FJ_W];
+    double* oa = fJ + FJ_W * (long long) cd[3 * e + 2];
+    double* ob = fJ + FJ_W * (long long) cd[3 * e1 + 2];
+    double* oc = fJ + FJ_W * (long long) cd[3 * e2 + 2];
+    double* od = fJ + FJ_W * (long long) cd[3 * e3 + 2];
+    int l;
+    cno_pair_force_v4(&d0, &d1, theta, o);
+    for (l = 0; l < FJ_W; ++l) { oa[l] = o[l][0]; ob[l] = o[l][1]; oc[l] = o[l][2]; od[l] = o[l][3]; }
+  }
+}
+
+/* 1 = use the AVX2 kernel (the CPU has AVX2), 0 = the SSE2 one; -1 = not decided yet. */
+static int g_simd4 = -1;
+
+/* Test hook: force the two-lane (0) or, where the CPU allows, the four-lane kernel (1);
+ * returns the kernel now in use (2 or 4 lanes). */
+CASADI_SYMBOL_EXPORT int cno_set_lanes(int four) {
+  g_simd4 = four && __builtin_cpu_supports("avx2");
+  return g_simd4 ? 4 : 2;
+}
+#endif
+
 /* The pair kernel on the compacted entries e = lo .. hi-1 of cd = (dx, dy, p): f and J of pair p
- * into fJ + FJ_W p. Returns a kernel error flag (0). */
+ * into fJ + FJ_W p. Returns a kernel error flag (0). A pair's values depend only on its own d
+ * (libmvec computes every lane independently), not on the pairs sharing its vector. */
 static int eval_sensed(const double* cd, long long lo, long long hi, const double* theta,
                        double* fJ) {
   long long e;
 #if CNO_PAIR_V2
-  /* Two pairs per call (an odd last pair fills both lanes); a lane's values depend only on its
-   * own d, so the pairing (which follows the thread's share) does not change any result. */
+  if (g_simd4 < 0) g_simd4 = __builtin_cpu_supports("avx2");  /* same answer in every thread */
+  if (g_simd4) { eval_sensed_v4(cd, lo, hi, theta, fJ); return 0; }
+  /* Two pairs per call (an odd last pair fills both lanes). */
   for (e = lo; e < hi; e += 2) {
     const long long e2 = e + 1 < hi ? e + 1 : e;
     const cno_v2d d0 = {cd[3 * e], cd[3 * e2]}, d1 = {cd[3 * e + 1], cd[3 * e2 + 1]};
@@ -120,7 +158,7 @@ static int eval_sensed(const double* cd, long long lo, long long hi, const doubl
     double* out = fJ + FJ_W * (long long) cd[3 * e + 2];
     d[0] = cd[3 * e]; d[1] = cd[3 * e + 1];
     res[0] = out; res[1] = out + 2;
-    if (cno_pair_force(arg, res, iw, w, 0)) return 11;
+    if (cno_pair_force(arg, res, iw, w, 0)) return ERR_PAIR;
   }
   return 0;
 #endif
@@ -128,14 +166,18 @@ static int eval_sensed(const double* cd, long long lo, long long hi, const doubl
 
 /* Test hook: the pair kernel as the pair phase evaluates it, on m relative positions d (m, 2)
  * with the potential par[0..3]; out (m, 6) = f0, f1, J00, J10, J01, J11; cd: 3 m doubles.
- * Returns 1 when the two-lane kernel is compiled in, 0 for the scalar one, < 0 on error. */
+ * Returns the lanes of the kernel used (4 AVX2, 2 SSE2, 1 scalar), < 0 on error. */
 CASADI_SYMBOL_EXPORT int cno_pair_values(long long m, const double* d, const double* par,
                                          double* out, double* cd) {
   long long e;
   const double theta[4] = {par[0], par[1], par[2], par[3]};
   for (e = 0; e < m; ++e) { cd[3 * e] = d[2 * e]; cd[3 * e + 1] = d[2 * e + 1]; cd[3 * e + 2] = (double) e; }
   if (eval_sensed(cd, 0, m, theta, out)) return -11;
-  return CNO_PAIR_V2;
+#if CNO_PAIR_V2
+  return g_simd4 ? 4 : 2;
+#else
+  return 1;
+#endif
 }
 
 
@@ -269,16 +311,16 @@ static inline long long bucket_of(const cno_ctx* c, long long cx, long long cy) 
 }
 
 /* Phase 0: the cell list at positions q (work-shared; ends with a barrier). Dense mode when
- * the cells' bounding box, padded by one cell, has at most nslots cells: then a robot's 3 x 3
- * block is three runs of three consecutive slots and no cell check is needed; otherwise the
+ * the cells' bounding box, padded by REACH cells, has at most nslots cells: then a robot's
+ * block is 2 REACH + 1 runs of consecutive slots and no cell check is needed; otherwise the
  * cells are hashed into nb buckets and a candidate's own cell is compared. */
 static void build_cells(cno_ctx* c, const double* q) {
   const long long n = c->n;
   long long i;
 #pragma omp for schedule(static)
   for (i = 0; i < n; ++i) {
-    c->cx[i] = cell_coord(q[3 * i], c->cell);
-    c->cy[i] = cell_coord(q[3 * i + 1], c->cell);
+    c->cx[i] = cell_coord(q[3 * i], c->cell / REACH);
+    c->cy[i] = cell_coord(q[3 * i + 1], c->cell / REACH);
   }
 #pragma omp single
   {
@@ -287,14 +329,15 @@ static void build_cells(cno_ctx* c, const double* q) {
       x0 = c->cx[i] < x0 ? c->cx[i] : x0; x1 = c->cx[i] > x1 ? c->cx[i] : x1;
       y0 = c->cy[i] < y0 ? c->cy[i] : y0; y1 = c->cy[i] > y1 ? c->cy[i] : y1;
     }
-    /* (x1 - x0 + 3) (y1 - y0 + 3) without overflow: compare each side first */
+    /* the box padded by REACH empty cells on every side, without overflow: each side first */
     c->dense = (x1 - x0 < c->nslots && y1 - y0 < c->nslots
-                && (double) (x1 - x0 + 3) * (double) (y1 - y0 + 3) <= (double) c->nslots);
+                && (double) (x1 - x0 + 1 + 2 * REACH) * (double) (y1 - y0 + 1 + 2 * REACH)
+                   <= (double) c->nslots);
     if (c->dense) {
-      c->gx0 = x0; c->gy0 = y0; c->gw = x1 - x0 + 3;
-      nslots = c->gw * (y1 - y0 + 3);
+      c->gx0 = x0; c->gy0 = y0; c->gw = x1 - x0 + 1 + 2 * REACH;
+      nslots = c->gw * (y1 - y0 + 1 + 2 * REACH);
       for (i = 0; i < n; ++i)
-        c->bucket[i] = (c->cy[i] - y0 + 1) * c->gw + (c->cx[i] - x0 + 1);
+        c->bucket[i] = (c->cy[i] - y0 + REACH) * c->gw + (c->cx[i] - x0 + REACH);
     } else {
       nslots = c->nb;
       for (i = 0; i < n; ++i) c->bucket[i] = bucket_of(c, c->cx[i], c->cy[i]);
@@ -376,7 +419,8 @@ static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const
     double* L = c->lin + LIN_W * i;
     if (c->err) continue;
     if (c->dense) {
-      /* three runs of three consecutive cells: every entry is in the block. Branch-free:
+      /* 2 REACH + 1 runs of 2 REACH + 1 consecutive cells: every entry is in the block.
+       * Branch-free:
        * every candidate is written to the chunk and kept (cnt advances) only when sensed, so
        * the cut-off test is not a mispredicted branch (robot i itself counts as r^2 = inf). */
       const long long slot = c->bucket[i], gw = c->gw;
@@ -384,10 +428,10 @@ static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const
       const double* restrict sy = c->sy;
       const int* restrict sj = c->sj;
       const long long* restrict bs = c->bstart;
-      for (dy = -1; dy <= 1; ++dy) {
-        const long long k1 = bs[slot + dy * gw + 2];
+      for (dy = -REACH; dy <= REACH; ++dy) {
+        const long long k1 = bs[slot + dy * gw + REACH + 1];
         long long k;
-        for (k = bs[slot + dy * gw - 1]; k < k1; ++k) {
+        for (k = bs[slot + dy * gw - REACH]; k < k1; ++k) {
           const double ex = xi - sx[k], ey = yi - sy[k];
           const int j = sj[k];
           const double rr = j == i ? INFINITY : ex * ex + ey * ey;
@@ -402,8 +446,8 @@ static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const
         }
       }
     } else {
-      for (dy = -1; dy <= 1; ++dy) {
-        for (dx = -1; dx <= 1; ++dx) {
+      for (dy = -REACH; dy <= REACH; ++dy) {
+        for (dx = -REACH; dx <= REACH; ++dx) {
           const long long ccx = cx + dx, ccy = cy + dy;
           const long long bk = bucket_of(c, ccx, ccy);
           long long k;

@@ -29,6 +29,10 @@ f(d) = d (2 c_r / l_r e^{-r^2/l_r} - 2 c_a / l_a e^{-r^2/l_a}) of (eq. 7) vector
 step, nothing else (no Jacobian, no tracking law, no RK4 update), so it flatters the baseline.
 The ratio compiled / baseline (whole run) is printed per row.
 
+It also times the compiled RK4 step alone at the initial state (fixed state, no set-up, no
+Python glue; best of 5), on 1 and 2 threads: the speed at the start density, apart from the
+neighbour growth of the run and from the wall time other jobs take.
+
 Goals (issue 12): >= 5e5 robot-steps/s at N = 1e4 for ``fig5`` and ``spread``; N = 1e5 runs to
 the end in < 2 GiB (peak resident memory printed); p <= 1.1.
 """
@@ -143,6 +147,29 @@ def time_numpy_ckdtree(p, frames: np.ndarray, samples: int = 10) -> float:
     return (time.perf_counter() - t0) / len(states)
 
 
+def time_step_only(p, threads: int, reps: int = 5) -> tuple[float, float]:
+    """(wall, CPU) seconds of one compiled RK4 step at the scenario's initial state, in the
+    engine's Morton order; best of 5 rounds of ``reps`` steps."""
+    from cno_analysis.simulate.backends import CompiledBackend, make_par
+    from cno_analysis.simulate.engine import spatial_order
+    q = initial_state(p, np.random.default_rng(np.random.SeedSequence(p.scenario.seed).spawn(2)[0]))
+    q = np.ascontiguousarray(q[spatial_order(q[:, :2], p.potential.sensing_distance, False)])
+    n = q.shape[0]
+    be = CompiledBackend(make_par(p), n, threads)
+    so = np.zeros(n)
+    rot = np.ascontiguousarray(np.column_stack([np.ones(n), np.zeros(n)]))
+    ref3 = np.zeros((3, 4))
+    be.rk4(q, DT, ref3, so, rot)
+    wall = cpu = math.inf
+    for _ in range(5):
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(reps):
+            be.rk4(q, DT, ref3, so, rot)
+        wall = min(wall, (time.perf_counter() - t0) / reps)
+        cpu = min(cpu, (time.process_time() - c0) / reps)
+    return wall, cpu
+
+
 ROWS = [  # (scenario, N, steps); --quick keeps N <= 1e4
     ("fig5", 1_000, 30), ("fig5", 10_000, 30), ("fig5", 100_000, 30),
     ("spread", 10_000, 30), ("spread", 20_000, 30),
@@ -178,6 +205,14 @@ def main(argv=None) -> int:
               f"{per:>9.4g} {n / per:>13.4g} {n * m['steps'] / m['stepping']:>14.4g} "
               f"{n * m['steps'] / m['cpu']:>13.4g} {n / base:>13.4g} {base / per:>6.1f}x",
               flush=True)
+    print("\nthe compiled RK4 step alone at the initial state (best of 5):")
+    for name in ("fig5", "spread"):
+        p = scenario(name, 10_000, 1)
+        for thr in (1, 2):
+            wall, cpu = time_step_only(p, thr)
+            print(f"{name:>11} {10_000:>7} {thr} thread(s): {wall:.4g} s/step wall, "
+                  f"{1e4 / wall:.3g} robot-steps/s; {1e4 / cpu:.3g} robot-steps per CPU-s",
+                  flush=True)
     fit = [n for n in (1_000, 10_000, 100_000) if ("fig5", n) in results]
     if len(fit) >= 2:
         x = np.log([float(n) for n in fit])

@@ -307,6 +307,7 @@ def test_benchmark_script_runs_at_tiny_sizes():
         m = bench.time_compiled(p)
         assert m["steps"] == 2 and m["wall"] > 0 and m["stepping"] > 0
         assert bench.time_numpy_ckdtree(p, m["frames"], samples=2) > 0
+        assert all(x > 0 for x in bench.time_step_only(p, 1, reps=1))
 
 
 def test_a_run_loads_none_of_the_analyses():

@@ -2,8 +2,10 @@
 
 Public index; the work is in private modules, one job each: ``engine`` (the loop),
 ``backends`` / ``compiled`` / ``kernels`` / ``driver.c`` (the right-hand side, from the CasADi
-model), ``neighbours``, ``references``, ``obstacles``, ``metrics``, ``outputs``,
-``tolerances``. This package never imports :mod:`cno_analysis.certify`.
+model; the neighbour search is in the C), ``neighbours`` (the same pairs in Python),
+``references``, ``obstacles``, ``metrics``, ``progress``, ``outputs``, ``tolerances``. This
+package imports only the model, never the analyses (certify, formation, closed_loop,
+tracking); the RK4 step-size diagnostic is :mod:`cno_analysis.step_stability`.
 """
 
 from .engine import DIVERGED, OK, SimulationResult, simulate

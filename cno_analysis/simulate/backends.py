@@ -1,12 +1,14 @@
 """Two evaluations of the same closed-loop right-hand side: compiled C and CasADi's VM.
 
 Both follow the same sequence (driver.c documents it): pass 1 sums the pair force (eq. 7) over
-the sensed listed pairs; stage A gives P_d (eq. 10) and each robot's velocity (eq. 3, 4); pass 2
+the pairs closer than s_d, found afresh at every evaluation (compiled: a cell list in C;
+CasADi: a k-d tree); stage A gives P_d (eq. 10) and each robot's velocity (eq. 3, 4); pass 2
 sums dF_i/dt = sum_j J(P_i - P_j)(Pdot_i - Pdot_j); stage C applies (eq. 4) with the exact
 feed-forward and (eq. 3). The compiled path folds stages A and C into one evaluation of
 ``stage_lin`` (w is affine in the rates; see :func:`kernels.stage_lin`), the CasADi backend
-applies ``stage_a`` and ``stage_c`` as written, so their agreement also checks that split. In leader mode robot 0 tracks the reference with F_0 = 0 and the
-others take P_0, Pdot_0 as their P_r, P_r_dot.
+applies ``stage_a`` and ``stage_c`` as written, so their agreement also checks that split.
+In leader mode robot 0 tracks the reference with F_0 = 0 and the others take P_0, Pdot_0 as
+their P_r, P_r_dot.
 
 ``CompiledBackend`` calls the C library of :mod:`cno_analysis.simulate.compiled`;
 ``CasadiBackend`` evaluates the same Functions mapped over pairs and robots (slow, compiler-free),

@@ -3,8 +3,9 @@
 :func:`simulate` integrates the closed loop with classical fixed-step RK4 (or, for small runs,
 scipy's ``solve_ivp`` as a second integrator), records the trajectory and returns a
 :class:`SimulationResult`. The per-step glue lives here (reference evaluation, obstacle
-switches, neighbour-list upkeep, divergence checks, recording); the right-hand side is one of
-the backends of :mod:`cno_analysis.simulate.backends`.
+switches, divergence checks, metrics, recording, the progress line, the timing split); the
+right-hand side, with its neighbour search, is one of the backends of
+:mod:`cno_analysis.simulate.backends`.
 """
 
 from __future__ import annotations
@@ -65,9 +66,13 @@ class SimulationResult:
     failed_step, failed_robot : int
         Where a diverged run stopped (-1 otherwise).
     warnings : list of str
-        ``scenario.dt`` beyond RK4's stability limits at the final configuration
-        (:mod:`cno_analysis.simulate.step_stability`), or a duration that is not a whole
-        number of steps; ``simulate`` prints them on stderr.
+        A duration that is not a whole number of steps; :func:`cno_analysis.step_stability.attach`
+        adds ``scenario.dt`` beyond RK4's stability limits at the final configuration. The CLI
+        prints them on stderr.
+    neighbour_builds : int
+        Cell-list builds (one per evaluation of the right-hand side).
+    final_reference : ndarray, shape (4,)
+        P_r and dP_r/dt at the last sample (for the step-size diagnostic).
     """
 
     t: np.ndarray
@@ -210,7 +215,8 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
     reference : callable, optional
         ``t -> (P_r (2,), P_r_dot (2,))``, overriding ``params.reference``.
     progress : bool, optional
-        Progress bar on stderr; ``None`` shows it only when stderr is a terminal.
+        Progress line on stderr (:mod:`.progress`: elapsed time, rate, ETA); ``None`` shows it
+        only when stderr is a terminal.
     backend : {"compiled", "casadi"}
         ``"compiled"``: C code generated from the CasADi model (needs a C compiler);
         ``"casadi"``: the same Functions evaluated by CasADi (slow, no compiler).
@@ -229,7 +235,8 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
     Returns
     -------
     SimulationResult
-        ``status`` is ``"diverged"`` when the state became non-finite or left
+        ``summary["step_stability"]`` is None (the diagnostic runs the analyses' code: see
+        :func:`cno_analysis.step_stability.attach`). ``status`` is ``"diverged"`` when the state became non-finite or left
         ``|x|, |y| <= DIVERGENCE_BOUND``; the frames up to the last good state are kept and the
         message names the step and the robot.
 
@@ -289,8 +296,7 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
 
     if threads is None:
         # Results are bitwise identical for any thread count (docs/simulator.md), so large swarms
-        # use both cores by default: measured 5.8e5 vs 3.5e5 robot-steps/s at N = 1e4 on an idle
-        # 2-core machine (benchmarks/bench_simulate.py --threads2).
+        # use both cores by default (benchmarks/bench_simulate.py --threads 1 / 2).
         default = min(2, os.cpu_count() or 1) if n >= PARALLEL_FROM_N else 1
         env = os.environ.get("CNO_ANALYSIS_THREADS", str(default))
         try:

@@ -201,9 +201,16 @@ def test_committed_h_stable_report_regenerates():
         a = {k: v for k, v in _numbers(fresh[key]).items() if not any(s in k for s in skip)}
         b = {k: v for k, v in _numbers(committed[key]).items() if not any(s in k for s in skip)}
         _close(a, b, 1e-6)
-    a = _numbers(simulate(p, progress=False).summary)
+    from cno_analysis import step_stability
+
+    run = simulate(p, progress=False)
+    step_stability.attach(run)  # as the report does
+    a = _numbers(run.summary)
     b = _numbers(committed["report"]["sections"]["scenario"]["data"]["summary"])
-    a.pop(".wall_time_s"), b.pop(".wall_time_s")
+    # wall times, and their split (summary keys added after these reports were committed)
+    for d in (a, b):
+        for k in [k for k in d if k.endswith("_time_s")]:
+            d.pop(k)
     _close(a, b, 1e-9)
 
 

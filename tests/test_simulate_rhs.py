@@ -306,8 +306,10 @@ def test_rk4_step_is_bitwise_the_same_for_any_thread_count_cell_and_memory_budge
     so, rot = no_obstacle(n)
     ref3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
     got = []
+    # budget 0: no row stores its J; 6000 bytes: the first rows of each thread do, later ones
+    # (and a row that does not fit) evaluate J again
     for threads, budget, cell in ((1, None, None), (2, None, None), (3, None, None),
-                                  (2, 0, None), (1, 0, None), (2, None, 3.0), (1, 0, 3.0)):
+                                  (2, 0, None), (1, 6000, None), (2, None, 3.0), (1, 0, 3.0)):
         if budget is not None:
             monkeypatch.setattr(tol, "ROW_JACOBIAN_BUDGET_BYTES", budget)
         be = CompiledBackend(make_par(p), n, threads=threads, cell=cell)

@@ -193,7 +193,8 @@ typedef struct {
   long long n, nb;           /* robots, buckets (a power of two >= 2 n) */
   unsigned shift;            /* 64 - log2(nb): the hash's top bits pick the bucket */
   double cell;               /* cell side: max(s_d, 2 robot_radius), may be inf */
-  long long J_budget;        /* doubles of J storage per thread */
+  long long J_budget;        /* doubles of J storage, all threads together */
+  long long J_thread;        /* this call's share of it per thread */
   long long *cx, *cy, *bucket, *bstart, *rowstart, *rowJ;
   int *rowlen, *rowthr;
   /* the robots sorted by bucket (structure of arrays): position, cell, index */
@@ -370,7 +371,7 @@ static void flush_chunk(cno_ctx* c, row_buffer* b, const double* cd, const int* 
   long long e;
   if (eval_chunk(cd, cnt, theta, fJ)) { c->err = ERR_PAIR; return; }
   if (grow_j(b, cnt)) { c->err = ERR_MEMORY; return; }
-  if (*store && !grow_J(b, 4 * cnt, c->J_budget)) { *store = 0; b->used_J = J0; }
+  if (*store && !grow_J(b, 4 * cnt, c->J_thread)) { *store = 0; b->used_J = J0; }
   {
     /* locals, so that the stores below do not make the compiler reload the buffer state */
     int* restrict js = b->j + b->used_j;
@@ -580,12 +581,14 @@ static void count_pairs(cno_ctx* c) {
 }
 
 static int prepare(cno_ctx* c) {
-  c->err = 0;
 #ifdef _OPENMP
-  return ensure_buffers(c, omp_get_max_threads());
+  const int nt = omp_get_max_threads();
 #else
-  return ensure_buffers(c, 1);
+  const int nt = 1;
 #endif
+  c->err = 0;
+  c->J_thread = c->J_budget / nt;
+  return ensure_buffers(c, nt);
 }
 
 /* One evaluation of the closed-loop right-hand side at state q.

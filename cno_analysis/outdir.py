@@ -1,9 +1,12 @@
-"""Checking an output directory (``--out``) before any work is done.
+"""Output directories (``--out``): checked before any work, locked while written.
 
 ``report`` replaces its output directory whole, so it must refuse any directory that holds
-something other than an earlier report; ``simulate`` replaces its files one by one, so any
-writable directory will do. Both commands call :func:`check_output_dir` before computing
-anything, so a bad ``--out`` fails at once, not after the whole run.
+something other than an earlier report; ``simulate`` swaps in its whole set when the directory
+holds only an earlier run, and otherwise replaces its own files and keeps the others, so any
+writable directory will do (:mod:`cno_analysis.simulate.outputs`). Both commands call
+:func:`check_output_dir` before computing anything, so a bad ``--out`` fails at once, not after
+the whole run. :class:`OutputLock` keeps a second writer out of a directory being written, and
+:func:`exchange_directories` swaps two directories atomically.
 """
 
 from __future__ import annotations
@@ -14,7 +17,8 @@ from pathlib import Path
 
 from .errors import InputError
 
-__all__ = ["check_output_dir", "is_report_dir", "current_umask", "REPORT_FILES_SCHEMA"]
+__all__ = ["check_output_dir", "is_report_dir", "current_umask", "REPORT_FILES_SCHEMA",
+           "OutputLock", "exchange_directories", "SIM_TMP_TAG"]
 
 #: ``schema`` of the ``report.json`` that marks a directory as written by ``report``.
 REPORT_FILES_SCHEMA = "cno-analysis/check/1"
@@ -76,7 +80,8 @@ def check_output_dir(path, *, kind: str, inputs=(), option: str = "--out") -> Pa
     kind : {"report", "simulate"}
         ``"report"`` replaces the directory whole, so it must be new, empty or an earlier
         report, must not be the current directory or one of its ancestors and must not hold any
-        of ``inputs``. ``"simulate"`` replaces files one by one: any writable directory will do.
+        of ``inputs``. ``"simulate"`` keeps files that are not its own: any writable directory
+        will do.
     inputs : iterable of path
         Files the run reads (the parameter file).
     option : str

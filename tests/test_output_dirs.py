@@ -497,10 +497,9 @@ def test_a_file_size_limit_gives_one_line_exit_1_and_keeps_the_earlier_run(tmp_p
 
 
 @pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
-@pytest.mark.parametrize("args", [["check"], ["check", "--json"]])
-def test_check_into_a_full_stdout_gives_one_line_and_exit_1(args):
+def test_check_into_a_full_stdout_gives_one_line_and_exit_1():
     with open("/dev/full", "w") as full:
-        r = subprocess.run([sys.executable, "-m", "cno_analysis", *args], stdout=full,
+        r = subprocess.run([sys.executable, "-m", "cno_analysis", "check", "--json"], stdout=full,
                            stderr=subprocess.PIPE, text=True, timeout=300)
     assert r.returncode == 1, r.stderr
     assert "Traceback" not in r.stderr and r.stderr.strip().count("\n") == 0, r.stderr

@@ -114,7 +114,9 @@ static CNO_AVX2 void eval_sensed_v4(const double* cd, long long lo, long long hi
     double* od = fJ + FJ_W * (long long) cd[3 * e3 + 2];
     int l;
     cno_pair_force_v4(&d0, &d1, theta, o);
-    for (l = 0; l < FJ_W; ++l) { oa[l] = o[l][0]; ob[l] = o[l][1]; oc[l] = o[l][2]; od[l] = o[l][3]; }
+    for (l = 0; l < FJ_W; ++l) {
+      oa[l] = o[l][0]; ob[l] = o[l][1]; oc[l] = o[l][2]; od[l] = o[l][3];
+    }
   }
 }
 
@@ -171,7 +173,9 @@ CASADI_SYMBOL_EXPORT int cno_pair_values(long long m, const double* d, const dou
                                          double* out, double* cd) {
   long long e;
   const double theta[4] = {par[0], par[1], par[2], par[3]};
-  for (e = 0; e < m; ++e) { cd[3 * e] = d[2 * e]; cd[3 * e + 1] = d[2 * e + 1]; cd[3 * e + 2] = (double) e; }
+  for (e = 0; e < m; ++e) {
+    cd[3 * e] = d[2 * e]; cd[3 * e + 1] = d[2 * e + 1]; cd[3 * e + 2] = (double) e;
+  }
   if (eval_sensed(cd, 0, m, theta, out)) return -11;
 #if CNO_PAIR_V2
   return g_simd4 ? 4 : 2;
@@ -250,7 +254,8 @@ CASADI_SYMBOL_EXPORT cno_ctx* cno_ctx_new(long long n, double cell, long long J_
   c->qs = (double*) malloc(6 * m * sizeof(double));
   c->k = (double*) malloc(12 * m * sizeof(double));
   if (!c->cx || !c->cy || !c->bucket || !c->bstart || !c->rowstart || !c->rowJ || !c->rowlen
-      || !c->rowthr || !c->sx || !c->sy || !c->scx || !c->scy || !c->sj || !c->Pdot || !c->lin || !c->Pdtmp || !c->outtmp || !c->qs
+      || !c->rowthr || !c->sx || !c->sy || !c->scx || !c->scy || !c->sj || !c->Pdot
+      || !c->lin || !c->Pdtmp || !c->outtmp || !c->qs
       || !c->k) {
     cno_ctx_free(c);
     return 0;

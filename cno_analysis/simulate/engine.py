@@ -236,7 +236,8 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
     -------
     SimulationResult
         ``summary["step_stability"]`` is None (the diagnostic runs the analyses' code: see
-        :func:`cno_analysis.step_stability.attach`). ``status`` is ``"diverged"`` when the state became non-finite or left
+        :func:`cno_analysis.step_stability.attach`). ``status`` is ``"diverged"`` when the
+        state became non-finite or left
         ``|x|, |y| <= DIVERGENCE_BOUND``; the frames up to the last good state are kept and the
         message names the step and the robot.
 

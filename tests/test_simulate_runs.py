@@ -6,6 +6,8 @@ from __future__ import annotations
 import ast
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -226,14 +228,25 @@ def test_fig5_flocks_at_the_origin():
     assert r.summary["final_min_spacing"] > 0.1  # arranged: no two robots on top of each other
 
 
-def test_simulate_package_never_imports_certify():
+def test_simulate_package_imports_only_the_model_of_the_toolkit():
+    """The witness must not run the code it tests: no import of the analyses (certify,
+    formation, closed_loop, tracking, the step-size diagnostic) from cno_analysis/simulate/."""
+    allowed = {"errors", "params", "model", "outdir", "interrupt", "report"}
     for f in (ROOT / "cno_analysis" / "simulate").glob("*.py"):
         tree = ast.parse(f.read_text())
         for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom):
-                assert "certify" not in (node.module or ""), f
+            if isinstance(node, ast.ImportFrom) and node.level >= 2:
+                top = (node.module or "").split(".")[0]
+                names = [top] if top else [a.name for a in node.names]
+                assert set(names) <= allowed, (f.name, node.module, names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                mod = node.module or ""
+                assert not mod.startswith("cno_analysis.") or \
+                    mod.split(".")[1] in allowed | {"simulate"}, (f.name, mod)
             elif isinstance(node, ast.Import):
-                assert all("certify" not in a.name for a in node.names), f
+                for a in node.names:
+                    assert not a.name.startswith("cno_analysis.") or \
+                        a.name.split(".")[1] in allowed | {"simulate"}, (f.name, a.name)
 
 
 def test_progress_bar_goes_to_stderr_only_when_asked(capsys):
@@ -282,13 +295,105 @@ def test_spatial_reordering_of_large_swarms_is_invisible(monkeypatch, leader):
 
 
 def test_benchmark_script_runs_at_tiny_sizes():
-    """benchmarks/bench_simulate.py cannot rot: its three methods run (timings not checked)."""
+    """benchmarks/bench_simulate.py cannot rot: its scenarios, the compiled timing and the
+    numpy + cKDTree baseline (whose force formula it checks against the model) run."""
     import importlib.util
     spec = importlib.util.spec_from_file_location("bench_simulate",
                                                   ROOT / "benchmarks" / "bench_simulate.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    assert all(x > 0 for x in bench.time_compiled(30, 2))
-    assert bench.time_python_loop(8, 1) > 0
-    assert bench.time_all_pairs_numpy(8, 1) > 0
-    assert all(x > 0 for x in bench.time_step_only(30, 1))
+    for name in ("fig5", "spread", "short-range", "h_stable"):
+        p = bench.scenario(name, 30, 2)
+        m = bench.time_compiled(p)
+        assert m["steps"] == 2 and m["wall"] > 0 and m["stepping"] > 0
+        assert bench.time_numpy_ckdtree(p, m["frames"], samples=2) > 0
+        assert all(x > 0 for x in bench.time_step_only(p, 1, reps=1))
+
+
+def test_a_run_loads_none_of_the_analyses():
+    """At run time too: simulating loads no module of the analyses (a fresh interpreter)."""
+    code = ("import sys\n"
+            "from cno_analysis.params import DEFAULT\n"
+            "from cno_analysis.simulate import simulate\n"
+            "simulate(DEFAULT.replace(scenario={'duration': 0.05}), progress=False)\n"
+            "print(' '.join(sorted(m for m in sys.modules if m.startswith('cno_analysis'))))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    loaded = {m.split(".")[1] for m in out if "." in m}
+    assert loaded <= {"simulate", "model", "errors", "params", "outdir", "status"}, loaded
+
+
+def test_progress_line_starts_before_the_first_step_and_shows_rate_and_eta(capsys):
+    simulate(SHORT, progress=True)
+    err = capsys.readouterr().err
+    first = err.split("\r")[1]
+    assert "  0.0% (0/100 steps)" in first  # drawn before any step is taken
+    last = err.rstrip("\n").split("\r")[-1]
+    assert "(100/100 steps)" in last and "elapsed" in last and "done" in last
+    assert "steps/s" in last and "robot-steps/s" in last
+    assert err.endswith("\n") and err.count("\n") == 1
+
+
+def test_progress_line_shows_an_eta_while_running():
+    import io
+
+    from cno_analysis.simulate.progress import ProgressBar, format_duration
+    buf = io.StringIO()
+    bar = ProgressBar(100, 10, enabled=True, stream=buf)
+    line = bar.line(25, bar.t0 + 5.0)  # 25 steps in 5 s: 75 left at 5 steps/s
+    assert "ETA 0:15" in line and "5 steps/s (50 robot-steps/s)" in line and "0:05 elapsed" in line
+    assert format_duration(3725) == "1:02:05" and format_duration(float("nan")) == "?"
+
+
+def test_progress_line_is_closed_before_an_error_propagates(capsys, monkeypatch):
+    """A failing run ends the progress line with a newline, so the CLI's error (or
+    "interrupted") message starts on its own line."""
+    from cno_analysis.simulate import backends
+
+    calls = []
+    real = backends.CompiledBackend.rk4
+
+    def failing(self, *a):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(self, *a)
+    monkeypatch.setattr(backends.CompiledBackend, "rk4", failing)
+    with pytest.raises(KeyboardInterrupt):
+        simulate(SHORT, progress=True)
+    err = capsys.readouterr().err
+    assert err.startswith("\rsimulate [") and err.endswith("\n") and err.count("\n") == 1
+
+
+def _cli_on_a_terminal(*args):
+    """Run the CLI with stderr on a pseudo-terminal; returns (exit code, what it drew)."""
+    import os
+    import pty
+
+    master, slave = pty.openpty()
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "cno_analysis", *args],
+                                stdout=subprocess.DEVNULL, stderr=slave)
+        os.close(slave)
+        chunks = []
+        while True:
+            try:
+                data = os.read(master, 65536)
+            except OSError:  # EIO: the child closed the terminal
+                break
+            if not data:
+                break
+            chunks.append(data)
+        return proc.wait(), b"".join(chunks).decode(errors="replace")
+    finally:
+        os.close(master)
+
+
+def test_cli_progress_on_a_terminal_and_quiet(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text("[scenario]\nduration = 0.5\n")
+    code, drawn = _cli_on_a_terminal("simulate", str(f), "--out", str(tmp_path / "a"))
+    assert code == 0 and "simulate [" in drawn and "elapsed" in drawn
+    code, drawn = _cli_on_a_terminal("simulate", str(f), "--out", str(tmp_path / "b"),
+                                     "--quiet")
+    assert code == 0 and "simulate [" not in drawn

@@ -236,3 +236,18 @@ def test_extreme_gain_ratios_are_proved_or_inconclusive_quickly():
     assert adversary.simulation_out_of_budget(
         dataclasses.replace(DEFAULT.tracking, k=1e3, gamma=1e-3)) is not None
     assert adversary.simulation_out_of_budget(DEFAULT.tracking) is None
+
+
+def test_periodic_bang_bang_strategies_stay_below_the_certificate():
+    # a short run of the numerical optimiser over periodic bang-bang strategies on the full
+    # unicycle (tracking/adversary.optimise_periodic; the long search is
+    # benchmarks/bench_adversary.py), without feed-forward (exact feed-forward's worst case is
+    # the pass-through, checked below and above)
+    tr = dataclasses.replace(DEFAULT.tracking, feedforward="none")
+    best = adversary.optimise_periodic(tr, 1.0, starts=1, max_evals=6, seed=1)
+    assert math.isfinite(best["limsup_rho"]) and best["evaluations"] >= 6
+    assert best["limsup_rho"] <= checks.certified_bound(tr, 1.0).d
+    # flee-and-charge as a periodic strategy reproduces the pass-through worst case
+    r = adversary.periodic_run(DEFAULT.tracking, 1.0, [0.0, math.pi], 1.0)
+    assert r <= bounds.passthrough_worst_case(5.0, 5.0)[0] * (1 + 1e-6)
+    assert r >= 0.99 * bounds.passthrough_worst_case(5.0, 5.0)[0]

@@ -383,3 +383,97 @@ def passthrough_run(tracking, W: float, *, cycles: int = 3, q0=(0.0, 0.0, 0.0),
         z = sol.y[:, -1].copy()
     return {"limsup_rho": max(peaks[1:] or peaks), "peaks": peaks,
             "limsup_dphi": max(dphis[1:] or dphis)}
+
+
+# ----------------------------------------------------------------------------- periodic search
+
+
+def periodic_run(tracking, W: float, psis, period: float, *, cycles: int = 6,
+                 q0=(0.0, 0.0, 0.0), P0=(0.3, 0.0)) -> float:
+    """lim sup rho (max over the last half of ``cycles``) on the full closed loop (eq. 3-4)
+    under a time-periodic bang-bang target: for period / len(psis) at a time it holds the
+    direction ``psis[j]`` relative to the bearing, u = W (cos psi e + s(rho) sin psi e_perp).
+
+    s(rho) = min(1, rho / rho_s), rho_s = 0.05 W / gamma, turns the sideways part off near the
+    robot (still |u| <= W): there u_perp / rho would make the loop too stiff to integrate, and
+    the target passes straight through instead (its position mirrored through the robot, as in
+    :func:`passthrough_run`), keeping its world direction (psi + pi relative to the flipped
+    bearing) for the rest of the segment. -inf when an integration fails.
+    """
+    from scipy.integrate import solve_ivp
+
+    f = closed_loop()
+    gains, ff = _gains(tracking)
+    eps = 1e-6 * max(W, 1e-12) / tracking.gamma
+    rho_s = 0.05 * W / tracking.gamma
+
+    def rhs(t, z, psi):
+        e = z[3:] - z[:2]
+        r = math.hypot(e[0], e[1])
+        if r <= 0:
+            return np.zeros(5)
+        eh = e / r
+        ep = np.array([-eh[1], eh[0]])
+        u = W * (math.cos(psi) * eh + min(1.0, r / rho_s) * math.sin(psi) * ep)
+        return np.concatenate([np.asarray(f(z[:3], z[3:], u, gains, ff)[0]).ravel(), u])
+
+    def arrive(t, z, psi):
+        return math.hypot(z[3] - z[0], z[4] - z[1]) - eps
+    arrive.terminal, arrive.direction = True, -1
+
+    z = np.concatenate([np.asarray(q0, float), np.asarray(P0, float)])
+    seg = period / len(psis)
+    worst = -math.inf
+    for cyc in range(cycles):
+        for psi in psis:
+            t0 = 0.0
+            passes = 0
+            while t0 < seg:
+                sol = solve_ivp(rhs, (t0, seg), z, args=(float(psi),), events=arrive,
+                                rtol=1e-8, atol=1e-11, method="DOP853")
+                if not sol.success:
+                    return -math.inf
+                z = sol.y[:, -1].copy()
+                if cyc >= cycles // 2:
+                    worst = max(worst, float(np.max(np.hypot(sol.y[3] - sol.y[0],
+                                                             sol.y[4] - sol.y[1]))))
+                t0 = sol.t[-1]
+                if sol.status == 1:
+                    # the target passes through the robot and keeps its world direction for
+                    # the rest of the segment: relative to the flipped bearing that is psi + pi
+                    z[3:] = 2 * z[:2] - z[3:]
+                    psi = psi + math.pi
+                    passes += 1
+                    if passes > 100:           # a Zeno-like chatter: give up on this strategy
+                        return -math.inf
+    return worst
+
+
+def optimise_periodic(tracking, W: float, *, segments: int = 3, starts: int = 2,
+                      max_evals: int = 30, seed: int = 0) -> dict:
+    """A numerical optimiser over periodic bang-bang target strategies (:func:`periodic_run`):
+    Nelder-Mead on (psi_1..psi_m, log period) from ``starts`` random starts, maximising the
+    simulated lim sup rho. Returns {"limsup_rho", "psis", "period", "evaluations"}."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(seed)
+    base = 1.0 / min(tracking.k, tracking.gamma)
+    best = {"limsup_rho": -math.inf, "psis": None, "period": None}
+    count = [0]
+
+    def period_of(x):
+        return base * math.exp(float(np.clip(x, -2.0, 2.0)))
+
+    def neg(x):
+        count[0] += 1
+        v = periodic_run(tracking, W, x[:-1], period_of(x[-1]))
+        return -v if math.isfinite(v) else 1e9
+
+    for _ in range(starts):
+        x0 = np.concatenate([rng.uniform(-math.pi, math.pi, segments), [rng.uniform(-1, 1)]])
+        res = minimize(neg, x0, method="Nelder-Mead", options={"maxfev": max_evals})
+        if -res.fun > best["limsup_rho"]:
+            best = {"limsup_rho": float(-res.fun), "psis": [float(v) for v in res.x[:-1]],
+                    "period": period_of(res.x[-1])}
+    best["evaluations"] = count[0]
+    return best

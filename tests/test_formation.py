@@ -370,7 +370,9 @@ def test_sparse_factorisation_path(monkeypatch):
     tau = 1.0 + float(np.abs(H).sum(axis=1).max())        # Gershgorin: H + tau I is SPD
     b = np.random.default_rng(1).normal(size=H.shape[0])
     dense = E._cholesky(H.toarray(), tau)
-    monkeypatch.setattr(E, "DENSE_FACTOR_MAX", 0)
+    from cno_analysis.formation import spectrum as spm
+
+    monkeypatch.setattr(spm, "DENSE_FACTOR_MAX", 0)
     sparse = E._cholesky(H, tau)
     assert dense is not None and sparse is not None
     np.testing.assert_allclose(sparse(b), dense(b), rtol=1e-10, atol=1e-14)

@@ -118,7 +118,9 @@ def test_soft_fig5_formations_are_not_passed_as_strict_minima(n, n_starts, kind)
     sec = formation_section(p, eq)
     check, _ = closed_loop.assess_closed_loop(p, sec.data)
     status = {c.name: c.status for c in sec.checks}
-    assert sec.data["stability"] == kind, sec.data["stability_evidence"]
+    # which of the two undecided kinds depends on the exact point a start ends at (the
+    # diverse starts of issue 11 reach the N = 24 point itself: degenerate); neither passes
+    assert sec.data["stability"] in ("unresolved", "degenerate"), sec.data["stability_evidence"]
     assert status["formation.equilibrium"] == INCONCLUSIVE
     assert check.status == INCONCLUSIVE
 
@@ -152,10 +154,11 @@ def test_unconverged_formation_reports_no_spacing():
 def test_lanczos_spectrum_agrees_with_the_dense_one(monkeypatch):
     # the sparse path (above DENSE_SPECTRUM_MAX unknowns) was untested: compare on N = 40
     from cno_analysis.formation import equilibrium as eqm
+    from cno_analysis.formation import spectrum as spm
 
     eq = eqm.solve_equilibrium(params.DEFAULT.potential, 40, 0.5, (0.0, 0.0))
     dense = eqm.hessian_spectrum(eq.positions, params.DEFAULT.potential, 0.5, (0.0, 0.0))
-    monkeypatch.setattr(eqm, "DENSE_SPECTRUM_MAX", 20)
+    monkeypatch.setattr(spm, "DENSE_SPECTRUM_MAX", 20)
     lanczos = eqm.hessian_spectrum(eq.positions, params.DEFAULT.potential, 0.5, (0.0, 0.0))
     assert lanczos.method.startswith("Lanczos") and dense.method == "dense eigvalsh"
     assert lanczos.max_eigenvalue == pytest.approx(dense.max_eigenvalue, rel=1e-8)
@@ -167,12 +170,12 @@ def test_lanczos_spectrum_agrees_with_the_dense_one(monkeypatch):
 def test_an_undetermined_sparse_spectrum_leaves_the_stability_unresolved(monkeypatch, failure):
     import scipy.sparse.linalg as spla
 
-    from cno_analysis.formation import equilibrium as eqm
+    from cno_analysis.formation import spectrum as spm
     from cno_analysis.formation.checks import formation_section
 
-    monkeypatch.setattr(eqm, "DENSE_SPECTRUM_MAX", 20)
+    monkeypatch.setattr(spm, "DENSE_SPECTRUM_MAX", 20)
     if failure == "no_inertia":     # LDL^T does not prove H + tau I positive definite
-        monkeypatch.setattr(eqm, "_cholesky", lambda H, tau: None)
+        monkeypatch.setattr(spm, "_cholesky", lambda H, tau: None)
     else:
         def stuck(*args, **kwargs):
             raise spla.ArpackNoConvergence("no convergence", np.zeros(0), np.zeros((0, 0)))

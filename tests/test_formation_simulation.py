@@ -77,7 +77,11 @@ def test_catastrophic_n50_equilibria_are_a_degenerate_family():
     P = sim.state[-1, :, :2]
     phi_sim = E.phi_terms(P, p.potential, 0.5, hessian=False).value
     medians, radii, phis = [], [], []
-    for start in E.initial_configurations(50, p.potential, 3, 7):
+    from cno_analysis.formation.search import compact_starts
+
+    # compact random discs, as a swarm starts (the diverse starts of the search include
+    # lattices at other scales, which all land in one corner of the family)
+    for start in compact_starts(50, p.potential, 6, 7):   # 6 samples of the family
         m = E.minimize_phi(start, p.potential, 0.5)
         assert m.success, m.message
         medians.append(E.spacing_stats(m.positions).median_nearest_spacing)

@@ -1,10 +1,17 @@
 """N-robot formation equilibria of (eq. 10), their Hessians, Fig. 3 and scalability.
 
-Public index; the work is in the submodules:
+Public index; the work is in the submodules, one method each:
 
-- :mod:`.equilibrium`: Phi, its exact gradient and sparse Hessian from the CasADi model,
-  multi-start local minimisation, spacing statistics, Hessian spectrum, pairs at the cut-off.
-- :mod:`.closed_forms`: N = 2, N = 3 and alpha1 -> inf references.
+- :mod:`.phi`: Phi, its exact gradient and sparse Hessian from the CasADi model, and the
+  continuous energy Phi_c (pair energies shifted by -u(s_d)).
+- :mod:`.local`: one local solve (L-BFGS, shifted Newton, the smooth active set).
+- :mod:`.cutoff`: rest points with pairs on the sensing cut-off (KKT active set, multipliers,
+  one-sided stability), and the pairs near the cut-off.
+- :mod:`.search`: diverse starts, basin hopping and the stop rule of the multi-start search.
+- :mod:`.spectrum`: Hessian inertia (dense, shift-invert Lanczos, LDL^T); :mod:`.stats`.
+- :mod:`.budget`: the wall-clock budget every iterative stage obeys.
+- :mod:`.equilibrium`: the lowest stable rest formation and its evidence.
+- :mod:`.closed_forms`: N = 2, 3, 4 (with and without the cut-off) and alpha1 -> inf references.
 - :mod:`.fig3`: the basin map of the paper's Fig. 3.
 - :mod:`.scalability`: H-stability classification and spacing-vs-N curves.
 - :mod:`.checks`: the ``formation`` and ``scalability`` sections of ``check``.

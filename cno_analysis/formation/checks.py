@@ -8,20 +8,27 @@ its minimum pair distance against 2 ``robot_radius`` (safe separation) and its s
 ``catastrophic``) with a short spacing-vs-N curve at the configured alpha1 and s_d as evidence.
 
 A solve that does not reach its residual tolerance makes its check ``inconclusive``, never
-``pass``.
+``pass``; so does one cut short by its time budget (:data:`FORMATION_BUDGET_S`,
+:data:`SCALABILITY_BUDGET_S`), with the reason in the detail.
 """
 
 from __future__ import annotations
 
-
 from ..status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 from . import equilibrium as eqm
 from . import scalability as scl
+from . import spectrum as spm
+from .budget import Budget
 
 __all__ = ["CHECK_NS", "formation_section", "scalability_section", "check_section"]
 
 #: Robot counts of the curve ``check`` computes (kept short: ``check`` must stay quick).
 CHECK_NS = (2, 5, 10, 20, 30, 50)
+#: Wall-clock budgets of the two sections (issue 11: ``check`` under 3 s median, never above
+#: 15 s for n_robots <= 50, with ~1.5 s for the other analyses). A search cut short by its budget
+#: keeps what it found; an unfinished solve is ``inconclusive`` with the reason.
+FORMATION_BUDGET_S = 6.0
+SCALABILITY_BUDGET_S = 4.0
 #: The smallest Hessian eigenvalue counts as resolved when one Newton step from the reported
 #: equilibrium changes it by at most this fraction (the solve stops at a residual, not at the
 #: exact stationary point, and a soft mode's eigenvalue moves with it).
@@ -38,7 +45,7 @@ def _newton_step_spectrum(eq: eqm.Equilibrium, pot, alpha1, reference):
 
     P = eq.positions
     n = P.shape[0]
-    if 2 * n > eqm.DENSE_SPECTRUM_MAX:
+    if 2 * n > spm.DENSE_SPECTRUM_MAX:
         return None, None
     t = eqm.phi_terms(P, pot, alpha1, reference, sparse=False)
     H = t.hessian.toarray() if hasattr(t.hessian, "toarray") else np.asarray(t.hessian)
@@ -90,19 +97,30 @@ def formation_section(params, eq: eqm.Equilibrium | None = None) -> CheckSection
     pot = params.potential
     n = f.n_robots
     if eq is None:
-        eq = eqm.solve_equilibrium(pot, n, f.alpha1, _reference(params), seed=params.scenario.seed)
+        eq = eqm.solve_equilibrium(pot, n, f.alpha1, _reference(params), seed=params.scenario.seed,
+                                   budget=Budget(FORMATION_BUDGET_S, "formation"))
     need = 2.0 * f.robot_radius
     stats = eq.spacing
     known = eq.success and n >= 2   # numbers of an unconverged solve are not reported
     # every converged descent is a formation the swarm can settle in, not only the lowest
     found = [r["min_spacing"] for r in eq.starts
              if r.get("status") == eqm.CONVERGED and r.get("min_spacing") is not None
-             and not r.get("negative_eigenvalues")]   # a saddle is no resting formation
+             and not r.get("negative_eigenvalues")   # a saddle is no resting formation
+             and r.get("stability") != "saddle"]
     worst_found = min(found, default=stats.min_spacing)
     safe = (bool(n < 2 or min(stats.min_spacing, worst_found) >= need)
             if (eq.success or n < 2) else None)
-    kind, kind_why = (classify_minimum(eq, pot, f.alpha1, _reference(params)) if eq.success
-                      else ("unresolved", "not converged"))
+    if not eq.success:
+        kind, kind_why = "unresolved", "not converged"
+    elif eq.kind == "on-cutoff":
+        # one-sided test of the cut-off solve (multipliers strictly inside (0, J), reduced
+        # Hessian on the tangent space); the KKT solve converges quadratically, so no re-check
+        kind, kind_why = eq.stability, eq.stability_evidence
+    else:
+        kind, kind_why = classify_minimum(eq, pot, f.alpha1, _reference(params))
+    resting = [m for m in eq.minima if m["stability"] != "saddle"]
+    lowest = min(resting or eq.minima, key=lambda m: m["phi_continuous"], default=None)
+    tightest = min(resting or eq.minima, key=lambda m: m["min_spacing"], default=None)
     data = {
         "n_robots": n,
         "min_spacing": stats.min_spacing if known else None,
@@ -129,6 +147,16 @@ def formation_section(params, eq: eqm.Equilibrium | None = None) -> CheckSection
         "distinct_minima": eq.distinct_minima,
         "worst_found_min_spacing": worst_found if known else None,
         "positions": eq.positions.tolist(),
+        "kind": eq.kind if eq.success else None,
+        "phi_continuous": eq.phi_continuous,
+        "contacts": eq.contacts,
+        "contact_jump": eq.contact_jump,
+        "minima": eq.minima,
+        "n_minima_found": len(eq.minima),
+        "lowest_minimum": lowest,
+        "smallest_spacing_minimum": tightest,
+        "search_stopped": eq.search_stopped,
+        "wall_time_s": eq.wall_time_s,
     }
     checks = []
     if not eq.success:
@@ -136,9 +164,14 @@ def formation_section(params, eq: eqm.Equilibrium | None = None) -> CheckSection
                             f"equilibrium of (eq. 10) for N = {n} not found: {eq.message}"))
         return CheckSection("formation", data, checks)
     spec = eq.spectrum
-    spec_txt = (f"Hessian of Phi: {spec.negative} negative, {spec.zero} zero, {spec.positive} "
-                f"positive eigenvalues after projecting {spec.projected} symmetry mode(s); "
+    what = ("Lagrangian Hessian on the cut-off tangent space" if eq.kind == "on-cutoff"
+            else "Hessian of Phi")
+    spec_txt = (f"{what}: {spec.negative} negative, {spec.zero} zero, {spec.positive} "
+                f"positive eigenvalues after projecting {spec.projected} mode(s); "
                 f"smallest {spec.min_eigenvalue:.3g}") if spec else "no spectrum"
+    where = (f"{len(eq.contacts)} pair(s) rest exactly on the cut-off s_d = "
+             f"{pot.sensing_distance:g} (kind on-cutoff)" if eq.kind == "on-cutoff"
+             else "no pair on the cut-off (kind interior)")
     status = {"strict_minimum": PASS, "saddle": FAIL}.get(kind, INCONCLUSIVE)
     verdict_txt = {"strict_minimum": "a strict local minimum of Phi",
                    "saddle": "a saddle of Phi, not a minimum",
@@ -147,7 +180,7 @@ def formation_section(params, eq: eqm.Equilibrium | None = None) -> CheckSection
                                  "residual"}[kind]
     checks.append(Check(
         "formation.equilibrium", status,
-        f"N = {n}, alpha1 = {f.alpha1:g}: ||grad Phi||_inf = {eq.residual:.2g} "
+        f"N = {n}, alpha1 = {f.alpha1:g}: {where}; residual {eq.residual:.2g} "
         f"(<= {eq.tolerance:.2g}); {spec_txt}; {kind_why}; {verdict_txt}"))
     if n >= 2:
         worst = min(stats.min_spacing, worst_found)
@@ -157,7 +190,8 @@ def formation_section(params, eq: eqm.Equilibrium | None = None) -> CheckSection
             f"{'>=' if safe else '<'} 2 robot_radius = {need:.4g} at N = {n} (lowest-Phi "
             f"equilibrium {stats.min_spacing:.4g}, mean nearest-neighbour spacing "
             f"{stats.mean_nearest_spacing:.4g}; {len(found)} of {len(eq.starts)} starts "
-            f"converged to minima; other local minima may exist)"))
+            f"converged to resting formations, {len(resting)} distinct; search stopped: "
+            f"{eq.search_stopped}; other local minima may exist)"))
     return CheckSection("formation", data, checks)
 
 
@@ -167,7 +201,8 @@ def scalability_section(params, ns=CHECK_NS) -> CheckSection:
     h = scl.h_stability(params.potential)
     n_list = sorted(set(ns) | {f.n_robots}) if f.n_robots <= 200 else list(ns)
     curve = scl.spacing_curve(params.potential, f.alpha1, n_list, reference=_reference(params),
-                              seed=params.scenario.seed)
+                              seed=params.scenario.seed,
+                              budget=Budget(SCALABILITY_BUDGET_S, "scalability curve"))
     need = 2.0 * f.robot_radius
     unsafe_n = curve.first_unsafe(need)
     data = {"h_stable": h.h_stable, "verdict": h.verdict, **{
@@ -195,10 +230,12 @@ def scalability_section(params, ns=CHECK_NS) -> CheckSection:
         checks = [Check("scalability.h_stability", FAIL,
                         f"catastrophic ({h.case}): {h.reason}; the energy per robot is "
                         f"unbounded below, so spacing collapses as N grows{shrink}{unsafe}")]
-    bad = [p.n_robots for p in curve.points if p.status != eqm.CONVERGED]
+    bad = [p for p in curve.points if p.status != eqm.CONVERGED]
     if bad:
+        why = "; ".join(f"N = {p.n_robots}: {p.reason}" for p in bad[:3] if p.reason)
         checks.append(Check("scalability.curve", INCONCLUSIVE,
-                            f"equilibria not converged for N = {bad}"))
+                            f"equilibria not converged for N = {[p.n_robots for p in bad]}"
+                            + (f" ({why})" if why else "")))
     return CheckSection("scalability", data, checks)
 
 

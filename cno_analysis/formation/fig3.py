@@ -22,7 +22,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..model import numeric as num
-from .equilibrium import _eval_pairs
+from .phi import _eval_pairs
 
 __all__ = ["NEIGHBOURS", "PAPER_POINT", "START_REGION", "Endpoint", "BasinMap", "basin_map",
            "settle"]

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..model import numeric as num
 from . import equilibrium as eqm
+from .budget import Budget
 
 __all__ = [
     "SCALABLE",
@@ -205,6 +206,10 @@ def h_stability(potential) -> HStability:
                       fmin, B, witness, cut, cut_reason)
 
 
+#: Starts added for an N whose single start did not converge.
+CURVE_EXTRA_STARTS = 2
+
+
 @dataclass(frozen=True)
 class CurvePoint:
     """One equilibrium of a spacing-vs-N curve."""
@@ -218,6 +223,9 @@ class CurvePoint:
     residual: float
     tolerance: float
     wall_time_s: float
+    #: "interior" / "on-cutoff" (pairs resting at s_d); why a point did not converge
+    kind: str = "interior"
+    reason: str = ""
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -263,7 +271,7 @@ class SpacingCurve:
 
 def spacing_curve(potential, alpha1: float, ns=DEFAULT_NS, *, pull: bool = True,
                   cutoff: bool = True, reference=(0.0, 0.0), seed: int = 0,
-                  n_starts: int | None = 1, progress=None) -> SpacingCurve:
+                  n_starts: int | None = 1, progress=None, budget=None) -> SpacingCurve:
     """Equilibrium spacing for each N in ``ns``.
 
     Parameters
@@ -278,16 +286,31 @@ def spacing_curve(potential, alpha1: float, ns=DEFAULT_NS, *, pull: bool = True,
         Multi-start settings of :func:`~.equilibrium.solve_equilibrium`.
     progress : callable, optional
         Called with each finished :class:`CurvePoint`.
+    budget : Budget, optional
+        Wall-clock limit for the whole curve, shared out evenly over the N still to do; a point
+        cut short is ``not_converged`` with the reason.
     """
     pot = potential if cutoff else dataclasses.replace(potential, sensing_distance=math.inf)
     a1 = alpha1 if pull else math.inf
     curve = SpacingCurve(pull, cutoff, a1, pot.sensing_distance)
-    for n in ns:
+    ns = list(ns)
+    for k, n in enumerate(ns):
+        share = None
+        if budget is not None:
+            share = Budget(max(budget.remaining(), 0.0) / (len(ns) - k), budget.what)
         eq = eqm.solve_equilibrium(pot, int(n), a1, reference, seed=seed, n_starts=n_starts,
-                                   spectrum=False)
+                                   spectrum=False, budget=share)
+        if not eq.success and n_starts is not None and (share is None or not share.expired()):
+            # one start can drain to a point the solver cannot settle (a jammed cut-off
+            # packing): the next starts of the same search, within what is left of the share
+            eq = eqm.solve_equilibrium(pot, int(n), a1, reference, seed=seed,
+                                       n_starts=n_starts + CURVE_EXTRA_STARTS, spectrum=False,
+                                       budget=share)
+        reason = "" if eq.success else eq.message
         pt = CurvePoint(int(n), eq.status, eq.spacing.min_spacing,
                         eq.spacing.mean_nearest_spacing, eq.spacing.median_nearest_spacing,
-                        eq.spacing.radius, eq.residual, eq.tolerance, eq.wall_time_s)
+                        eq.spacing.radius, eq.residual, eq.tolerance, eq.wall_time_s,
+                        eq.kind, reason[:400])
         curve.points.append(pt)
         if progress is not None:
             progress(pt)

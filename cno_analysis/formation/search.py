@@ -1,0 +1,316 @@
+"""The search for the resting formations of (eq. 10): diverse starts, basin hopping, a stop rule.
+
+One local minimisation finds the rest point its start drains to. A swarm can settle in any
+stable one, so the search looks for all that matter: the lowest (by the continuous energy Phi_c,
+the function the closed loop decreases, ``proofs/formation.md`` s. 6) and the one with the
+smallest spacing (safe separation). Starts, in this order (:func:`diverse_starts`):
+
+1. at each length scale the problem sets -- the pair spacing r* (Theorem 1), the N = 2 rest
+   spacing under the pull (A(s) = 1/(4 alpha1)), 0.95 s_d and s_d, the pull radius
+   sqrt(2 alpha1 c) at which the pull energy equals the pair energy scale c, sqrt(l_a),
+   sqrt(l_r) -- a hexagonal patch, a regular polygon (N >= 3), a polygon around one robot and a
+   random cloud of that density;
+2. stacked subsets: the robots split into k = 1, 2, 3 piles on a polygon (a pile is a rest
+   point by symmetry; the piles split when that is not stable);
+3. seeded random clouds at the scales above;
+4. basin hopping: random kicks of 1/3 of the nearest spacing from the lowest minimum found.
+
+:func:`search_minima` stops when ``patience`` starts in a row found no new minimum (after at
+least ``min_starts``), at ``max_starts``, or when the :class:`~.budget.Budget` is half spent
+(the rest is kept for the spectra).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .budget import Budget
+from .closed_forms import ring_spacing
+from .local import LocalMinimum, minimize_phi, reference_spacing
+from .stats import spacing_stats
+
+__all__ = ["SMALL_N", "SMALL_N_STARTS", "length_scales", "diverse_starts", "initial_configurations",
+           "compact_starts",
+           "Minimum", "SearchResult", "search_minima", "search_limits"]
+
+#: Swarms up to this size get the full search and each distinct minimum its spectrum.
+SMALL_N = 50
+#: The former fixed number of starts for small swarms (kept as the default minimum).
+SMALL_N_STARTS = 16
+#: Two minima are the same when Phi_c agrees to PHI_RTOL (relative to max(1, |Phi_c|)) and the
+#: smallest spacing to SPACING_RTOL: solves stop at relative residual 1e-8, which moves Phi_c
+#: by ~1e-16 relative (second order) and positions by ~1e-8 / lambda_min; distinct formations
+#: of the sets tried differ by > 1e-4 in Phi_c.
+PHI_RTOL = 1e-7
+#: Largest share of the search budget one start may use.
+START_SHARE = 0.15
+SPACING_RTOL = 1e-4
+
+
+def search_limits(n: int) -> tuple[int, int, int]:
+    """(min_starts, max_starts, patience) for N robots: a full search up to SMALL_N robots (a
+    start costs ~2 ms at N = 3 and ~30 ms at N = 50 here), a few starts above."""
+    if n <= 10:
+        return 12, 40, 8
+    if n <= SMALL_N:
+        return 8, 20, 6
+    if n <= 100:
+        return 4, 4, 4
+    return (2, 2, 2) if n <= 400 else (1, 1, 1)
+
+
+def length_scales(potential, alpha1: float) -> list[float]:
+    """The distinct length scales of the problem (see the module docstring), largest last."""
+    out = [reference_spacing(potential)]
+    from ..pair import closed_form_spacing
+
+    r_star = closed_form_spacing(potential)
+    if r_star:
+        out.append(r_star)
+    if math.isfinite(alpha1):
+        s2 = ring_spacing(potential, 1.0 / (4.0 * alpha1))
+        if s2:
+            out.append(s2)
+        out.append(math.sqrt(2.0 * alpha1 * max(potential.c_a, potential.c_r)))
+    s_d = potential.sensing_distance
+    if math.isfinite(s_d):
+        out += [0.95 * s_d, s_d]
+    out += [math.sqrt(potential.l_a), math.sqrt(potential.l_r)]
+    scales: list[float] = []
+    for a in out:
+        if math.isfinite(a) and a > 0 and all(abs(a - b) > 0.05 * b for b in scales):
+            scales.append(a)
+    return scales
+
+
+def _hex_lattice(n: int, spacing: float) -> np.ndarray:
+    m = int(math.ceil(math.sqrt(n))) + 3
+    a, b = np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1))
+    pts = np.column_stack([(a + 0.5 * b).ravel(), (b * math.sqrt(3) / 2).ravel()]) * spacing
+    order = np.argsort(np.einsum("ij,ij->i", pts, pts), kind="stable")
+    return pts[order[:n]]
+
+
+def _polygon(k: int, side: float) -> np.ndarray:
+    if k == 1:
+        return np.zeros((1, 2))
+    radius = side / (2.0 * math.sin(math.pi / k))
+    ang = 2 * math.pi * np.arange(k) / k
+    return radius * np.column_stack([np.cos(ang), np.sin(ang)])
+
+
+def _cloud(rng, n: int, spacing: float) -> np.ndarray:
+    rad = 0.5 * spacing * math.sqrt(max(n, 2)) * np.sqrt(rng.uniform(size=n))
+    ang = rng.uniform(0, 2 * math.pi, size=n)
+    return np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
+
+
+def diverse_starts(n: int, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
+                   seed: int = 0):
+    """Yield ``(label, start)`` in the order of the module docstring (random clouds forever)."""
+    rng = np.random.default_rng(seed)
+    pr = np.asarray(reference, dtype=float).reshape(1, 2)
+    scales = length_scales(potential, alpha1)
+
+    def jit(a):
+        return 1e-3 * a * rng.standard_normal((n, 2))
+
+    for a in scales:
+        yield f"hex lattice, spacing {a:.4g}", pr + _hex_lattice(n, a) + jit(a)
+        if n >= 3:
+            yield f"{n}-gon, side {a:.4g}", pr + _polygon(n, a) + jit(a)
+        yield f"random cloud, spacing {a:.4g}", pr + _cloud(rng, n, a)
+        if n >= 5:
+            yield (f"{n - 1}-gon around one robot, side {a:.4g}",
+                   pr + np.vstack([np.zeros((1, 2)), _polygon(n - 1, a)]) + jit(a))
+    for k in (1, 2, 3):
+        if k >= n:
+            break
+        a = scales[0]
+        piles = _polygon(k, a)
+        yield (f"{k} pile(s) of stacked robots, side {a:.4g}",
+               pr + piles[np.arange(n) % k] + jit(a))
+    while True:
+        a = scales[int(rng.integers(len(scales)))]
+        yield f"random cloud, spacing {a:.4g}", pr + _cloud(rng, n, a * rng.uniform(0.5, 1.5))
+
+
+def compact_starts(n: int, potential, n_starts: int, seed: int,
+                   reference=(0.0, 0.0)) -> list[np.ndarray]:
+    """The search's former starts: a jittered hexagonal patch at the pair spacing r*, then
+    uniform random discs of about the same density (kept for experiments that sample the
+    minima near a compact start)."""
+    rng = np.random.default_rng(seed)
+    s0 = min(reference_spacing(potential), 0.9 * potential.sensing_distance)
+    pr = np.asarray(reference, dtype=float)
+    starts = [pr + _hex_lattice(n, s0) + 0.01 * s0 * rng.standard_normal((n, 2))]
+    radius = 0.5 * s0 * math.sqrt(max(n, 2))
+    for _ in range(n_starts - 1):
+        rad = radius * np.sqrt(rng.uniform(size=n))
+        ang = rng.uniform(0, 2 * math.pi, size=n)
+        starts.append(pr + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)]))
+    return starts
+
+
+def initial_configurations(n: int, potential, n_starts: int, seed: int,
+                           reference=(0.0, 0.0), alpha1: float = math.inf) -> list[np.ndarray]:
+    """The first ``n_starts`` of :func:`diverse_starts` (positions only)."""
+    gen = diverse_starts(n, potential, alpha1, reference, seed=seed)
+    return [next(gen)[1] for _ in range(n_starts)]
+
+
+@dataclass
+class Minimum:
+    """One distinct rest point found, with how often and from which start."""
+
+    result: LocalMinimum
+    label: str
+    count: int = 1
+    stability: str = "unresolved"
+    stability_evidence: str = ""
+    spectrum: object = None
+
+    def __post_init__(self):
+        self.fingerprint = _fingerprint(self.result.positions)
+
+    @property
+    def phi_c(self) -> float:
+        return self.result.phi_continuous
+
+    @property
+    def min_spacing(self) -> float:
+        return (spacing_stats(self.result.positions).min_spacing
+                if self.result.positions.shape[0] >= 2 else math.inf)
+
+
+@dataclass
+class SearchResult:
+    """All local solves (``records``) and the distinct converged rest points (``minima``)."""
+
+    records: list = field(default_factory=list)
+    minima: list = field(default_factory=list)
+    results: list = field(default_factory=list)
+    #: for each record, the Minimum its solve reached (None when it did not converge)
+    owners: list = field(default_factory=list)
+    stopped: str = ""
+
+
+def _fingerprint(P: np.ndarray) -> np.ndarray:
+    """Sorted pair distances (N <= 60) or sorted nearest-neighbour distances: invariant under
+    the symmetries of Phi and under relabelling the robots."""
+    n = P.shape[0]
+    if n < 2:
+        return np.zeros(0)
+    if n <= 60:
+        i, j = np.triu_indices(n, 1)
+        return np.sort(np.linalg.norm(P[i] - P[j], axis=1))
+    return np.sort(spacing_stats(P).nearest)
+
+
+def _same(a: LocalMinimum, b: Minimum) -> bool:
+    pa, pb = a.phi_continuous, b.phi_c
+    if abs(pa - pb) > PHI_RTOL * max(1.0, abs(pa), abs(pb)):
+        return False
+    fa, fb = _fingerprint(a.positions), b.fingerprint
+    if fa.shape != fb.shape:
+        return False
+    if fa.size == 0:
+        return True
+    # distances agree to SPACING_RTOL of the formation's size: stacked robots (1e-9 apart
+    # at the residual the solve stops at) are the same formation however close they ended
+    return float(np.max(np.abs(fa - fb))) <= SPACING_RTOL * max(float(fa[-1]), float(fb[-1]))
+
+
+def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0.0), *,
+                  seed: int = 0, n_starts: int | None = None, starts=None,
+                  rtol: float | None = None, method=None, backend=None,
+                  budget: Budget | None = None, hops: int = 4) -> SearchResult:
+    """Run local solves from diverse starts until new starts stop finding new rest points.
+
+    ``n_starts`` fixes the number of starts (no stop rule, no hops); ``starts`` gives them
+    explicitly. Every solve is recorded; converged ones are grouped into distinct minima.
+    """
+    kw = {"method": method, "backend": backend, "budget": budget}
+    if rtol is not None:
+        kw["rtol"] = rtol
+    out = SearchResult()
+    if starts is not None:
+        source = ((f"given start {i}", s) for i, s in enumerate(starts))
+        lo, hi, patience = len(starts), len(starts), len(starts) + 1
+        hops = 0
+    elif n_starts is not None:
+        gen = diverse_starts(n, potential, alpha1, reference, seed=seed)
+        source = (next(gen) for _ in range(n_starts))
+        lo, hi, patience = n_starts, n_starts, n_starts + 1
+        hops = 0
+    else:
+        source = diverse_starts(n, potential, alpha1, reference, seed=seed)
+        lo, hi, patience = search_limits(n)
+    fixed = starts is not None or n_starts is not None
+    rng = np.random.default_rng(seed + 7919)
+    quiet = 0
+
+    def run(label, start):
+        nonlocal quiet
+        if budget is not None and math.isfinite(budget.seconds):
+            # one start may use a share of the budget, so a start that creeps cannot starve
+            # the others (it is recorded as not converged, with the reason); a fixed number of
+            # starts shares the budget out evenly
+            left = max(budget.remaining(), 0.0)
+            share = (left / max(hi - len(out.records), 1) if fixed else
+                     min(left, START_SHARE * budget.seconds))
+            kw["budget"] = Budget(share, "start")
+        r = minimize_phi(start, potential, alpha1, reference, **kw)
+        out.results.append(r)
+        rec = {"start": label, "phi": r.phi, "phi_continuous": r.phi_continuous,
+               "residual": r.residual, "status": r.status, "kind": r.kind,
+               "iterations": r.iterations, "method": r.method,
+               "min_spacing": spacing_stats(r.positions).min_spacing if n >= 2 else None,
+               "wall_time_s": r.wall_time_s}
+        if not r.success:
+            rec["message"] = r.message
+        out.records.append(rec)
+        new = False
+        owner = None
+        if r.success:
+            for m in out.minima:
+                if _same(r, m):
+                    m.count += 1
+                    owner = m
+                    break
+            else:
+                owner = Minimum(r, label)
+                out.minima.append(owner)
+                new = True
+        out.owners.append(owner)
+        quiet = 0 if new else quiet + 1
+        return r
+
+    k = 0
+    for label, start in source:
+        if k >= hi:
+            out.stopped = f"{hi} starts"
+            break
+        if k >= lo and quiet >= patience:
+            out.stopped = f"{patience} starts in a row found no new rest point"
+            break
+        if budget is not None and k >= 1 and not fixed and budget.fraction_left() < 0.5:
+            out.stopped = f"half of {budget.reason().split('budget of ')[-1].split(' ran')[0]} spent"
+            break
+        run(label, start)
+        k += 1
+    else:
+        out.stopped = out.stopped or f"{k} starts"
+    for _ in range(hops):
+        if not out.minima or (budget is not None and budget.fraction_left() < 0.5):
+            break
+        best = min(out.minima, key=lambda m: m.phi_c).result
+        P = best.positions
+        a = spacing_stats(P).median_nearest_spacing if n >= 2 else 1.0
+        if not math.isfinite(a) or a <= 0:
+            a = reference_spacing(potential)
+        run("basin hop from the lowest minimum", P + (a / 3.0) * rng.standard_normal(P.shape))
+    return out

@@ -1,0 +1,54 @@
+"""Spacing statistics of a configuration: minimum pair distance, nearest-neighbour spacings."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["SpacingStats", "spacing_stats"]
+
+
+@dataclass(frozen=True)
+class SpacingStats:
+    """Spacing of a configuration.
+
+    Attributes
+    ----------
+    min_spacing : float
+        Smallest pair distance (inf for one robot).
+    nearest : ndarray, shape (N,)
+        Each robot's nearest-neighbour distance.
+    mean_nearest_spacing, median_nearest_spacing, max_nearest_spacing : float
+    radius : float
+        Largest distance of a robot from the centroid.
+    """
+
+    min_spacing: float
+    nearest: np.ndarray
+    mean_nearest_spacing: float
+    median_nearest_spacing: float
+    max_nearest_spacing: float
+    radius: float
+
+    def to_dict(self) -> dict:
+        return {"min_spacing": self.min_spacing,
+                "mean_nearest_spacing": self.mean_nearest_spacing,
+                "median_nearest_spacing": self.median_nearest_spacing,
+                "max_nearest_spacing": self.max_nearest_spacing,
+                "radius": self.radius}
+
+
+def spacing_stats(P) -> SpacingStats:
+    """Minimum pair distance and nearest-neighbour statistics of positions ``P`` (N, 2)."""
+    P = np.asarray(P, dtype=float)
+    n = P.shape[0]
+    radius = float(np.max(np.linalg.norm(P - P.mean(axis=0), axis=1))) if n else 0.0
+    if n < 2:
+        return SpacingStats(math.inf, np.full(n, math.inf), math.inf, math.inf, math.inf, radius)
+    dist, _ = cKDTree(P).query(P, k=2)
+    nearest = dist[:, 1]
+    return SpacingStats(float(nearest.min()), nearest, float(nearest.mean()),
+                        float(np.median(nearest)), float(nearest.max()), radius)

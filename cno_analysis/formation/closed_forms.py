@@ -11,6 +11,21 @@ With a fixed reference P_r and every pair sensed (s < s_d):
   A(s) = 1 / (6 alpha1).
 - alpha1 -> inf (no pull): A(s) = 0, i.e. the pair spacing r* of Theorem 1,
   r*^2 = l_a l_r ln(c_r l_a / (c_a l_r)) / (l_a - l_r).
+- N = 4, square of side s centred on P_r, sides and diagonals sensed:
+  A(s) + A(s sqrt 2) = 1 / (4 alpha1); with s < s_d <= s sqrt 2 (diagonals unsensed):
+  A(s) = 1 / (4 alpha1).
+
+On the cut-off (``proofs/formation.md`` s. 6), with J = 2 s_d A(s_d) the force magnitude that
+switches off at s_d, a configuration with pairs at exactly s_d rests there with multipliers
+nu (the force the rest of the formation presses each such pair together with) and is stable iff
+0 < nu < J and its reduced Hessian is positive:
+
+- N = 2 at distance s_d: nu = s_d / (2 alpha1), so the pair sits at s_d iff
+  A(s_d) > 1/(4 alpha1) (repulsion just inside beats the pull) and alpha1 < inf (the pull
+  brings it back from outside).
+- N = 3, equilateral of side s_d: nu = s_d / (3 alpha1), rest iff A(s_d) > 1/(6 alpha1).
+- N = 4, square with its diagonals on the cut-off (side s_d / sqrt 2, sensed):
+  nu = (s_d / 2)(1/alpha1 - 4 A(s_d / sqrt 2)), rest iff 0 < nu < J.
 
 A is typed out here on purpose: this module is the closed-form reference the CasADi-based solver
 of :mod:`.equilibrium` is checked against, so it must not share the solver's code path.
@@ -23,7 +38,9 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-__all__ = ["A", "dA", "n2_spacing", "n3_spacing", "ring_spacing", "pair_spacing_limit"]
+__all__ = ["A", "dA", "n2_spacing", "n3_spacing", "ring_spacing", "pair_spacing_limit",
+           "square_stationarity", "n2_rest_spacings", "n2_cutoff_multiplier",
+           "n3_cutoff_multiplier", "n4_diagonal_cutoff_multiplier", "cutoff_jump"]
 
 
 def A(s, potential):
@@ -84,3 +101,52 @@ def pair_spacing_limit(potential) -> float | None:
     p = potential
     r2 = p.l_a * p.l_r * math.log(p.c_r * p.l_a / (p.c_a * p.l_r)) / (p.l_a - p.l_r)
     return math.sqrt(r2) if r2 > 0 else None
+
+
+def square_stationarity(s, potential, alpha1: float) -> float:
+    """Residual of the N = 4 square of side ``s`` centred on P_r: 4 alpha1 (A(s) + A_d) - 1,
+    A_d = A(s sqrt 2) when the diagonal is sensed (s sqrt 2 < s_d), else 0."""
+    diag = s * math.sqrt(2.0)
+    a_d = float(A(diag, potential)) if diag < potential.sensing_distance else 0.0
+    return 4.0 * alpha1 * (float(A(s, potential)) + a_d) - 1.0
+
+
+def cutoff_jump(potential) -> float:
+    """J = 2 s_d A(s_d) = -u'(s_d): the pair force magnitude that switches off at s_d."""
+    s_d = potential.sensing_distance
+    return 2.0 * s_d * float(A(s_d, potential))
+
+
+def n2_cutoff_multiplier(potential, alpha1: float) -> float:
+    """nu of the pair resting at s_d: the pull on each robot, (s_d / 2) / alpha1."""
+    return potential.sensing_distance / (2.0 * alpha1)
+
+
+def n3_cutoff_multiplier(potential, alpha1: float) -> float:
+    """nu of each side of the triangle of side s_d: the pull s_d / (sqrt 3 alpha1) balanced by two
+    sides at 30 degrees, nu sqrt 3."""
+    return potential.sensing_distance / (3.0 * alpha1)
+
+
+def n4_diagonal_cutoff_multiplier(potential, alpha1: float) -> float:
+    """nu of each diagonal of the square whose diagonals rest at s_d (sides s_d / sqrt 2, sensed):
+    the pull R / alpha1 minus the sides' repulsion 4 A(s) R, R = s_d / 2."""
+    s_d = potential.sensing_distance
+    return 0.5 * s_d * (1.0 / alpha1 - 4.0 * float(A(s_d / math.sqrt(2.0), potential)))
+
+
+def n2_rest_spacings(potential, alpha1: float) -> list[tuple[float, str]]:
+    """Every stable rest distance of two robots under (eq. 10), with its kind.
+
+    Interior: s < s_d with A(s) = 1/(4 alpha1) and A'(s) < 0 (radial stiffness of Phi
+    proportional to -A'). On the cut-off: s = s_d when alpha1 < inf and A(s_d) > 1/(4 alpha1),
+    i.e. 0 < nu = s_d/(2 alpha1) < J (the tangential direction is the rotation about P_r and
+    the translation costs the pull 1/alpha1 > 0). Stacked robots (s = 0) are not listed.
+    """
+    level = 1.0 / (4.0 * alpha1)
+    s_d = potential.sensing_distance
+    out = [(r, "interior") for r in _roots(potential, level)
+           if r < s_d and float(dA(r, potential)) < 0]
+    if math.isfinite(s_d) and math.isfinite(alpha1) and float(A(s_d, potential)) > level:
+        out.append((s_d, "on-cutoff"))
+    return out

@@ -181,7 +181,10 @@ def hessian_spectrum(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0
             ev = sla.eigvalsh(Hd, driver="evd")
         method = "dense eigvalsh"
         scale = float(np.max(np.abs(ev))) if ev.size else 1.0
-        zero_tol = ZERO_EIG_RTOL * max(scale, 1e-300)
+        # eigvalsh of the shifted matrix errs by ~2N eps sigma: with no force at all (robots
+        # out of each other's range, no pull) every eigenvalue is that noise, not positive
+        floor = 20.0 * n * np.finfo(float).eps * (sigma if k else 1.0)
+        zero_tol = max(ZERO_EIG_RTOL * max(scale, 1e-300), floor)
         neg = int(np.sum(ev < -zero_tol))
         zero = int(np.sum(np.abs(ev) <= zero_tol))
         pos = int(np.sum(ev > zero_tol))

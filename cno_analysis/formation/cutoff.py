@@ -61,6 +61,10 @@ KKT_MAX_ITER = 60
 MAX_ROUNDS = 12
 #: The residual is "stalled" when STALL_ITER iterations in a row fail to halve it.
 STALL_ITER = 8
+#: The SLSQP fallback (:func:`_contact_nlp`): iterations, and the distance to s_d (units of s_d)
+#: below which a constraint counts as active (SLSQP's own accuracy is ~1e-10 here).
+NLP_MAX_ITER = 200
+NLP_ACTIVE_RTOL = 1e-6
 #: Dense KKT solves only up to this many robots (2N + contacts unknowns).
 MAX_ROBOTS = 600
 
@@ -361,12 +365,46 @@ def _kkt_newton(x, n, potential, alpha1, reference, sensed, contacts, rtol, budg
     return x, nu, False, res_g, t.tolerance(rtol), it, why
 
 
+def _contact_nlp(x0, n, potential, alpha1, reference, sensed, contacts, budget, backend):
+    """min Phi_S subject to |P_i - P_j| >= s_d on ``contacts`` (SLSQP, dense): the pairs that
+    end within NLP_ACTIVE_RTOL s_d of s_d are the active ones. Returns (x, active) or
+    (None, []) when SLSQP fails."""
+    from scipy.optimize import minimize
+
+    si, sj = _pair_arrays(sensed)
+    s_d = potential.sensing_distance
+    scale = max(phm.phi_terms(x0.reshape(n, 2), potential, alpha1, reference, pairs=(si, sj),
+                              hessian=False, backend=backend).force_scale, 1e-300) * s_d
+
+    def fun(z):
+        t = phm.phi_terms(z.reshape(n, 2), potential, alpha1, reference, pairs=(si, sj),
+                          hessian=False, backend=backend)
+        return t.continuous_value / scale, t.gradient / scale
+
+    def cons(z):
+        return (_constraints(z.reshape(n, 2), contacts)[0] - s_d) / s_d
+
+    def cons_jac(z):
+        return _constraints(z.reshape(n, 2), contacts)[1] / s_d
+
+    res = minimize(fun, x0, jac=True, method="SLSQP",
+                   constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
+                   options={"maxiter": NLP_MAX_ITER, "ftol": 1e-14})
+    if not np.all(np.isfinite(res.x)):
+        return None, []
+    h = cons(res.x)
+    active = [c for c, v in zip(contacts, h) if abs(v) <= NLP_ACTIVE_RTOL]
+    return np.asarray(res.x, dtype=float), active
+
+
 def solve_on_cutoff(P0, potential, alpha1=math.inf, reference=(0.0, 0.0), *, contacts=None,
                     rtol: float = phm.GRAD_RTOL, budget: Budget | None = None,
-                    backend=None) -> CutoffSolution:
+                    backend=None, inequality_fallback: bool = True) -> CutoffSolution:
     """Rest point of (eq. 10) near ``P0`` with some pairs on the cut-off (active-set method).
 
     ``contacts`` are the initial pairs on the cut-off (default: :func:`near_contact_pairs`).
+    ``inequality_fallback`` allows one SLSQP solve with |d| >= s_d on the contacts when the
+    equality KKT solve fails (:func:`_contact_nlp`).
     The returned :class:`CutoffSolution` may end with no contact at all (a smooth rest point
     reached from a start near the cut-off); its ``stability()`` classifies the result.
     """
@@ -386,6 +424,7 @@ def solve_on_cutoff(P0, potential, alpha1=math.inf, reference=(0.0, 0.0), *, con
     S = set(zip(si.tolist(), sj.tolist())) - C
     x = P0.ravel().copy()
     seen = set()
+    nlp_tried = not inequality_fallback
     iterations = 0
     why = ""
     for rounds in range(1, MAX_ROUNDS + 1):
@@ -395,9 +434,21 @@ def solve_on_cutoff(P0, potential, alpha1=math.inf, reference=(0.0, 0.0), *, con
             break
         seen.add(key)
         sensed, contacts_l = sorted(S), sorted(C)
+        x0 = x.copy()
         x, nu, ok, res, tol, k, why = _kkt_newton(x, n, potential, alpha1, reference, sensed,
                                                   contacts_l, rtol, budget, backend)
         iterations += k
+        if not ok and contacts_l and not nlp_tried:
+            # equalities on pairs that are not all in contact have no solution (a jammed
+            # packing whose band holds more pairs than touch): let an inequality-constrained
+            # solve pick the pairs that touch, then go on with those as the contact set
+            nlp_tried = True
+            xn, active = _contact_nlp(x0, n, potential, alpha1, reference, sensed, contacts_l,
+                                      budget, backend)
+            if xn is not None:
+                x = xn
+                C = set(active)
+                continue
         if not ok:
             why = f"KKT solve on {len(contacts_l)} cut-off pair(s) not converged: {why}"
             break

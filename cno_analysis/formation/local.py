@@ -65,6 +65,14 @@ KINK_FTOL = 1e-4
 #: Half-width of the rounded kinks of the warm-start descent, in units of s_d. Its minimiser
 #: has the cut-off pairs within ~SMOOTH_RTOL s_d of s_d, and the exact solve starts there.
 SMOOTH_RTOL = 0.01
+#: The rounding is tightened in these steps (units of s_d) when the first minimiser's contact
+#: set does not solve to a resting point: 1e-3 separates pairs 1e-2 s_d apart in distance.
+SMOOTH_LEVELS = (SMOOTH_RTOL, 1e-3)
+#: L-BFGS iterations per early try on the kinked Phi_c once the rounded descent has been tried
+#: (measured: 3000+ iterations creeping along kinks of a jammed packing, 2 s at N = 50).
+KINK_MAX_ITER = 300
+#: Cut-off solves per local solve (each costs up to ~0.3 s at N = 50 with a jammed band).
+MAX_CUTOFF_SOLVES = 4
 #: Early cut-off solves tried during the descent before it runs on without the kink stop.
 KINK_ATTEMPTS = 3
 #: Restarts of L-BFGS with the target re-set from the current force scale.
@@ -250,12 +258,16 @@ def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), 
 
     def on_cutoff(z, contacts, resting_only=False):
         """The cut-off rest point near z as a LocalMinimum, or None (reason kept)."""
+        if len(cut_why) >= MAX_CUTOFF_SOLVES:
+            return None
         sol = cfm.solve_on_cutoff(z.reshape(n, 2), potential, alpha1, reference,
-                                  contacts=contacts, rtol=rtol, budget=budget, backend=backend)
+                                  contacts=contacts, rtol=rtol, budget=budget, backend=backend,
+                                  inequality_fallback=not cut_why)
         if not sol.success:
             cut_why.append(sol.message)
             return None
         if resting_only and sol.stability()[0] not in ("strict_minimum", "degenerate"):
+            cut_why.append(f"the cut-off rest point found is a {sol.stability()[0]}")
             return None
         fin = phi_terms(sol.positions, potential, alpha1, reference, hessian=False,
                         backend=backend)
@@ -281,15 +293,17 @@ def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), 
                 # Phi_c has a kink wherever a pair crosses s_d, and L-BFGS creeps along kinks
                 # (1000+ iterations at N = 30 on the item-1 set of issue 11); descend first on
                 # a version with the kinks rounded off, then solve the exact rest condition.
-                delta = SMOOTH_RTOL * s_d
-                xs, k = _descend(x, lambda z: smoothed_eval(z, nl, delta), max_iter, drtol,
-                                 stop=lambda z: budget is not None and budget.expired())
-                iterations += k
-                near = cfm.near_contact_pairs(xs.reshape(n, 2), s_d, 2 * SMOOTH_RTOL)
-                if near:
-                    found = on_cutoff(xs, near, resting_only=True)
-                    if found is not None:
-                        return found
+                xs = x
+                for level in SMOOTH_LEVELS:
+                    delta = level * s_d
+                    xs, k = _descend(xs, lambda z: smoothed_eval(z, nl, delta), max_iter,
+                                     drtol, stop=lambda z: budget is not None and budget.expired())
+                    iterations += k
+                    near = cfm.near_contact_pairs(xs.reshape(n, 2), s_d, 2 * level)
+                    if near:
+                        found = on_cutoff(xs, near, resting_only=True)
+                        if found is not None:
+                            return found
                 x = xs
             for _hybrid in range(HYBRID_ROUNDS):
                 x, k = _descend(x, lambda z: count_eval(z, nl), max_iter, drtol,
@@ -325,7 +339,8 @@ def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), 
                 last = attempt == KINK_ATTEMPTS - 1
                 x, k = _descend(x, lambda z: count_eval(z, nl), max_iter, drtol,
                                 stop=(lambda z: budget is not None and budget.expired())
-                                if last else stop_at_cutoff)
+                                if last else stop_at_cutoff,
+                                max_total=KINK_MAX_ITER if jump > 0 else DESCENT_MAX_ITER)
                 iterations += k
         # Stage 2 (active set): freeze the sensed pairs, minimise that smooth branch of Phi and
         # polish it, re-sense; a point is a rest point of (eq. 10) only when the pairs sensed
@@ -442,7 +457,7 @@ def _round_kinks(t, P, ci, cj, s_d, jump, delta):
                     t.value_noise, t.pairs, t.continuous_value + float(np.sum(huber - kink)))
 
 
-def _descend(x, evaluate, max_iter, descent_rtol=None, stop=None):
+def _descend(x, evaluate, max_iter, descent_rtol=None, stop=None, max_total=DESCENT_MAX_ITER):
     """L-BFGS on Phi (gradient only) until ||grad Phi||_inf <= DESCENT_RTOL * force scale
     (of the current point).
 
@@ -478,7 +493,7 @@ def _descend(x, evaluate, max_iter, descent_rtol=None, stop=None):
     for _round in range(DESCENT_ROUNDS):
         t = terms(x)
         gtol = (DESCENT_RTOL if descent_rtol is None else descent_rtol) * t.force_scale
-        if float(np.max(np.abs(t.gradient), initial=0.0)) <= gtol or nit >= DESCENT_MAX_ITER:
+        if float(np.max(np.abs(t.gradient), initial=0.0)) <= gtol or nit >= max_total:
             break
         history.clear()
         with warnings.catch_warnings():
@@ -487,7 +502,7 @@ def _descend(x, evaluate, max_iter, descent_rtol=None, stop=None):
                               jac=lambda z: terms(z).gradient, method="L-BFGS-B",
                               callback=watch,
                               options={"gtol": gtol, "ftol": 0.0,
-                                       "maxiter": DESCENT_MAX_ITER - nit, "maxcor": 20})
+                                       "maxiter": max_total - nit, "maxcor": 20})
         nit += int(res.nit)
         if int(res.nit) == 0:
             break

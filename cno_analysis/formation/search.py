@@ -15,9 +15,9 @@ smallest spacing (safe separation). Starts, in this order (:func:`diverse_starts
 3. seeded random clouds at the scales above;
 4. basin hopping: random kicks of 1/3 of the nearest spacing from the lowest minimum found.
 
-:func:`search_minima` stops when ``patience`` starts in a row found no new minimum (after at
-least ``min_starts``), at ``max_starts``, or when the :class:`~.budget.Budget` is half spent
-(the rest is kept for the spectra).
+:func:`search_minima` stops when ``patience`` starts in a row found neither a lower Phi_c nor a
+smaller spacing than the best so far (after at least ``min_starts``), at ``max_starts``, or when
+the :class:`~.budget.Budget` is half spent (the rest is kept for the spectra).
 """
 
 from __future__ import annotations
@@ -54,9 +54,9 @@ def search_limits(n: int) -> tuple[int, int, int]:
     """(min_starts, max_starts, patience) for N robots: a full search up to SMALL_N robots (a
     start costs ~2 ms at N = 3 and ~30 ms at N = 50 here), a few starts above."""
     if n <= 10:
-        return 12, 40, 8
+        return 10, 32, 6
     if n <= SMALL_N:
-        return 8, 20, 6
+        return 6, 16, 5
     if n <= 100:
         return 4, 4, 4
     return (2, 2, 2) if n <= 400 else (1, 1, 1)
@@ -273,7 +273,7 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
         if not r.success:
             rec["message"] = r.message
         out.records.append(rec)
-        new = False
+        better = False
         owner = None
         if r.success:
             for m in out.minima:
@@ -283,10 +283,18 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
                     break
             else:
                 owner = Minimum(r, label)
+                # progress is a lower Phi_c or a smaller spacing than any found so far: a
+                # continuous family of rest points (the rhombi of four robots on the cut-off)
+                # yields a "new" point from every start and must not keep the search going
+                lowest = min((m.phi_c for m in out.minima), default=math.inf)
+                tightest = min((m.min_spacing for m in out.minima), default=math.inf)
+                better = (owner.phi_c < lowest - PHI_RTOL * max(1.0, abs(lowest))
+                          if math.isfinite(lowest) else True) or \
+                         (owner.min_spacing < tightest * (1 - SPACING_RTOL)
+                          - SPACING_RTOL * reference_spacing(potential))
                 out.minima.append(owner)
-                new = True
         out.owners.append(owner)
-        quiet = 0 if new else quiet + 1
+        quiet = 0 if better else quiet + 1
         return r
 
     k = 0
@@ -295,7 +303,8 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
             out.stopped = f"{hi} starts"
             break
         if k >= lo and quiet >= patience:
-            out.stopped = f"{patience} starts in a row found no new rest point"
+            out.stopped = (f"{patience} starts in a row found no lower Phi_c and no smaller "
+                           "spacing")
             break
         if budget is not None and k >= 1 and not fixed and budget.fraction_left() < 0.5:
             out.stopped = f"half of {budget.reason().split('budget of ')[-1].split(' ran')[0]} spent"

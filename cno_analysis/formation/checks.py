@@ -27,7 +27,7 @@ CHECK_NS = (2, 5, 10, 20, 30, 50)
 #: Wall-clock budgets of the two sections (issue 11: ``check`` under 3 s median, never above
 #: 15 s for n_robots <= 50, with ~1.5 s for the other analyses). A search cut short by its budget
 #: keeps what it found; an unfinished solve is ``inconclusive`` with the reason.
-FORMATION_BUDGET_S = 3.0
+FORMATION_BUDGET_S = 2.5
 SCALABILITY_BUDGET_S = 2.5
 #: The smallest Hessian eigenvalue counts as resolved when one Newton step from the reported
 #: equilibrium changes it by at most this fraction (the solve stops at a residual, not at the

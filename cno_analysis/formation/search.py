@@ -45,6 +45,8 @@ SMALL_N_STARTS = 16
 #: by ~1e-16 relative (second order) and positions by ~1e-8 / lambda_min; distinct formations
 #: of the sets tried differ by > 1e-4 in Phi_c.
 PHI_RTOL = 1e-7
+#: The former search's compact starts kept in the sequence (see :func:`diverse_starts`).
+COMPACT_STARTS = SMALL_N_STARTS
 #: Largest share of the search budget one start may use.
 START_SHARE = 0.15
 SPACING_RTOL = 1e-4
@@ -54,9 +56,9 @@ def search_limits(n: int) -> tuple[int, int, int]:
     """(min_starts, max_starts, patience) for N robots: a full search up to SMALL_N robots (a
     start costs ~2 ms at N = 3 and ~30 ms at N = 50 here), a few starts above."""
     if n <= 10:
-        return 10, 32, 6
+        return 16, 40, 8
     if n <= SMALL_N:
-        return 6, 16, 5
+        return 2 * COMPACT_STARTS, 40, 10
     if n <= 100:
         return 4, 4, 4
     return (2, 2, 2) if n <= 400 else (1, 1, 1)
@@ -110,19 +112,36 @@ def _cloud(rng, n: int, spacing: float) -> np.ndarray:
 
 def diverse_starts(n: int, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
                    seed: int = 0):
-    """Yield ``(label, start)`` in the order of the module docstring (random clouds forever)."""
-    rng = np.random.default_rng(seed)
+    """Yield ``(label, start)``: the structured starts of the module docstring alternating with
+    the former compact starts (:func:`compact_starts`, same seed: the search sees every start
+    the former 16-start search saw), then random clouds forever."""
+    compact = compact_starts(n, potential, COMPACT_STARTS, seed, reference)
+    structured = _structured_starts(n, potential, alpha1, reference, seed=seed)
+    for k, start in enumerate(compact):
+        yield ("compact start (hex patch at r*)" if k == 0 else
+               f"compact random disc {k}"), start
+        yield next(structured)
+    yield from structured
+
+
+def _structured_starts(n: int, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
+                       seed: int = 0):
+    """The structured starts of the module docstring, then random clouds forever."""
+    rng = np.random.default_rng(seed + 1)
     pr = np.asarray(reference, dtype=float).reshape(1, 2)
     scales = length_scales(potential, alpha1)
 
     def jit(a):
         return 1e-3 * a * rng.standard_normal((n, 2))
 
+    # lattices and clouds first at every scale (a swarm starts as a cloud; the rare unsafe
+    # minima of the Fig. 5 set at N = 24 are reached from clouds), then the symmetric shapes
     for a in scales:
         yield f"hex lattice, spacing {a:.4g}", pr + _hex_lattice(n, a) + jit(a)
+        yield f"random cloud, spacing {a:.4g}", pr + _cloud(rng, n, a)
+    for a in scales:
         if n >= 3:
             yield f"{n}-gon, side {a:.4g}", pr + _polygon(n, a) + jit(a)
-        yield f"random cloud, spacing {a:.4g}", pr + _cloud(rng, n, a)
         if n >= 5:
             yield (f"{n - 1}-gon around one robot, side {a:.4g}",
                    pr + np.vstack([np.zeros((1, 2)), _polygon(n - 1, a)]) + jit(a))

@@ -12,7 +12,9 @@ Each set is checked in this process (``run_check``, warm: the one-time import an
 generation, ~1-2 s, are paid once before the clock starts; a cold ``cno-analysis check`` adds
 them). Printed: median, p95 and max of the check time, the verdict and status counts, the five
 slowest sets with their per-analysis times, and the ratio to a baseline measured in the same
-run: ``check`` of the embedded default set (20 robots, Fig. 5), the median of 3.
+run: ``check`` of the embedded default set (20 robots, Fig. 5), the median of 3. Wall and
+process CPU times are both printed: ``check`` runs on one thread, so on a shared machine the
+CPU time is what it would take on an idle one, and the load average is printed with it.
 
 Goal (issue 11): median < 3 s, p95 < 5 s, max < 15 s for n_robots <= 50.
 
@@ -28,6 +30,7 @@ from __future__ import annotations
 import argparse
 import collections
 import math
+import os
 import statistics
 import time
 
@@ -63,6 +66,7 @@ def timed_check(params):
 
     per = {}
     checks = []
+    c0 = time.process_time()
     t0 = time.perf_counter()
     for name, fn, keys in check.PROVIDERS:
         t = time.perf_counter()
@@ -71,7 +75,8 @@ def timed_check(params):
         checks.extend(res.checks)
     from cno_analysis.status import combine
 
-    return time.perf_counter() - t0, combine(c.status for c in checks), checks, per
+    wall = time.perf_counter() - t0
+    return wall, combine(c.status for c in checks), checks, per, time.process_time() - c0
 
 
 def describe(p) -> str:
@@ -125,28 +130,38 @@ def main():
     from cno_analysis.params import DEFAULT
 
     timed_check(DEFAULT)                         # warm: imports, generated C, caches
-    base = statistics.median(timed_check(DEFAULT)[0] for _ in range(3))
+    load0 = os.getloadavg()[0]
+    base_runs = [timed_check(DEFAULT) for _ in range(3)]
+    base = statistics.median(r[0] for r in base_runs)
+    base_cpu = statistics.median(r[4] for r in base_runs)
     sets = random_sets(args.sets, args.seed)
     rows = []
     for k, p in enumerate(sets):
-        t, verdict, checks, per = timed_check(p)
-        rows.append((t, verdict, checks, per, p))
-        print(f"[{k + 1:3d}/{len(sets)}] {t:6.2f} s  {verdict:12s} {describe(p)}", flush=True)
+        t, verdict, checks, per, cpu = timed_check(p)
+        rows.append((t, verdict, checks, per, p, cpu))
+        print(f"[{k + 1:3d}/{len(sets)}] {t:6.2f} s wall {cpu:6.2f} s cpu  {verdict:12s} "
+              f"{describe(p)}", flush=True)
     times = np.array([r[0] for r in rows])
+    cpus = np.array([r[5] for r in rows])
     print()
     print(f"check over {len(rows)} random sets (seed {args.seed}):")
-    print(f"  median {np.median(times):.2f} s   p95 {np.percentile(times, 95):.2f} s   "
+    print(f"  wall: median {np.median(times):.2f} s   p95 {np.percentile(times, 95):.2f} s   "
           f"max {times.max():.2f} s   (goal: < 3 s, < 5 s, < 15 s)")
-    print(f"  baseline: check of the default set {base:.2f} s; median / baseline = "
-          f"{np.median(times) / base:.2f}")
+    print(f"  cpu:  median {np.median(cpus):.2f} s   p95 {np.percentile(cpus, 95):.2f} s   "
+          f"max {cpus.max():.2f} s   (one thread: the wall time of an unloaded machine)")
+    print(f"  load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end "
+          f"({os.cpu_count()} cores): wall times above cpu times are waiting for a core")
+    print(f"  baseline: check of the default set {base:.2f} s wall, {base_cpu:.2f} s cpu; "
+          f"median / baseline = {np.median(times) / base:.2f} (wall), "
+          f"{np.median(cpus) / base_cpu:.2f} (cpu)")
     print(f"  verdicts: {dict(collections.Counter(r[1] for r in rows))}")
     status = collections.Counter((c.name, c.status) for r in rows for c in r[2])
     inconclusive = {n: v for (n, s), v in status.items() if s == "inconclusive"}
     print(f"  inconclusive checks: {inconclusive}")
     print("  five slowest:")
-    for t, verdict, checks, per, p in sorted(rows, key=lambda r: -r[0])[:5]:
+    for t, verdict, checks, per, p, cpu in sorted(rows, key=lambda r: -r[0])[:5]:
         parts = ", ".join(f"{k} {v:.2f}" for k, v in per.items() if v > 0.05)
-        print(f"    {t:6.2f} s {verdict:12s} {describe(p)}  [{parts}]")
+        print(f"    {t:6.2f} s ({cpu:.2f} cpu) {verdict:12s} {describe(p)}  [{parts}]")
     if args.bfgs:
         bfgs_compare(sets, args.bfgs, args.seed)
 

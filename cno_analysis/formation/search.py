@@ -229,7 +229,7 @@ def _fingerprint(P: np.ndarray) -> np.ndarray:
     return np.sort(spacing_stats(P).nearest)
 
 
-def _same(a: LocalMinimum, b: Minimum) -> bool:
+def _same(a: LocalMinimum, b: Minimum, length: float) -> bool:
     pa, pb = a.phi_continuous, b.phi_c
     if abs(pa - pb) > PHI_RTOL * max(1.0, abs(pa), abs(pb)):
         return False
@@ -238,9 +238,11 @@ def _same(a: LocalMinimum, b: Minimum) -> bool:
         return False
     if fa.size == 0:
         return True
-    # distances agree to SPACING_RTOL of the formation's size: stacked robots (1e-9 apart
-    # at the residual the solve stops at) are the same formation however close they ended
-    return float(np.max(np.abs(fa - fb))) <= SPACING_RTOL * max(float(fa[-1]), float(fb[-1]))
+    # distances agree to SPACING_RTOL of the formation's size (at least the problem's length
+    # scale ``length``): stacked robots (1e-9 or 1e-20 apart at the residual the solve stops
+    # at) are the same formation however close they ended
+    size = max(float(fa[-1]), float(fb[-1]), length)
+    return float(np.max(np.abs(fa - fb))) <= SPACING_RTOL * size
 
 
 def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0.0), *,
@@ -269,6 +271,7 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
         source = diverse_starts(n, potential, alpha1, reference, seed=seed)
         lo, hi, patience = search_limits(n)
     fixed = starts is not None or n_starts is not None
+    length = reference_spacing(potential)
     rng = np.random.default_rng(seed + 7919)
     quiet = 0
 
@@ -296,7 +299,7 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
         owner = None
         if r.success:
             for m in out.minima:
-                if _same(r, m):
+                if _same(r, m, length):
                     m.count += 1
                     owner = m
                     break

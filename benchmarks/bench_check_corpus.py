@@ -22,7 +22,8 @@ Goal (issue 11): median < 3 s, p95 < 5 s, max < 15 s for n_robots <= 50.
 formation search reports with the best of K random-start scipy BFGS runs on a Phi typed out by
 hand (issue 11, item 4 asks for 200; the test suite runs 40 on four sets).
 
-Run: ``python benchmarks/bench_check_corpus.py [--sets 100] [--seed 11] [--bfgs 200]``.
+Run: ``python benchmarks/bench_check_corpus.py [--sets 100] [--seed 11] [--bfgs 200]
+[--bfgs-only]``.
 """
 
 from __future__ import annotations
@@ -126,7 +127,11 @@ def main():
     ap.add_argument("--sets", type=int, default=100)
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--bfgs", type=int, default=0)
+    ap.add_argument("--bfgs-only", action="store_true", help="skip the timing, only compare")
     args = ap.parse_args()
+    if args.bfgs_only:
+        bfgs_compare(random_sets(args.sets, args.seed), args.bfgs or 200, args.seed)
+        return
     from cno_analysis.params import DEFAULT
 
     timed_check(DEFAULT)                         # warm: imports, generated C, caches
@@ -158,6 +163,12 @@ def main():
     status = collections.Counter((c.name, c.status) for r in rows for c in r[2])
     inconclusive = {n: v for (n, s), v in status.items() if s == "inconclusive"}
     print(f"  inconclusive checks: {inconclusive}")
+    print("  why formation / scalability checks were inconclusive:")
+    for t, verdict, checks, per, p, cpu in rows:
+        for c in checks:
+            if c.status == "inconclusive" and c.name in ("formation.equilibrium",
+                                                         "scalability.curve"):
+                print(f"    {c.name}: {describe(p)}: {c.detail[:220]}")
     print("  five slowest:")
     for t, verdict, checks, per, p, cpu in sorted(rows, key=lambda r: -r[0])[:5]:
         parts = ", ".join(f"{k} {v:.2f}" for k, v in per.items() if v > 0.05)

@@ -269,8 +269,10 @@ def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), 
         if resting_only and sol.stability()[0] not in ("strict_minimum", "degenerate"):
             cut_why.append(f"the cut-off rest point found is a {sol.stability()[0]}")
             return None
+        # Phi with exactly the pairs S sensed: a pair at |d| = s_d is not sensed (strict <),
+        # whichever side of s_d rounding left it on
         fin = phi_terms(sol.positions, potential, alpha1, reference, hessian=False,
-                        backend=backend)
+                        pairs=cfm._pair_arrays(sol.sensed), backend=backend)
         kind = "on-cutoff" if sol.contacts else "interior"
         return LocalMinimum(CONVERGED, f"{sol.message} (after {iterations} descent iterations)",
                             sol.positions, fin.value, sol.residual, iterations + sol.iterations,

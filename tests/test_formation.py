@@ -380,7 +380,7 @@ def test_sparse_factorisation_path(monkeypatch):
 
 
 def test_blas_thread_limit_is_restored():
-    from cno_analysis.formation import _blas
+    from cno_analysis import _blas
     controls = _blas._controls()
     before = [get() for get, _ in controls]
     with _blas.limited(1):

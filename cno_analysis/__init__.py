@@ -8,6 +8,7 @@ Public index (the work lives in the submodules):
 - :mod:`cno_analysis.pair` -- pair equilibrium, Hessian, Theorem 1
 - :mod:`cno_analysis.check` -- ``run_check``: every analysis, one verdict
 - :mod:`cno_analysis.testing` -- assertions for users' own test suites
+- :mod:`cno_analysis.repair` -- ``repair(params, free=...)``: the nearest set that passes ``check``
 
 Heavy submodules are imported on first attribute access, so ``import cno_analysis`` stays cheap.
 """
@@ -26,7 +27,7 @@ __all__ = ["errors", "params", "status", "CnoError", "InputError", "ParameterErr
            "SimulationError", "SolverError", "DEFAULT", "Params", "load", "__version__"]
 
 _LAZY = {"model", "audit", "pair", "check", "formation", "tracking", "certify", "simulate",
-         "report", "testing", "prove", "cli"}
+         "report", "testing", "prove", "cli", "repair"}
 
 
 def __getattr__(name):

@@ -1,0 +1,390 @@
+"""The repair loop: solve the NLP, verify with the real ``check``, tighten margins, solve again.
+
+1. ``check`` the original set (pass: nothing to repair).
+2. Refuse at once what no free field can change: a failing H-stability rule whose four potential
+   fields are all fixed, a random start that already has two robots closer than 2 robot_radius
+   with neither ``scenario.initial_region`` nor ``formation.robot_radius`` free, a tracking bound
+   above ``max_d`` with neither gain free.
+3. Each round: the NLP without the formation (the closed-form conditions) gives the nearest
+   point of the analytic region; the formation equilibrium is carried there by continuation
+   (local minima of Phi along the log-linear path); the full NLP then starts from it and from
+   the original point (multi-start). The solution is verified by the scenario run alone (cheap),
+   then by the whole ``check``; a failed non-smooth check raises the margin that addresses it
+   (transient collisions and other resting formations: the spacing margins; pairs at the
+   cut-off: the band margin; a step beyond its RK4 limit: the formation-step constraint).
+4. The verdict is ``check``'s: ``found`` only when the whole ``check`` of the candidate says
+   ``pass``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..check import PROVIDERS, CheckResult, run_check
+from ..errors import ParameterError
+from ..params import Params, to_dict
+from ..status import FAIL, INCONCLUSIVE, PASS
+from . import nlp
+from .fields import (SCALE_FIELDS, check_weights, field_value, log_distance, resolve_free,
+                     with_values)
+
+__all__ = ["RepairResult", "repair", "initial_min_distance", "MAX_ROUNDS"]
+
+#: Verification rounds before giving up (each costs one NLP and at least one scenario run).
+MAX_ROUNDS = 6
+#: Continuation steps from the original parameters to the analytic solution.
+CONTINUATION_STEPS = 5
+#: A tightened spacing margin overshoots the measured shortfall by this factor.
+TIGHTEN_OVERSHOOT = 1.05
+
+
+@dataclass
+class RepairResult:
+    """What ``repair`` found.
+
+    Attributes
+    ----------
+    found : bool
+        The whole ``check`` of ``params`` says ``pass``.
+    params : Params
+        The repaired set (the closest candidate when not found; the original when nothing
+        could be tried).
+    distance : float
+        sum_f w_f ln(new_f / old_f)^2 over the free fields.
+    changes : dict
+        ``{"potential.c_r": [old, new], ...}`` for every field that moved.
+    check : CheckResult
+        ``check`` of ``params``.
+    reason : str
+        Why nothing passes (empty when found).
+    free : list of str
+    rounds : list of dict
+        One record per round: margins, NLP status, verification outcome.
+    check_calls : int
+        Whole ``check`` runs; ``scenario_runs`` the cheaper scenario-only screens.
+    """
+
+    found: bool
+    params: Params
+    distance: float
+    changes: dict
+    check: CheckResult
+    reason: str
+    free: list
+    rounds: list = field(default_factory=list)
+    check_calls: int = 0
+    scenario_runs: int = 0
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict:
+        """The ``repair --json`` object (CONTRACT.md s. 6) plus evidence keys."""
+        return {"schema": "cno-analysis/repair/1", "found": self.found,
+                "distance": self.distance, "changes": self.changes,
+                "params": to_dict(self.params), "check": self.check.to_dict(),
+                "reason": self.reason or None, "free": list(self.free),
+                "rounds": self.rounds, "check_calls": self.check_calls,
+                "scenario_runs": self.scenario_runs, "seconds": self.seconds}
+
+
+def initial_min_distance(params: Params) -> float | None:
+    """Smallest pair distance of the scenario's start (the run's first sample), or ``None``
+    for one robot. The random start is drawn as the simulator draws it
+    (cno_analysis/simulate/engine.py: the first of two seeds spawned from ``scenario.seed``)."""
+    from scipy.spatial.distance import pdist
+
+    from ..simulate.engine import initial_state
+
+    if params.formation.n_robots < 2:
+        return None
+    seeds = np.random.SeedSequence(params.scenario.seed).spawn(2)
+    q = initial_state(params, np.random.default_rng(seeds[0]))
+    return float(np.min(pdist(q[:, :2])))
+
+
+def _changes(original: Params, new: Params, free: list[str]) -> dict:
+    out = {}
+    for f in free:
+        if f == "scenario.initial_region":
+            a, b = list(original.scenario.initial_region), list(new.scenario.initial_region)
+        else:
+            a, b = field_value(original, f), field_value(new, f)
+        if a != b:
+            out[f] = [a, b]
+    return out
+
+
+def _failing(result: CheckResult) -> list:
+    return [c for c in result.checks if c.status != PASS]
+
+
+def _scenario_provider():
+    return [p for p in PROVIDERS if p[0] == "scenario"]
+
+
+def _hex(n: int, spacing: float) -> np.ndarray:
+    m = int(math.ceil(math.sqrt(n))) + 3
+    a, b = np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1))
+    pts = np.column_stack([(a + 0.5 * b).ravel(), (b * math.sqrt(3) / 2).ravel()]) * spacing
+    order = np.argsort(np.einsum("ij,ij->i", pts, pts), kind="stable")
+    return pts[order[:n]]
+
+
+def _start_positions(params: Params, check0: dict) -> np.ndarray | None:
+    n = params.formation.n_robots
+    if not 2 <= n <= nlp.MAX_NLP_ROBOTS:
+        return None
+    pos = (check0.get("formation") or {}).get("positions")
+    if pos is not None and np.asarray(pos).shape == (n, 2):
+        return np.asarray(pos, dtype=float)
+    s = math.sqrt(params.potential.l_r)
+    rng = np.random.default_rng(params.scenario.seed)
+    return (np.asarray(params.reference.position) + _hex(n, s)
+            + 0.01 * s * rng.standard_normal((n, 2)))
+
+
+def _continue_formation(params: Params, free, values: dict, P: np.ndarray) -> np.ndarray:
+    """Carry the resting formation from ``params`` to ``values`` along ln-linear steps."""
+    z0 = np.array([math.log(field_value(params, f)) for f in free])
+    z1 = np.array([math.log(values[f]) for f in free])
+    for s in np.linspace(0.0, 1.0, CONTINUATION_STEPS + 1)[1:]:
+        step = {f: float(math.exp(a + s * (b - a))) for f, a, b in zip(free, z0, z1)
+                if f not in SCALE_FIELDS}
+        try:
+            P, _ = nlp.relax_formation(with_values(params, step), P)
+        except ParameterError:   # an intermediate point outside the rules: skip it
+            continue
+    return P
+
+
+def _pre_checks(params: Params, free: list[str], check0: dict, d0: float | None,
+                max_d: float | None, d_now: float | None) -> list[str]:
+    """Reasons no free field can repair the set, found without solving."""
+    reasons = []
+    pot_free = [f for f in free if f.startswith("potential.") and f != "potential.sensing_distance"]
+    if not pot_free and not (check0.get("scalability") or {}).get("h_stable", True):
+        reasons.append("scalability.h_stability: the potential is catastrophic "
+                       "(c_r l_r < c_a l_a or c_r < c_a) and none of potential.c_a, l_a, c_r, "
+                       "l_r is free")
+    need = 2 * params.formation.robot_radius
+    if d0 is not None and d0 < need and not ({"scenario.initial_region",
+                                              "formation.robot_radius"} & set(free)):
+        reasons.append(f"scenario.collisions: the scenario's random start already has two robots "
+                       f"{d0:.4g} apart (< 2 robot_radius = {need:g}) at t = 0, which no "
+                       f"controller parameter changes; free scenario.initial_region (spread the "
+                       f"start) or formation.robot_radius")
+    if (max_d is not None and d_now is not None and d_now > max_d
+            and not ({"tracking.gamma", "reference.max_speed"} & set(free))):
+        reasons.append(f"tracking: d = {d_now:.4g} > --max-d = {max_d:g} and neither "
+                       f"tracking.gamma nor reference.max_speed is free")
+    return reasons
+
+
+def _explain(sol: nlp.NlpSolution, params: Params) -> str:
+    parts = []
+    text = {"order": "l_a > l_r (a stable pair spacing)",
+            "h_stability": "the H-stability rule c_r l_r >= c_a l_a",
+            "pair": "a sensed pair spacing r* < s_d",
+            "equilibrium": "a resting formation of (eq. 10)",
+            "spacing": f"equilibrium spacing >= 2 robot_radius = "
+                       f"{2 * params.formation.robot_radius:g}",
+            "cutoff": "no pair at the sensing cut-off",
+            "tracking": "the tracking bound d <= --max-d",
+            "heading_step": "k dt within RK4's limit",
+            "formation_step": "gamma alpha1 lambda_max dt within RK4's limit",
+            "initial_spacing": "a start with every pair >= 2 robot_radius"}
+    for g, v in sol.violations.items():
+        parts.append(f"{text.get(g, g)} (violated by {v:.3g})")
+    extra = (f"; the closest point's equilibrium spacing is {sol.spacing:.4g}"
+             if sol.spacing is not None and "spacing" in sol.violations else "")
+    return ("no values of the free fields satisfy " + "; ".join(parts) + extra
+            + f" (IPOPT: {sol.status})")
+
+
+def _tighten(margins: nlp.Margins, result: CheckResult, params: Params, scenario_only: bool):
+    """Raise the margins that address the failed checks; ``None`` when none can."""
+    data = result.to_dict()
+    need = 2 * params.formation.robot_radius
+    changes = {}
+    for c in _failing(result):
+        if c.name == "scenario.collisions":
+            sc = data.get("scenario") or {}
+            step = sc.get("step_stability") or {}
+            if c.status == FAIL and sc.get("min_distance"):
+                factor = need / max(sc["min_distance"], 1e-12) * TIGHTEN_OVERSHOOT
+                changes["spacing"] = (1 + margins.spacing) * factor - 1
+                changes["initial_spacing"] = (1 + margins.initial_spacing) * factor - 1
+            elif step and not step.get("within_limits", True):
+                changes["formation_step"] = True
+                changes["step"] = margins.step + 0.05
+            else:
+                return None
+        elif c.name == "formation.safe_separation":
+            worst = (data.get("formation") or {}).get("worst_found_min_spacing") or \
+                (data.get("formation") or {}).get("min_spacing")
+            if not worst:
+                return None
+            factor = need / worst * TIGHTEN_OVERSHOOT
+            changes["spacing"] = max(changes.get("spacing", 0.0),
+                                     (1 + margins.spacing) * factor - 1)
+        elif c.name == "formation.closed_loop":
+            changes["cutoff"] = margins.cutoff + 0.05
+        elif c.name in ("pair.sensed",):
+            changes["sensed"] = margins.sensed + 0.05
+        elif c.name == "scalability.h_stability":
+            changes["h_stability"] = max(margins.h_stability * 10, 1e-3)
+        elif c.name == "formation.equilibrium":
+            changes["spacing"] = max(changes.get("spacing", margins.spacing),
+                                     margins.spacing + 0.05)
+        else:
+            return None
+    return replace(margins, **changes) if changes else None
+
+
+def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
+           weights=None, max_rounds: int = MAX_ROUNDS, progress=None) -> RepairResult:
+    """The parameter set nearest ``params`` that passes ``check``, changing only ``free``.
+
+    Parameters
+    ----------
+    params : Params
+    free, fix : str or list of str, optional
+        Dotted fields (comma-separated string or list). Default free fields:
+        :data:`~cno_analysis.repair.fields.DEFAULT_FREE` (the potential, alpha1, k, gamma).
+    max_d : float, optional
+        Required certified tracking bound d of (eq. 5) (``tracking.d``), > 0.
+    weights : dict, optional
+        Weight of each free field in the distance (default 1).
+    progress : callable, optional
+        Called with one line per stage.
+
+    Returns
+    -------
+    RepairResult
+        ``found`` only when the real ``check`` of the returned set says ``pass``.
+
+    Raises
+    ------
+    ParameterError
+        Bad ``free``/``fix``/``weights``/``max_d`` (naming the option, the value and the rule).
+    """
+    t_start = time.perf_counter()
+    say = progress or (lambda line: None)
+    if not isinstance(params, Params):
+        raise ParameterError("params", type(params).__name__, "must be a Params")
+    free_list = resolve_free(params, free, fix)
+    w = check_weights(weights, free_list)
+    if max_d is not None:
+        if isinstance(max_d, bool) or not isinstance(max_d, (int, float)) or not (
+                math.isfinite(max_d) and max_d > 0):
+            raise ParameterError("--max-d", max_d, "must be a finite number > 0")
+        max_d = float(max_d)
+    calls = {"check": 0, "scenario": 0}
+
+    def full_check(p):
+        calls["check"] += 1
+        return run_check(p)
+
+    def result(found, p, chk, reason, rounds):
+        return RepairResult(found, p, log_distance(params, p, w), _changes(params, p, free_list),
+                            chk, reason, free_list, rounds, calls["check"], calls["scenario"],
+                            time.perf_counter() - t_start)
+
+    say("checking the original set ...")
+    check0 = full_check(params)
+    if check0.verdict == PASS:
+        return result(True, params, check0, "", [])
+    c0 = check0.to_dict()
+    d_unit = d_now = None
+    W = params.reference.max_speed
+    if max_d is not None:
+        from ..tracking.checks import certified_bound
+
+        bound = certified_bound(params.tracking, W)
+        if bound.status != PASS:
+            return result(False, params, check0, "tracking: no certified bound d for the "
+                          f"original gains ({bound.message}), so --max-d cannot be enforced", [])
+        d_now = bound.d
+        d_unit = bound.d / W if W > 0 else None
+    d0 = (initial_min_distance(params) if params.scenario.initial_state is None
+          else None)
+    reasons = _pre_checks(params, free_list, c0, d0, max_d, d_now)
+    if reasons:
+        return result(False, params, check0, "; ".join(reasons), [])
+
+    margins = nlp.Margins()
+    P0 = _start_positions(params, c0)
+    r0 = (c0.get("pair") or {}).get("spacing") or math.sqrt(params.potential.l_r)
+    base_values = {f: field_value(params, f) for f in free_list}
+    best = (params, check0)
+    last = None
+    rounds = []
+    for round_no in range(max_rounds):
+        say(f"round {round_no + 1}: solving the repair NLP (margins {margins.to_dict()}) ...")
+        kw = dict(max_d=max_d if d_unit else None, d_unit=d_unit, initial_distance=d0)
+        analytic = nlp.solve_nlp(params, free_list, w, margins,
+                                 [nlp.Start({**base_values, "__r": r0}, None, "original")],
+                                 with_formation=False, **kw)
+        record = {"round": round_no + 1, "margins": margins.to_dict(),
+                  "analytic": {"status": analytic.status, "feasible": analytic.feasible,
+                               "violations": analytic.violations}}
+        rounds.append(record)
+        if not analytic.feasible:
+            reason = _explain(analytic, params)
+            return result(False, best[0], best[1], reason, rounds)
+        sol = analytic
+        if P0 is not None:
+            P1 = _continue_formation(params, free_list, analytic.values, P0)
+            try:
+                at_analytic = with_values(params, analytic.values)
+                open_groups = nlp.formation_violations(at_analytic, P1, margins)
+            except ParameterError:
+                open_groups = {"rules": True}
+            record["formation_at_analytic"] = open_groups
+        if P0 is not None and open_groups:
+            starts = [nlp.Start({**analytic.values, "__r": analytic.pair_spacing}, P1,
+                                "analytic + continued formation"),
+                      nlp.Start({**base_values, "__r": r0}, P0, "original")]
+            sol = nlp.solve_nlp(params, free_list, w, margins, starts, **kw)
+            record["nlp"] = {"status": sol.status, "feasible": sol.feasible,
+                             "objective": sol.objective, "violations": sol.violations,
+                             "starts": sol.starts}
+            if not sol.feasible:
+                reason = _explain(sol, params)
+                return result(False, best[0], best[1], reason, rounds)
+        try:
+            candidate = with_values(params, sol.values)
+        except ParameterError as exc:
+            return result(False, best[0], best[1], f"the NLP's point breaks a rule: {exc}",
+                          rounds)
+        last = candidate
+        say("verifying: the scenario run ...")
+        calls["scenario"] += 1
+        screen = run_check(candidate, providers=_scenario_provider())
+        record["scenario"] = screen.verdict
+        if screen.verdict != PASS:
+            tightened = _tighten(margins, screen, params, scenario_only=True)
+            if tightened is None:
+                best = (candidate, full_check(candidate))
+                return result(False, *best, "scenario.collisions: " + "; ".join(
+                    c.detail for c in _failing(screen)), rounds)
+            margins = tightened
+            continue
+        say("verifying: the whole check ...")
+        chk = full_check(candidate)
+        record["check"] = chk.verdict
+        best = (candidate, chk)
+        if chk.verdict == PASS:
+            return result(True, candidate, chk, "", rounds)
+        tightened = _tighten(margins, chk, params, scenario_only=False)
+        if tightened is None:
+            return result(False, candidate, chk, "checks that no margin addresses still fail: "
+                          + ", ".join(c.name for c in _failing(chk)), rounds)
+        margins = tightened
+    if best[0] is params and last is not None:
+        best = (last, full_check(last))
+    return result(False, best[0], best[1], f"no passing set within {max_rounds} rounds; "
+                  "failing: " + ", ".join(c.name for c in _failing(best[1])), rounds)

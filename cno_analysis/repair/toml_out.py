@@ -1,0 +1,33 @@
+"""The repaired parameter set as TOML, with a comment on every changed field (old -> new).
+
+Built on :func:`cno_analysis.params.to_toml`, so the text reads back to the same
+:class:`~cno_analysis.params.Params` (the comments are TOML comments).
+"""
+
+from __future__ import annotations
+
+from ..params import Params, _toml_value, to_toml
+
+__all__ = ["repaired_toml"]
+
+
+def repaired_toml(params: Params, changes: dict, header: list[str] | None = None) -> str:
+    """TOML of ``params``; each field of ``changes`` (``{"section.key": [old, new]}``) gets
+    ``# repaired: old -> new`` at the end of its line; ``header`` lines open the file as
+    comments."""
+    lines = [f"# {h}" for h in (header or [])]
+    section = None
+    for line in to_toml(params).splitlines():
+        stripped = line.strip()
+        if stripped.startswith("[") and not stripped.startswith("[["):
+            section = stripped.strip("[]")
+        elif stripped.startswith("[["):
+            section = None
+        elif section and "=" in line:
+            key = line.split("=", 1)[0].strip()
+            dotted = f"{section}.{key}"
+            if dotted in changes:
+                old, new = changes[dotted]
+                line = f"{line}  # repaired: {_toml_value(old)} -> {_toml_value(new)}"
+        lines.append(line)
+    return "\n".join(lines) + "\n"

@@ -83,6 +83,28 @@ def build_parser() -> argparse.ArgumentParser:
                                "empty or an earlier report")
     _add_quiet(p_report)
 
+    p_repair = sub.add_parser(
+        "repair", help="the nearest parameter set that passes check",
+        description="Search the parameter set closest to FILE (sum of squared log-ratios of the "
+                    "free fields) that passes every check, write it as TOML with a comment per "
+                    "changed field, print the diff and the distance, and run check on it. "
+                    "Exit 0 = the repaired set passes check, 1 = no passing set found (the "
+                    "closest candidate is still written, with the checks that fail), 2 = "
+                    "unusable input.")
+    p_repair.add_argument("file", nargs="?", metavar="FILE",
+                          help="parameter file (TOML); default: the paper's Fig. 5 set")
+    p_repair.add_argument("--free", metavar="FIELDS",
+                          help="comma-separated dotted fields repair may change (default: "
+                               "potential.*, formation.alpha1, tracking.k, tracking.gamma)")
+    p_repair.add_argument("--fix", metavar="FIELDS",
+                          help="comma-separated dotted fields that must not change")
+    p_repair.add_argument("--max-d", type=float, metavar="D", dest="max_d",
+                          help="also require the certified tracking bound tracking.d <= D")
+    p_repair.add_argument("--out", metavar="FILE",
+                          help="write the repaired TOML here (default: stdout)")
+    p_repair.add_argument("--json", action="store_true",
+                          help="print one JSON object (schema cno-analysis/repair/1)")
+
     p_prove = sub.add_parser(
         "prove", help="derive a verdict on every claim of the paper",
         description="Run every claim script under proofs/ and print one verdict per claim: "
@@ -198,8 +220,17 @@ def _cmd_prove(args) -> int:
     return EXIT_PASS if result.all_ran else EXIT_NOT_PASS
 
 
+def _cmd_repair(args) -> int:
+    from . import params as params_mod
+
+    params = params_mod.load(args.file)  # refuse bad input before the heavy imports
+    from .repair.cli_output import run_repair_command
+
+    return run_repair_command(params, args, _progress_printer())
+
+
 _COMMANDS = {"check": _cmd_check, "simulate": _cmd_simulate, "report": _cmd_report,
-             "prove": _cmd_prove}
+             "prove": _cmd_prove, "repair": _cmd_repair}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -151,6 +151,8 @@ class _Problem:
         self.lbg: list = []
         self.ubg: list = []
         self.groups: dict[str, list[tuple[int, int, str]]] = {g: [] for g in GROUPS}
+        self.fixed_violations: dict[str, float] = {}
+        self._x_syms = [z, r]
 
         def val(name):
             if name in free:
@@ -209,6 +211,7 @@ class _Problem:
             P_r = np.asarray(base.reference.position, dtype=float)
             P = ca.SX.sym("P", 2, n)
             xs.append(ca.vec(P))
+            self._x_syms.append(ca.vec(P))
             self.n_pos = 2 * n
             s_d_arg = s_d if finite_sd else 1e300
             F = sym.n_robot_force(n)(P, theta, s_d_arg)
@@ -259,6 +262,13 @@ class _Problem:
                                            "mu_strategy": "adaptive"}})
 
     def _add(self, group: str, expr, sense: str) -> None:
+        if not isinstance(expr, ca.SX) or not ca.depends_on(expr, ca.vertcat(*self._x_syms)):
+            # a condition on fixed fields only: no unknown can change it, record its violation
+            v = np.asarray(ca.DM(ca.evalf(expr)) if isinstance(expr, ca.SX) else expr,
+                           dtype=float).ravel()
+            worst = float(np.max(np.abs(v))) if sense == "==" else float(np.max(np.maximum(-v, 0)))
+            self.fixed_violations[group] = max(self.fixed_violations.get(group, 0.0), worst)
+            return
         start = sum(e.numel() for e in self.g)
         n = expr.numel()
         self.g.append(expr)
@@ -289,6 +299,8 @@ class _Problem:
                     worst = max(worst, float(np.max(np.abs(v))) if sense == "==" else
                                 float(np.max(np.maximum(-v, 0.0))))
             viol[name] = worst if math.isfinite(worst) else math.inf
+        for name, worst in self.fixed_violations.items():
+            viol[name] = max(viol.get(name, 0.0), worst)
         z = x[:self.m]
         P = x[self.m + 1:].reshape(-1, 2) if self.n_pos else None
         return z, float(x[self.m]), P, status, viol

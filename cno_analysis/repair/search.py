@@ -82,12 +82,14 @@ class RepairResult:
 
     def to_dict(self) -> dict:
         """The ``repair --json`` object (CONTRACT.md s. 6) plus evidence keys."""
-        return {"schema": "cno-analysis/repair/1", "found": self.found,
+        from ..check import _json_safe
+
+        return _json_safe({"schema": "cno-analysis/repair/1", "found": self.found,
                 "distance": self.distance, "changes": self.changes,
                 "params": to_dict(self.params), "check": self.check.to_dict(),
                 "reason": self.reason or None, "free": list(self.free),
                 "rounds": self.rounds, "check_calls": self.check_calls,
-                "scenario_runs": self.scenario_runs, "seconds": self.seconds}
+                "scenario_runs": self.scenario_runs, "seconds": self.seconds})
 
 
 def initial_min_distance(params: Params) -> float | None:
@@ -103,6 +105,22 @@ def initial_min_distance(params: Params) -> float | None:
     seeds = np.random.SeedSequence(params.scenario.seed).spawn(2)
     q = initial_state(params, np.random.default_rng(seeds[0]))
     return float(np.min(pdist(q[:, :2])))
+
+
+_CHECK_CACHE: dict = {}
+#: Parameter sets whose ``check`` is kept for the process (``check`` is deterministic: seeded
+#: runs and starts), so repeated repairs of one set (tests, ``report``) do not repeat it.
+CHECK_CACHE_SIZE = 8
+
+
+def _cached_check(params: Params) -> CheckResult:
+    hit = _CHECK_CACHE.get(params)
+    if hit is None:
+        hit = run_check(params)
+        if len(_CHECK_CACHE) >= CHECK_CACHE_SIZE:
+            _CHECK_CACHE.pop(next(iter(_CHECK_CACHE)))
+        _CHECK_CACHE[params] = hit
+    return hit
 
 
 def _changes(original: Params, new: Params, free: list[str]) -> dict:
@@ -286,7 +304,7 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
 
     def full_check(p):
         calls["check"] += 1
-        return run_check(p)
+        return _cached_check(p)
 
     def result(found, p, chk, reason, rounds):
         return RepairResult(found, p, log_distance(params, p, w), _changes(params, p, free_list),

@@ -98,6 +98,7 @@ class Start:
     values: dict
     positions: np.ndarray | None
     label: str
+    trust: float | None = None   # positions kept within this distance of the start's
 
 
 @dataclass
@@ -257,7 +258,7 @@ class _Problem:
         self.g_fun = ca.Function("repair_constraints", [x], [g], ["x"], ["g"])
         self.solver = ca.nlpsol("repair", "ipopt", {"x": x, "f": f_obj, "g": g},
                                 {"print_time": False, "error_on_fail": False,
-                                 "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 400,
+                                 "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 200,
                                            "tol": 1e-9, "constr_viol_tol": 1e-9,
                                            "mu_strategy": "adaptive"}})
 
@@ -280,10 +281,14 @@ class _Problem:
             self.ubg.append(np.inf * np.ones(n))
         self.groups[group].append((start, start + n, sense))
 
-    def solve(self, z_init, r_init, positions):
+    def solve(self, z_init, r_init, positions, trust=None):
         x0 = np.concatenate([z_init, [r_init],
                              (np.asarray(positions).T.ravel(order="F") if self.n_pos else [])])
-        res = self.solver(x0=x0, lbx=self.lbx, ubx=self.ubx, lbg=np.concatenate(self.lbg),
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        if trust is not None and self.n_pos:
+            lbx[self.m + 1:] = x0[self.m + 1:] - trust
+            ubx[self.m + 1:] = x0[self.m + 1:] + trust
+        res = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=np.concatenate(self.lbg),
                           ubg=np.concatenate(self.ubg))
         x = np.asarray(res["x"], dtype=float).ravel()
         status = self.solver.stats().get("return_status", "?")
@@ -330,7 +335,7 @@ def solve_nlp(base: Params, free: list[str], weights: dict, margins: Margins,
         z_init = np.array([math.log(float(start.values.get(f, field_value(base, f))))
                            for f in free])
         r0 = start.values.get("__r") or math.sqrt(base.potential.l_r)
-        z, r, Psol, status, viol = prob.solve(z_init, r0, P)
+        z, r, Psol, status, viol = prob.solve(z_init, r0, P, start.trust)
         # a field IPOPT moved by round-off only keeps its exact original value
         z = np.where(np.abs(z - prob.z0) <= UNMOVED_LOG_TOL, prob.z0, z)
         values = {f: (float(field_value(base, f)) if z[i] == prob.z0[i] else

@@ -38,6 +38,8 @@ __all__ = ["RepairResult", "repair", "initial_min_distance", "MAX_ROUNDS"]
 MAX_ROUNDS = 6
 #: Continuation steps from the original parameters to the analytic solution.
 CONTINUATION_STEPS = 5
+#: Positions of check's formation may move by this fraction of r* in the NLP (its branch).
+TRUST_RADIUS = 0.25
 #: A tightened spacing margin overshoots the measured shortfall by this factor.
 TIGHTEN_OVERSHOOT = 1.05
 
@@ -338,7 +340,7 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
     r0 = (c0.get("pair") or {}).get("spacing") or math.sqrt(params.potential.l_r)
     base_values = {f: field_value(params, f) for f in free_list}
     best = (params, check0)
-    last = None
+    last = previous = hint = None
     rounds = []
     for round_no in range(max_rounds):
         say(f"round {round_no + 1}: solving the repair NLP (margins {margins.to_dict()}) ...")
@@ -355,7 +357,14 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
             return result(False, best[0], best[1], reason, rounds)
         sol = analytic
         if P0 is not None:
-            P1 = _continue_formation(params, free_list, analytic.values, P0)
+            if hint is not None:
+                # the resting formation check found for the last candidate: constrain that one
+                try:
+                    P1, _ = nlp.relax_formation(with_values(params, analytic.values), hint)
+                except ParameterError:
+                    P1 = _continue_formation(params, free_list, analytic.values, P0)
+            else:
+                P1 = _continue_formation(params, free_list, analytic.values, P0)
             try:
                 at_analytic = with_values(params, analytic.values)
                 open_groups = nlp.formation_violations(at_analytic, P1, margins)
@@ -363,9 +372,19 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
                 open_groups = {"rules": True}
             record["formation_at_analytic"] = open_groups
         if P0 is not None and open_groups:
-            starts = [nlp.Start({**analytic.values, "__r": analytic.pair_spacing}, P1,
-                                "analytic + continued formation"),
-                      nlp.Start({**base_values, "__r": r0}, P0, "original")]
+            if hint is not None:
+                # only the formation check settles in, kept on its branch (the NLP could
+                # otherwise satisfy the constraints on another resting formation)
+                starts = [nlp.Start({**analytic.values, "__r": analytic.pair_spacing}, P1,
+                                    "analytic + check's formation", trust=TRUST_RADIUS
+                                    * (analytic.pair_spacing or r0))]
+            else:
+                starts = [nlp.Start({**analytic.values, "__r": analytic.pair_spacing}, P1,
+                                    "analytic + continued formation"),
+                          (nlp.Start({**base_values, "__r": r0}, P0, "original")
+                           if previous is None else
+                           nlp.Start({**previous.values, "__r": previous.pair_spacing},
+                                     previous.positions, "previous round's solution"))]
             sol = nlp.solve_nlp(params, free_list, w, margins, starts, **kw)
             record["nlp"] = {"status": sol.status, "feasible": sol.feasible,
                              "objective": sol.objective, "violations": sol.violations,
@@ -373,6 +392,7 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
             if not sol.feasible:
                 reason = _explain(sol, params)
                 return result(False, best[0], best[1], reason, rounds)
+            previous = sol
         try:
             candidate = with_values(params, sol.values)
         except ParameterError as exc:
@@ -383,6 +403,7 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
         calls["scenario"] += 1
         screen = run_check(candidate, providers=_scenario_provider())
         record["scenario"] = screen.verdict
+        record["candidate"] = dict(sol.values)
         if screen.verdict != PASS:
             tightened = _tighten(margins, screen, params, scenario_only=True)
             if tightened is None:
@@ -394,9 +415,13 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
         say("verifying: the whole check ...")
         chk = full_check(candidate)
         record["check"] = chk.verdict
+        record["failing"] = [c.name for c in _failing(chk)]
         best = (candidate, chk)
         if chk.verdict == PASS:
             return result(True, candidate, chk, "", rounds)
+        pos = (chk.to_dict().get("formation") or {}).get("positions")
+        if pos is not None and P0 is not None and np.asarray(pos).shape == P0.shape:
+            hint = np.asarray(pos, dtype=float)
         tightened = _tighten(margins, chk, params, scenario_only=False)
         if tightened is None:
             return result(False, candidate, chk, "checks that no margin addresses still fail: "

@@ -213,3 +213,32 @@ def test_fixed_only_conditions_are_refused_without_solving():
     assert not res.found and "scalability.h_stability" in res.reason
     assert res.check_calls == 1 and res.rounds == []
     assert np.isfinite(res.distance) and res.distance == 0.0
+
+
+# ----------------------------------------------------------------------------- --max-d
+
+
+def test_max_d_is_met_through_the_linear_scaling_in_gamma(capsys):
+    # h_stable.toml passes check with d = d0 (k = gamma = 5); d = (W/gamma) g(k/gamma), so with
+    # k/gamma held the nearest gains for d <= 0.2 are gamma = 5 d0 / (0.2 (1 - margin))
+    src = "reports/sources/h_stable.toml"
+    d0 = run_check(load(src)).sections["tracking"]["d"]
+    assert d0 > 0.2
+    rc = cli.main(["repair", src, "--free", "tracking.k,tracking.gamma", "--max-d", "0.2",
+                   "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0 and out["found"]
+    tr = out["params"]["tracking"]
+    assert tr["k"] == pytest.approx(tr["gamma"], rel=1e-9)
+    assert out["check"]["tracking"]["d"] <= 0.2
+    # the certificate proved afresh at the new gains scales as 1/gamma (tolerance: the
+    # interval proof rounds d up by at most ~1e-9 relative; the LP certificates differ by <1%)
+    assert out["check"]["tracking"]["d"] == pytest.approx(d0 * 5.0 / tr["gamma"], rel=1e-2)
+    assert 5.0 * d0 / 0.2 <= tr["gamma"] <= 1.05 * 5.0 * d0 / 0.2
+
+
+def test_a_section_name_frees_its_repairable_fields():
+    from cno_analysis.repair.fields import resolve_free
+
+    free = resolve_free(DEFAULT, "potential", "potential.sensing_distance")
+    assert free == ["potential.c_a", "potential.l_a", "potential.c_r", "potential.l_r"]

@@ -116,6 +116,10 @@ def parse_fields(spec: str | Iterable[str] | None, option: str, known: Iterable[
         if not isinstance(raw, str):
             raise ParameterError(option, raw, "must be dotted field names (strings)")
         name = raw.strip()
+        section = [k for k in known if k.split(".", 1)[0] == name]
+        if section and option == "--free":   # a section name stands for its fields
+            out.extend(k for k in section if k not in out)
+            continue
         if not name:
             raise ParameterError(option, spec if isinstance(spec, str) else names,
                                  "must be a comma-separated list of dotted fields, "
@@ -152,7 +156,13 @@ def resolve_free(params: Params, free=None, fix=None) -> list[str]:
                                                  "log-ratio; give a positive value first)")
     fixed = parse_fields(fix, "--fix", all_fields(params), "must name a field of a parameter set")
     if explicit:
-        both = [n for n in names if n in fixed]
+        # a field named on its own in both lists is a contradiction; a section in --free
+        # minus a field in --fix is not
+        sections = {k.split(".", 1)[0] for k in REPAIRABLE}
+        raw = free.split(",") if isinstance(free, str) else list(free)
+        singled = parse_fields([n for n in raw if n.strip() not in sections], "--free",
+                               REPAIRABLE, repairable_rule)
+        both = [n for n in singled if n in fixed]
         if both:
             raise ParameterError("--fix", both[0], "is also listed in --free; a field is free "
                                                    "or fixed, not both")

@@ -192,7 +192,9 @@ class _Problem:
         if max_d is not None and d_unit is not None:
             # d = (W / gamma) g(k / gamma) with k / gamma held at its starting value
             gamma0 = base.tracking.gamma
-            if "tracking.k" in free or "tracking.gamma" in free:
+            # with both gains free the ratio is held and the bound is exact in gamma; with one
+            # free, g(k / gamma) is taken at the start and the verification corrects it
+            if "tracking.k" in free and "tracking.gamma" in free:
                 self._add("tracking", logval("tracking.k") - logval("tracking.gamma")
                           - math.log(base.tracking.k / gamma0), "==")
             log_d = logval("reference.max_speed") + math.log(d_unit * gamma0) \

@@ -313,9 +313,19 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
                             chk, reason, free_list, rounds, calls["check"], calls["scenario"],
                             time.perf_counter() - t_start)
 
+    def tracking_d(chk):
+        return (chk.sections.get("tracking") or {}).get("d")
+
+    def accepted(chk) -> bool:
+        """check says pass and, with --max-d, its certified d meets the bound."""
+        if chk.verdict != PASS:
+            return False
+        d = tracking_d(chk)
+        return max_d is None or (d is not None and d <= max_d)
+
     say("checking the original set ...")
     check0 = full_check(params)
-    if check0.verdict == PASS:
+    if accepted(check0):
         return result(True, params, check0, "", [])
     c0 = check0.to_dict()
     d_unit = d_now = None
@@ -399,6 +409,16 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
             return result(False, best[0], best[1], f"the NLP's point breaks a rule: {exc}",
                           rounds)
         last = candidate
+        if d_unit is not None:
+            # the certified bound at the new gains (a proof, cheap after the first call)
+            from ..tracking.checks import certified_bound
+
+            bound = certified_bound(candidate.tracking, candidate.reference.max_speed)
+            record["tracking_d"] = bound.d
+            if bound.status == PASS and bound.d > max_d:
+                keep = (1 - margins.tracking) * max_d / bound.d * 0.99
+                margins = replace(margins, tracking=1 - keep)
+                continue
         say("verifying: the scenario run ...")
         calls["scenario"] += 1
         screen = run_check(candidate, providers=_scenario_provider())
@@ -417,8 +437,14 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
         record["check"] = chk.verdict
         record["failing"] = [c.name for c in _failing(chk)]
         best = (candidate, chk)
-        if chk.verdict == PASS:
+        if accepted(chk):
             return result(True, candidate, chk, "", rounds)
+        if chk.verdict == PASS:   # passes, but its certified d is above --max-d
+            d = tracking_d(chk)
+            if d is None:
+                return result(False, candidate, chk, "tracking.d is not certified", rounds)
+            margins = replace(margins, tracking=1 - (1 - margins.tracking) * max_d / d * 0.99)
+            continue
         pos = (chk.to_dict().get("formation") or {}).get("positions")
         if pos is not None and P0 is not None and np.asarray(pos).shape == P0.shape:
             hint = np.asarray(pos, dtype=float)

@@ -242,3 +242,20 @@ def test_a_section_name_frees_its_repairable_fields():
 
     free = resolve_free(DEFAULT, "potential", "potential.sensing_distance")
     assert free == ["potential.c_a", "potential.l_a", "potential.c_r", "potential.l_r"]
+
+
+# ----------------------------------------------------------------------------- report
+
+
+def test_report_section_says_why_the_default_free_fields_cannot_repair_fig5():
+    from cno_analysis.repair.report_section import nearest_passing_set
+
+    chk = run_check(DEFAULT)
+    out = nearest_passing_set(DEFAULT, chk)
+    assert out["data"]["found"] is False and "t = 0" in out["data"]["reason"]
+    assert out["data"]["check_calls"] == 0   # the report's own check is reused
+
+
+def test_time_budget_stops_before_a_round():
+    res = cno_analysis.repair(h_only_set(), free="c_r", time_budget_s=0.0)
+    assert not res.found and "time budget" in res.reason and res.rounds == []

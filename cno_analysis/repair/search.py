@@ -265,7 +265,9 @@ def _tighten(margins: nlp.Margins, result: CheckResult, params: Params, scenario
 
 
 def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
-           weights=None, max_rounds: int = MAX_ROUNDS, progress=None) -> RepairResult:
+           weights=None, max_rounds: int = MAX_ROUNDS, progress=None,
+           original_check: CheckResult | None = None,
+           time_budget_s: float | None = None) -> RepairResult:
     """The parameter set nearest ``params`` that passes ``check``, changing only ``free``.
 
     Parameters
@@ -280,6 +282,11 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
         Weight of each free field in the distance (default 1).
     progress : callable, optional
         Called with one line per stage.
+    original_check : CheckResult, optional
+        ``check`` of ``params`` when the caller has it already (``report``).
+    time_budget_s : float, optional
+        No new round starts after this many seconds (``found`` is then False and ``reason``
+        says the budget ran out).
 
     Returns
     -------
@@ -324,7 +331,7 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
         return max_d is None or (d is not None and d <= max_d)
 
     say("checking the original set ...")
-    check0 = full_check(params)
+    check0 = original_check if original_check is not None else full_check(params)
     if accepted(check0):
         return result(True, params, check0, "", [])
     c0 = check0.to_dict()
@@ -353,6 +360,12 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
     last = previous = hint = None
     rounds = []
     for round_no in range(max_rounds):
+        if time_budget_s is not None and time.perf_counter() - t_start > time_budget_s:
+            if best[0] is params and last is not None:
+                best = (last, full_check(last))
+            return result(False, best[0], best[1], f"time budget of {time_budget_s:g} s spent "
+                          f"after {round_no} round(s); failing: "
+                          + ", ".join(c.name for c in _failing(best[1])), rounds)
         say(f"round {round_no + 1}: solving the repair NLP (margins {margins.to_dict()}) ...")
         kw = dict(max_d=max_d if d_unit else None, d_unit=d_unit, initial_distance=d0)
         analytic = nlp.solve_nlp(params, free_list, w, margins,

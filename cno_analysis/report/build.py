@@ -674,8 +674,19 @@ def _section_paper_scenarios(ctx: _Context) -> Section:
     return s
 
 
+def _section_repair(ctx: _Context) -> Section:
+    from ..repair.report_section import nearest_passing_set
+
+    s = Section("nearest_passing_set", "Nearest passing set (cno-analysis repair)")
+    ctx.say("searching the nearest passing set (time-boxed)")
+    out = nearest_passing_set(ctx.params, ctx.check)
+    s.text, s.table, s.data = out["text"], out["table"], out["data"]
+    return s
+
+
 SECTION_BUILDERS: list[tuple[str, Callable[[_Context], Section]]] = [
     ("verdict", _section_verdict),
+    ("nearest_passing_set", _section_repair),
     ("audit", _section_audit),
     ("pair", _section_pair),
     ("theorem1", _section_theorem1),

@@ -259,3 +259,29 @@ def test_report_section_says_why_the_default_free_fields_cannot_repair_fig5():
 def test_time_budget_stops_before_a_round():
     res = cno_analysis.repair(h_only_set(), free="c_r", time_budget_s=0.0)
     assert not res.found and "time budget" in res.reason and res.rounds == []
+
+
+# ----------------------------------------------------------------------------- the NLP
+
+
+def test_analytic_nlp_hits_the_closed_form_nearest_point_of_the_h_stability_rule():
+    # min sum dz_f^2 s.t. dz_cr + dz_lr - dz_ca - dz_la >= ln(10 (1 + m)) (Fig. 5: c_r l_r =
+    # 0.1 c_a l_a) has, by Lagrange, every |dz_f| = ln(10 (1 + m)) / 4; no other constraint is
+    # active there (r* = 0.77 < s_d / 1.05 = 1.9, l_r < l_a)
+    from cno_analysis import pair
+    from cno_analysis.repair import nlp
+
+    free = ["potential.c_a", "potential.l_a", "potential.c_r", "potential.l_r"]
+    m = nlp.Margins()
+    sol = nlp.solve_nlp(DEFAULT, free, {f: 1.0 for f in free}, m,
+                        [nlp.Start({"__r": 0.5}, None, "Fig. 5")], with_formation=False)
+    assert sol.feasible, sol.status
+    step = math.log(10 * (1 + m.h_stability)) / 4
+    # IPOPT stops at tol 1e-9 on the KKT residual: 1e-7 relative on the values
+    assert sol.values["potential.c_r"] == pytest.approx(math.exp(step), rel=1e-7)
+    assert sol.values["potential.l_r"] == pytest.approx(0.1 * math.exp(step), rel=1e-7)
+    assert sol.values["potential.c_a"] == pytest.approx(math.exp(-step), rel=1e-7)
+    assert sol.values["potential.l_a"] == pytest.approx(math.exp(-step), rel=1e-7)
+    # the NLP's pair spacing (root of the model's u') against the closed form of pair.py
+    new = DEFAULT.replace(potential={f.split(".")[1]: v for f, v in sol.values.items()})
+    assert sol.pair_spacing == pytest.approx(pair.closed_form_spacing(new.potential), rel=1e-7)

@@ -69,8 +69,7 @@ def run_repair_command(params, args, progress) -> int:
     if args.out is not None:
         write_atomic(args.out, text)
     if args.json:
-        if args.out is None:
-            pass  # the TOML is inside the JSON object ("params"); stdout holds one object
+        # stdout holds exactly one object; without --out the set is its "params" key
         print(json.dumps(result.to_dict(), indent=2, allow_nan=False, default=_json_default))
     else:
         if args.out is None:

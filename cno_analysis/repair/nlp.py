@@ -40,7 +40,7 @@ tightens the margins.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -118,6 +118,7 @@ class NlpSolution:
     status: str
     violations: dict = field(default_factory=dict)
     starts: list = field(default_factory=list)
+    pair_spacing: float | None = None   # r of the solution (the root of u')
 
 
 def _pin_index(Q: np.ndarray) -> int:
@@ -322,7 +323,6 @@ def solve_nlp(base: Params, free: list[str], weights: dict, margins: Margins,
     n = base.formation.n_robots
     best: NlpSolution | None = None
     records = []
-    problems: dict = {}
     P_r = np.asarray(base.reference.position, dtype=float)
     formation = with_formation and 2 <= n <= MAX_NLP_ROBOTS
     for start in starts:
@@ -366,11 +366,6 @@ def _better(a: NlpSolution, b: NlpSolution) -> bool:
     if a.feasible:
         return a.objective < b.objective
     return sum(a.violations.values()) < sum(b.violations.values())
-
-
-def with_margins(m: Margins, **changes) -> Margins:
-    """A copy of ``m`` with ``changes``."""
-    return replace(m, **changes)
 
 
 def _phi_function(n: int) -> ca.Function:

@@ -27,7 +27,7 @@ import numpy as np
 from ..check import PROVIDERS, CheckResult, run_check
 from ..errors import ParameterError
 from ..params import Params, to_dict
-from ..status import FAIL, INCONCLUSIVE, PASS
+from ..status import FAIL, PASS
 from . import nlp
 from .fields import (SCALE_FIELDS, check_weights, field_value, log_distance, resolve_free,
                      with_values)
@@ -224,7 +224,7 @@ def _explain(sol: nlp.NlpSolution, params: Params) -> str:
             + f" (IPOPT: {sol.status})")
 
 
-def _tighten(margins: nlp.Margins, result: CheckResult, params: Params, scenario_only: bool):
+def _tighten(margins: nlp.Margins, result: CheckResult, params: Params):
     """Raise the margins that address the failed checks; ``None`` when none can."""
     data = result.to_dict()
     need = 2 * params.formation.robot_radius
@@ -251,6 +251,8 @@ def _tighten(margins: nlp.Margins, result: CheckResult, params: Params, scenario
             changes["spacing"] = max(changes.get("spacing", 0.0),
                                      (1 + margins.spacing) * factor - 1)
         elif c.name == "formation.closed_loop":
+            if not (data.get("formation") or {}).get("n_cutoff_pairs"):
+                return None   # not the cut-off band: no margin of the NLP addresses it
             changes["cutoff"] = margins.cutoff + 0.05
         elif c.name in ("pair.sensed",):
             changes["sensed"] = margins.sensed + 0.05
@@ -438,7 +440,7 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
         record["scenario"] = screen.verdict
         record["candidate"] = dict(sol.values)
         if screen.verdict != PASS:
-            tightened = _tighten(margins, screen, params, scenario_only=True)
+            tightened = _tighten(margins, screen, params)
             if tightened is None:
                 best = (candidate, full_check(candidate))
                 return result(False, *best, "scenario.collisions: " + "; ".join(
@@ -461,7 +463,7 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
         pos = (chk.to_dict().get("formation") or {}).get("positions")
         if pos is not None and P0 is not None and np.asarray(pos).shape == P0.shape:
             hint = np.asarray(pos, dtype=float)
-        tightened = _tighten(margins, chk, params, scenario_only=False)
+        tightened = _tighten(margins, chk, params)
         if tightened is None:
             return result(False, candidate, chk, "checks that no margin addresses still fail: "
                           + ", ".join(c.name for c in _failing(chk)), rounds)

@@ -250,7 +250,9 @@ def test_a_section_name_frees_its_repairable_fields():
 def test_report_section_says_why_the_default_free_fields_cannot_repair_fig5():
     from cno_analysis.repair.report_section import nearest_passing_set
 
-    chk = run_check(DEFAULT)
+    from cno_analysis.repair.search import _cached_check
+
+    chk = _cached_check(DEFAULT)   # the Fig. 5 check the tests above computed already
     out = nearest_passing_set(DEFAULT, chk)
     assert out["data"]["found"] is False and "t = 0" in out["data"]["reason"]
     assert out["data"]["check_calls"] == 0   # the report's own check is reused

@@ -104,6 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
                           help="write the repaired TOML here (default: stdout)")
     p_repair.add_argument("--json", action="store_true",
                           help="print one JSON object (schema cno-analysis/repair/1)")
+    _add_quiet(p_repair)
 
     p_prove = sub.add_parser(
         "prove", help="derive a verdict on every claim of the paper",
@@ -226,7 +227,7 @@ def _cmd_repair(args) -> int:
     params = params_mod.load(args.file)  # refuse bad input before the heavy imports
     from .repair.cli_output import run_repair_command
 
-    return run_repair_command(params, args, _progress_printer())
+    return run_repair_command(params, args, _progress_printer(args))
 
 
 _COMMANDS = {"check": _cmd_check, "simulate": _cmd_simulate, "report": _cmd_report,

@@ -261,6 +261,7 @@ class _Problem:
         self.g_fun = ca.Function("repair_constraints", [x], [g], ["x"], ["g"])
         self.solver = ca.nlpsol("repair", "ipopt", {"x": x, "f": f_obj, "g": g},
                                 {"print_time": False, "error_on_fail": False,
+                                 "show_eval_warnings": False,
                                  "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 200,
                                            "tol": 1e-9, "constr_viol_tol": 1e-9,
                                            "mu_strategy": "adaptive"}})
@@ -398,6 +399,7 @@ def relax_formation(params: Params, positions: np.ndarray) -> tuple[np.ndarray, 
         phi = _phi_function(n)(ca.reshape(x, 2, n), p[0:4], p[4], p[5], p[6:8])
         solver = ca.nlpsol("relax_formation", "ipopt", {"x": x, "p": p, "f": phi},
                            {"print_time": False, "error_on_fail": False,
+                            "show_eval_warnings": False,
                             "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 300,
                                       "tol": 1e-10}})
         _RELAX_CACHE[n] = solver

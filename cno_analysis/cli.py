@@ -85,7 +85,62 @@ def build_parser() -> argparse.ArgumentParser:
                     "directory.")
     p_prove.add_argument("--json", action="store_true",
                          help="print exactly one JSON object (schema cno-analysis/prove/1)")
+    _add_sweep_parser(sub)
     return parser
+
+
+def _add_sweep_parser(sub) -> None:
+    p = sub.add_parser(
+        "sweep", help="run check's analyses over a parameter grid or samples, on Dask",
+        description="Run check's analyses on every point of SPEC (a grid of axes or Sobol / "
+                    "Latin-hypercube samples) on Dask and write results.parquet, summary.json "
+                    "and figures/*.png (phase diagrams) to DIR. Exit 0 = every point has a "
+                    "row, 1 = some point could not be stored, 2 = unusable SPEC or option.")
+    p.add_argument("spec", metavar="SPEC", help="sweep specification (TOML)")
+    p.add_argument("--out", default="sweep-out", metavar="DIR",
+                   help="output directory (default ./sweep-out)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="address of a running Dask scheduler (tcp://host:port); default: an "
+                        "embedded LocalCluster")
+    p.add_argument("--workers", type=_positive_int, metavar="N",
+                   help="LocalCluster: number of worker processes (default: one per CPU); "
+                        "with --scheduler: wait until N workers have joined")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the rows already in DIR/results.parquet, run only the missing "
+                        "points")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return n
+
+
+def _cmd_sweep(args) -> int:
+    from .sweep import load as load_spec
+
+    spec = load_spec(args.spec)   # refuse a bad SPEC before Dask starts
+    if args.scheduler is not None and not args.scheduler.strip():
+        raise InputError("--scheduler: must be an address such as tcp://127.0.0.1:8786, got ''")
+    from .sweep.runner import ProgressLine, prepare_output, run_sweep
+
+    prepare_output(args.out, args.resume)   # ... and an unusable --out
+    result = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers,
+                       resume=args.resume, progress=ProgressLine(spec.n_points))
+    s = result.summary
+    v = s["verdicts"]
+    print(f"{s['done']}/{s['points']} points stored ({s['computed']} computed, {s['resumed']} "
+          f"resumed) on {s['scheduler']} with {s['workers']} worker(s) in "
+          f"{s['wall_time_s']:.1f} s; pass {v['pass']}, fail {v['fail']}, inconclusive "
+          f"{v['inconclusive']}; wrote {args.out}/results.parquet, summary.json and "
+          f"{len(result.figures)} figures")
+    if s.get("stopped"):
+        print(f"cno-analysis sweep: the cluster stopped: {s['stopped']}", file=sys.stderr)
+    return EXIT_PASS if result.complete else EXIT_NOT_PASS
 
 
 def _cmd_check(args) -> int:
@@ -181,7 +236,7 @@ def _cmd_prove(args) -> int:
 
 
 _COMMANDS = {"check": _cmd_check, "simulate": _cmd_simulate, "report": _cmd_report,
-             "prove": _cmd_prove}
+             "prove": _cmd_prove, "sweep": _cmd_sweep}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

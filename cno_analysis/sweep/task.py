@@ -1,0 +1,187 @@
+"""The per-point task of a sweep: ``check``'s own code on one parameter set, as one row.
+
+A worker imports this module (tasks name :func:`evaluate_batch` by reference, never a pickled
+closure of the CLI) and runs :func:`cno_analysis.check.run_check` restricted to the SPEC's
+analyses: the same providers, the same verdict, no second implementation. A point that breaks a
+parameter rule, raises or exceeds its time limit is still a row, with verdict ``inconclusive``
+and the reason in ``error``. CasADi functions and compiled kernels are cached per process
+(``functools.cache`` in :mod:`cno_analysis.model`), so each worker builds them once.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Any
+
+from ..errors import ParameterError
+from ..status import INCONCLUSIVE
+
+__all__ = ["RESULT_COLUMNS", "evaluate_point", "evaluate_batch", "parameter_columns"]
+
+#: The main numbers of each analysis (CONTRACT.md s. 5), read from ``check``'s sections:
+#: column -> (analysis, section key, field, type).
+RESULT_COLUMNS: dict[str, tuple[str, str, str, type]] = {
+    "pair.spacing": ("pair", "pair", "spacing", float),
+    "scalability.h_stable": ("scalability", "scalability", "h_stable", bool),
+    "scalability.with_cutoff": ("scalability", "scalability", "with_cutoff", str),
+    "formation.min_spacing": ("formation", "formation", "min_spacing", float),
+    "tracking.d": ("tracking", "tracking", "d", float),
+    "tracking.delta": ("tracking", "tracking", "delta", float),
+    "scenario.collisions": ("scenario", "scenario", "collisions", int),
+}
+
+
+def parameter_columns() -> dict[str, type]:
+    """Every swept-able parameter field: each row carries the whole parameter set."""
+    from .spec import sweepable_fields
+
+    return sweepable_fields()
+
+
+def _providers(analyses):
+    from ..check import PROVIDERS
+
+    return [p for p in PROVIDERS if p[0] in analyses]
+
+
+def _run_one(params, provider, timeout: float):
+    """``run_check`` on one provider in a thread, waiting at most ``timeout`` seconds.
+
+    Returns ``(CheckResult or None, seconds)``; ``None`` when it timed out. Python cannot stop
+    the thread: the driver restarts the worker process that reports a time-out
+    (``runner._restart``), which ends it.
+    """
+    from ..check import run_check
+
+    box: dict[str, Any] = {}
+
+    def work():
+        try:
+            box["result"] = run_check(params, providers=[provider])
+        except BaseException as exc:  # noqa: BLE001 - run_check records analysis errors itself
+            box["error"] = exc
+
+    t0 = time.perf_counter()
+    thread = threading.Thread(target=work, name=f"sweep-{provider[0]}", daemon=True)
+    thread.start()
+    thread.join(timeout)
+    seconds = time.perf_counter() - t0
+    if thread.is_alive():
+        return None, seconds
+    if "error" in box:
+        raise box["error"]
+    return box["result"], seconds
+
+
+def _number(value, typ):
+    """A section value as the column's type; ``None`` for a missing or non-numeric one."""
+    if value is None:
+        return None
+    if typ is bool:
+        return bool(value) if isinstance(value, bool) else None
+    if typ is str:
+        return str(value)
+    if isinstance(value, str):   # check's JSON spelling of +-inf
+        value = {"inf": math.inf, "-inf": -math.inf}.get(value)
+        if value is None:
+            return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return int(value) if typ is int else float(value)
+
+
+def _base_row(point_index: int, key: str, params_dict: dict, version: str) -> dict:
+    row: dict[str, Any] = {"point_index": point_index, "point_key": key,
+                           "code_version": version}
+    for field, typ in parameter_columns().items():
+        section, name = field.split(".", 1)
+        value = params_dict.get(section, {}).get(name)
+        row[field] = _number(value, typ)
+    return row
+
+
+def evaluate_point(point_index: int, key: str, params_dict: dict, analyses,
+                   timeout: float) -> dict:
+    """One row: the parameters, ``verdict``, ``status.<check>``, the main numbers, ``error``,
+    ``seconds`` and ``seconds.<analysis>``.
+
+    Parameters
+    ----------
+    point_index, key : int, str
+        The point's place in the sweep and its resume key (:func:`.points.point_key`).
+    params_dict : dict
+        The point's whole parameter set, as sections (validated here).
+    analyses : sequence of str
+        Names of :data:`cno_analysis.check.PROVIDERS` to run, in check's order.
+    timeout : float
+        Seconds per analysis; one that takes longer is an ``inconclusive`` check named after
+        the analysis (as ``run_check`` records an analysis that raised), the others still run.
+    """
+    from .. import params as params_mod
+    from .points import code_version
+
+    version = code_version()
+    row = _base_row(point_index, key, params_dict, version)
+    for column in RESULT_COLUMNS:
+        row[column] = None
+    for analysis in analyses:
+        row[f"seconds.{analysis}"] = None
+    t0 = time.perf_counter()
+    try:
+        params = params_mod.from_dict(params_dict)
+    except ParameterError as exc:   # a combination of axis values breaks a cross-field rule
+        row.update(verdict=INCONCLUSIVE, error=f"invalid parameter set: {exc}",
+                   timed_out=None, seconds=time.perf_counter() - t0)
+        return row
+    from ..check import _unfinished_section
+    from ..status import Check, combine
+
+    checks, sections, timed_out = [], {}, []
+    for provider in _providers(analyses):
+        name = provider[0]
+        try:
+            result, row[f"seconds.{name}"] = _run_one(params, provider, timeout)
+        except BaseException as exc:  # noqa: BLE001 - only an interrupt gets here
+            row.update(verdict=INCONCLUSIVE, seconds=time.perf_counter() - t0, timed_out=None,
+                       error=f"point did not finish: {type(exc).__name__}: {exc}")
+            return row
+        if result is None:
+            # the convention of run_check for an analysis that did not finish
+            why = f"analysis did not finish: timed out after {timeout:g} s (sweep.timeout)"
+            timed_out.append(name)
+            checks.append(Check(name, INCONCLUSIVE, why))
+            for key in (provider[2] if len(provider) > 2 else ()):
+                sections[key] = _unfinished_section(key, params, why)
+            continue
+        checks.extend(result.checks)
+        sections.update(result.sections)
+    # run_check combines the checks of independent providers the same way
+    row["verdict"] = combine(c.status for c in checks)
+    for check in checks:
+        row[f"status.{check.name}"] = check.status
+    for column, (analysis, section, name, typ) in RESULT_COLUMNS.items():
+        if analysis in analyses:
+            row[column] = _number(sections.get(section, {}).get(name), typ)
+    errors = [f"{c.name}: {c.detail}" for c in checks
+              if c.status == INCONCLUSIVE and "analysis did not finish" in c.detail]
+    row["error"] = "; ".join(errors) if errors else None
+    row["timed_out"] = ",".join(timed_out) if timed_out else None
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def evaluate_batch(items, analyses, timeout: float) -> list[dict]:
+    """Rows of several points (one Dask task per batch, so the per-task overhead of the
+    scheduler is paid once per batch). ``items`` are ``(index, key, params_dict)``.
+
+    Stops after a point that timed out: its computation still runs in this process, so the
+    driver restarts the worker and submits the rest of the batch again.
+    """
+    rows = []
+    for i, key, pd in items:
+        rows.append(evaluate_point(i, key, pd, analyses, timeout))
+        if rows[-1].get("timed_out"):
+            break
+    return rows

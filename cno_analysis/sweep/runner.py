@@ -120,8 +120,10 @@ def _start(scheduler: str | None, workers: int | None):
 
     if scheduler is None:
         n = workers or os.cpu_count() or 1
+        # loopback only; the dashboard on a free port (8787 may be taken by another cluster)
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                               silence_logs=logging.ERROR)
         return Client(cluster), cluster, "local"
     try:
         client = Client(scheduler, timeout="20s")

@@ -189,7 +189,8 @@ def _grid_values(fq: str, kind: str, raw: Any, typ: type) -> tuple:
             raise ParameterError(fq, raw, f"gives {n - len(ints)} repeated integer(s) after "
                                           "rounding (the field is an integer); use values")
         return tuple(ints)
-    return tuple(float(x) for x in grid)
+    # 15 significant digits: 0.49999999999999994 is the 0.5 the user meant
+    return tuple(float(f"{x:.15g}") for x in grid)
 
 
 def _axes(raw: Any, known: dict[str, type], base) -> tuple[Axis, ...]:

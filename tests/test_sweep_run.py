@@ -1,0 +1,186 @@
+"""Running sweeps on an embedded Dask LocalCluster: rows equal ``check``, resume, the journal,
+time-outs, the summary and the figures (CONTRACT.md s. 5).
+
+One LocalCluster of two single-thread worker processes serves the module; the sweeps use the
+cheap analyses (pair, theorem1: tens of milliseconds a point) on a few points.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import pyarrow.parquet as pq
+import pytest
+
+from cno_analysis import params as params_mod
+from cno_analysis.check import PROVIDERS, run_check
+from cno_analysis.cli import main
+from cno_analysis.sweep import generate_points, loads
+from cno_analysis.sweep import store as store_mod
+from cno_analysis.sweep.points import point_params_dict
+from cno_analysis.sweep.runner import run_sweep
+
+SPEC = """
+[sweep]
+analyses = ["pair", "theorem1"]
+[axes]
+"potential.c_r" = { log_range = [0.5, 4.0, 3] }
+"potential.l_r" = { values = [0.05, 0.3] }
+"""
+
+def comparable(row: dict) -> dict:
+    return {k: v for k, v in row.items() if not (k == "seconds" or k.startswith("seconds."))}
+
+
+@pytest.fixture(scope="module")
+def client():
+    import logging
+
+    from dask.distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                           host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                           silence_logs=logging.ERROR)
+    c = Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def first_run(client, tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "out"
+    spec = loads(SPEC)
+    result = run_sweep(spec, out, client=client)
+    return spec, out, result
+
+
+def test_every_point_has_one_row_equal_to_check(first_run):
+    spec, out, result = first_run
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    points = generate_points(spec)
+    assert [r["point_index"] for r in rows] == list(range(len(points)))
+    assert [r["point_key"] for r in rows] == [p.key for p in points]
+    providers = [p for p in PROVIDERS if p[0] in spec.analyses]
+    for p in points[::2]:   # three of the six points, recomputed here by check itself
+        params = params_mod.from_dict(point_params_dict(spec.base, p.values))
+        direct = run_check(params, providers=providers)
+        row = rows[p.index]
+        assert row["verdict"] == direct.verdict
+        assert {k[len("status."):]: v for k, v in row.items()
+                if k.startswith("status.") and v is not None} == \
+            {c.name: c.status for c in direct.checks}
+        spacing = direct.sections["pair"]["spacing"]
+        assert row["pair.spacing"] == spacing   # the same code: bit for bit
+        assert row["potential.c_r"] == p.values["potential.c_r"]
+        assert row["potential.c_a"] == spec.base.potential.c_a   # every parameter is a column
+        # analyses not run are null
+        assert row["scalability.h_stable"] is None and row["tracking.d"] is None
+        assert row["seconds"] >= row["seconds.pair"] > 0
+    assert result.complete
+
+
+def test_summary_has_the_contract_keys(first_run):
+    spec, out, result = first_run
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["schema"] == "cno-analysis/sweep/1"
+    assert summary["points"] == summary["done"] == 6
+    assert sum(summary["verdicts"].values()) == 6
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    for v, n in summary["verdicts"].items():
+        assert n == sum(r["verdict"] == v for r in rows)
+    assert summary["wall_time_s"] > 0 and summary["points_per_s"] > 0
+    assert summary["scheduler"] == "local" and summary["workers"] == 2
+    assert not (out / store_mod.JOURNAL).exists()   # emptied once the Parquet file is whole
+
+
+def test_resume_runs_only_the_missing_points_and_never_duplicates(first_run, client, tmp_path):
+    spec, out, _ = first_run
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    work = tmp_path / "resume"
+    work.mkdir()
+    meta = store_mod.read_metadata(out / "results.parquet")
+    store_mod.write_parquet(work / "results.parquet", rows[:2], meta)   # a partial sweep
+    # ... and one row only in the journal, as a kill between two Parquet writes leaves it
+    with open(work / store_mod.JOURNAL, "w") as fh:
+        fh.write(json.dumps(rows[4]) + "\n" + '{"point_key": "torn')
+    result = run_sweep(spec, work, client=client, resume=True)
+    assert result.summary["resumed"] == 3 and result.summary["computed"] == 3
+    again = pq.read_table(work / "results.parquet").to_pylist()
+    assert [comparable(r) for r in again] == [comparable(r) for r in rows]
+    assert [r["seconds"] for r in again[:2]] == [r["seconds"] for r in rows[:2]]  # kept as is
+    # a second resume has nothing to do
+    result = run_sweep(spec, work, client=client, resume=True)
+    assert result.summary["computed"] == 0 and result.summary["done"] == 6
+
+
+def test_resume_moves_rows_of_other_points_aside(first_run, client, tmp_path):
+    spec, out, _ = first_run
+    work = tmp_path / "changed"
+    work.mkdir()
+    (work / "results.parquet").write_bytes((out / "results.parquet").read_bytes())
+    changed = loads(SPEC.replace("0.05, 0.3", "0.05, 0.2"))   # three points change
+    result = run_sweep(changed, work, client=client, resume=True)
+    assert result.summary["resumed"] == 3 and result.summary["stale"] == 3
+    assert len(pq.read_table(work / "results.stale.parquet")) == 3
+    assert {r["potential.l_r"] for r in pq.read_table(work / "results.parquet").to_pylist()} \
+        == {0.05, 0.2}
+
+
+def test_an_analysis_that_raises_or_times_out_is_an_inconclusive_row(monkeypatch):
+    from cno_analysis import check
+    from cno_analysis.sweep.task import evaluate_point
+
+    def slow(params):
+        time.sleep(5.0)
+
+    def broken(params):
+        raise ZeroDivisionError("boom")
+
+    entries = {e[0]: e for e in check.PROVIDERS}
+    monkeypatch.setattr(check, "PROVIDERS", [("pair", slow, ("pair",)),
+                                             ("theorem1", broken, ("theorem1",)),
+                                             entries["audit"]])
+    t0 = time.perf_counter()
+    row = evaluate_point(0, "k", params_mod.to_dict(params_mod.DEFAULT),
+                         ("audit", "pair", "theorem1"), timeout=0.3)
+    assert time.perf_counter() - t0 < 3.0
+    assert row["verdict"] == "inconclusive"
+    assert row["status.pair"] == "inconclusive" and row["timed_out"] == "pair"
+    assert row["status.theorem1"] == "inconclusive"
+    assert "timed out after 0.3 s" in row["error"] and "ZeroDivisionError: boom" in row["error"]
+    assert row["status.audit.eq6_vs_eq7"] == "pass"   # the other analyses still ran
+    assert row["pair.spacing"] is None
+
+
+def test_figures_are_regenerated_from_the_parquet_file_alone(first_run, tmp_path):
+    from cno_analysis.sweep.figures import main as figures_main
+
+    _, out, result = first_run
+    assert {f.rsplit("/", 1)[-1] for f in result.figures} == {
+        "verdict_c_r_l_r.png", "spacing_c_r_l_r.png"}
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    (alone / "results.parquet").write_bytes((out / "results.parquet").read_bytes())
+    assert figures_main([str(alone)]) == 0
+    made = sorted(p.name for p in (alone / "figures").iterdir())
+    assert made == ["spacing_c_r_l_r.png", "verdict_c_r_l_r.png"]
+    for name in made:
+        data = (alone / "figures" / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) < 100_000
+
+
+def test_cli_runs_a_sweep_and_refuses_to_overwrite_without_resume(tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text('[sweep]\nanalyses = ["theorem1"]\n[axes]\n'
+                    '"potential.c_r" = { values = [0.5, 2.0] }\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 0
+    assert "2/2 points stored" in capsys.readouterr().out
+    assert main(["sweep", str(spec), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--resume" in err[0]
+    assert main(["sweep", str(spec), "--out", str(out), "--resume"]) == 0
+    assert "0 computed, 2 resumed" in capsys.readouterr().out

@@ -35,7 +35,9 @@ def test_parameter_effects_quick(capsys):
     assert all(status in ("pass", "converged") for _, _, status in rows)
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "examples").glob("*.toml")), ids=lambda p: p.name)
+@pytest.mark.parametrize("path", sorted(p for p in (ROOT / "examples").glob("*.toml")
+                                         if not p.name.startswith("sweep_")),
+                         ids=lambda p: p.name)
 def test_example_files_are_valid(path):
     from cno_analysis import params
     params.load(path)

@@ -49,8 +49,16 @@ class SweepResult:
         return self.summary["done"] == self.summary["points"]
 
 
-def batch_size(n_todo: int, n_workers: int) -> int:
-    """Points per task: about four tasks per worker or more, at most :data:`MAX_BATCH`."""
+#: Analyses that take milliseconds a point; any other takes seconds, and then each point is
+#: its own task (rows arrive one by one, a killed worker loses one point's work).
+FAST_ANALYSES = frozenset({"audit", "pair", "theorem1"})
+
+
+def batch_size(n_todo: int, n_workers: int, analyses=()) -> int:
+    """Points per task: 1 when an analysis takes seconds; else about four tasks per worker or
+    more, at most :data:`MAX_BATCH` points each (the scheduler's cost per task is ~1 ms)."""
+    if not set(analyses) <= FAST_ANALYSES:
+        return 1
     return max(1, min(MAX_BATCH, n_todo // max(1, 4 * n_workers)))
 
 
@@ -123,7 +131,7 @@ def _start(scheduler: str | None, workers: int | None):
         # loopback only; the dashboard on a free port (8787 may be taken by another cluster)
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                               silence_logs=logging.ERROR)
+                               silence_logs=logging.CRITICAL)   # our own lines say it
         return Client(cluster), cluster, "local"
     try:
         client = Client(scheduler, timeout="20s")
@@ -293,7 +301,7 @@ def _run_points(client, spec: SweepSpec, todo: list[Point], rows, n_workers: int
                 progress: ProgressLine, already: int) -> int:
     from dask.distributed import as_completed
 
-    size = batch_size(len(todo), n_workers)
+    size = batch_size(len(todo), n_workers, spec.analyses)
     batches = []
     for i in range(0, len(todo), size):
         chunk = todo[i:i + size]

@@ -40,10 +40,18 @@ def parameter_columns() -> dict[str, type]:
     return sweepable_fields()
 
 
+#: The order a point runs its analyses in: quick ones first, so a slow one that times out
+#: (and keeps its thread busy until the worker restarts) delays as few others as possible.
+#: The verdict does not depend on it: check's providers are independent and combined alike.
+RUN_ORDER = ("audit", "pair", "theorem1", "scalability", "tracking", "formation", "scenario")
+
+
 def _providers(analyses):
     from ..check import PROVIDERS
 
-    return [p for p in PROVIDERS if p[0] in analyses]
+    chosen = [p for p in PROVIDERS if p[0] in analyses]
+    rank = {name: i for i, name in enumerate(RUN_ORDER)}
+    return sorted(chosen, key=lambda p: rank.get(p[0], len(RUN_ORDER)))
 
 
 def _run_one(params, provider, timeout: float):

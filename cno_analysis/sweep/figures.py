@@ -139,7 +139,10 @@ def _boundary(ax, cols, meta, x, y, idx):
     M = h_stability_margin(vals["potential.c_r"], vals["potential.l_r"],
                            vals["potential.c_a"], vals["potential.l_a"])
     if np.nanmin(M) < 0 < np.nanmax(M):
+        limits = ax.get_xlim(), ax.get_ylim()
         ax.contour(X, Y, M, levels=[0.0], colors="k", linewidths=1.2)
+        ax.set_xlim(*limits[0])   # contour() would clip the outer points' markers
+        ax.set_ylim(*limits[1])
         ax.plot([], [], "k-", label="analytic boundary")
 
 
@@ -185,7 +188,8 @@ def phase_figures(path) -> dict[str, object]:
         fig, _, _ = _categorical(cols, meta, x, y, "verdict", _VERDICT_COLOURS,
                                  _VERDICT_RANK, "verdict")
         figs[f"verdict_{tag}.png"] = fig
-        if "scalability" in analyses and "scalability.h_stable" in cols:
+        if (analyses & {"scalability", "scalability.verdict"}
+                and "scalability.h_stable" in cols):
             fig, panels, axs = _categorical(
                 cols, meta, x, y, "scalability.h_stable",
                 {True: "#1f77b4", False: "#ff7f0e", None: "#bbbbbb"},

@@ -25,8 +25,11 @@ from ..errors import InputError, ParameterError
 __all__ = ["ANALYSES", "DEFAULT_ANALYSES", "SAMPLING_METHODS", "MAX_POINTS", "Axis",
            "Sampling", "SweepSpec", "sweepable_fields", "load", "loads", "from_dict"]
 
-#: ``check``'s analyses a sweep may run (the names of :data:`cno_analysis.check.PROVIDERS`).
-ANALYSES = ("audit", "pair", "theorem1", "tracking", "formation", "scalability", "scenario")
+#: ``check``'s analyses a sweep may run (the names of :data:`cno_analysis.check.PROVIDERS`),
+#: and ``scalability.verdict``: the H-stability verdict of check's scalability section
+#: without its spacing curve (:func:`cno_analysis.sweep.task.scalability_verdict_section`).
+ANALYSES = ("audit", "pair", "theorem1", "tracking", "formation", "scalability", "scenario",
+            "scalability.verdict")
 #: The default of ``sweep.analyses`` (CONTRACT.md s. 5).
 DEFAULT_ANALYSES = ("pair", "theorem1", "scalability", "tracking")
 SAMPLING_METHODS = ("sobol", "latin")
@@ -308,6 +311,9 @@ def from_dict(data: dict, *, source_dir: Path | None = None, source_text: str = 
                                     if isinstance(a, str) else ""))
     if len(set(analyses)) != len(analyses):
         raise ParameterError("sweep.analyses", analyses, "must not repeat an analysis")
+    if "scalability" in analyses and "scalability.verdict" in analyses:
+        raise ParameterError("sweep.analyses", analyses, 'must not hold both "scalability" '
+                             'and "scalability.verdict" (the first includes the second)')
     seed = sweep.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ParameterError("sweep.seed", seed, "must be an integer >= 0")

@@ -43,13 +43,38 @@ def parameter_columns() -> dict[str, type]:
 #: The order a point runs its analyses in: quick ones first, so a slow one that times out
 #: (and keeps its thread busy until the worker restarts) delays as few others as possible.
 #: The verdict does not depend on it: check's providers are independent and combined alike.
-RUN_ORDER = ("audit", "pair", "theorem1", "scalability", "tracking", "formation", "scenario")
+RUN_ORDER = ("audit", "pair", "theorem1", "scalability.verdict", "scalability", "tracking",
+             "formation", "scenario")
+
+
+def scalability_verdict_section(params):
+    """The sweep analysis ``scalability.verdict``: the H-stability classification that check's
+    ``scalability`` section reports (:func:`cno_analysis.formation.scalability.h_stability`,
+    the same call), without that section's spacing-vs-N curve (0.3 s to minutes a point).
+
+    Its check ``scalability.h_stability`` has the status check gives it (pass iff H-stable,
+    which is all that status depends on); the detail says that no curve was computed.
+    """
+    from ..formation import scalability as scl
+    from ..status import FAIL, PASS, Check, CheckSection
+
+    h = scl.h_stability(params.potential)
+    data = {"h_stable": h.h_stable, "verdict": h.verdict,
+            **{k: v for k, v in h.to_dict().items() if k not in ("h_stable", "verdict")}}
+    word = "H-stable" if h.h_stable else "catastrophic"
+    return CheckSection("scalability", data, [Check(
+        "scalability.h_stability", PASS if h.h_stable else FAIL,
+        f"{word} ({h.case}): {h.reason} (sweep analysis scalability.verdict: no spacing curve)")])
+
+
+#: Sweep-only analyses: a documented part of one of check's providers, under its own name.
+SWEEP_PROVIDERS = [("scalability.verdict", scalability_verdict_section, ("scalability",))]
 
 
 def _providers(analyses):
     from ..check import PROVIDERS
 
-    chosen = [p for p in PROVIDERS if p[0] in analyses]
+    chosen = [p for p in list(PROVIDERS) + SWEEP_PROVIDERS if p[0] in analyses]
     rank = {name: i for i, name in enumerate(RUN_ORDER)}
     return sorted(chosen, key=lambda p: rank.get(p[0], len(RUN_ORDER)))
 
@@ -170,8 +195,8 @@ def evaluate_point(point_index: int, key: str, params_dict: dict, analyses,
     for check in checks:
         row[f"status.{check.name}"] = check.status
     for column, (analysis, section, name, typ) in RESULT_COLUMNS.items():
-        if analysis in analyses:
-            row[column] = _number(sections.get(section, {}).get(name), typ)
+        if section in sections:
+            row[column] = _number(sections[section].get(name), typ)
     errors = [f"{c.name}: {c.detail}" for c in checks
               if c.status == INCONCLUSIVE and "analysis did not finish" in c.detail]
     row["error"] = "; ".join(errors) if errors else None

@@ -184,3 +184,48 @@ def test_cli_runs_a_sweep_and_refuses_to_overwrite_without_resume(tmp_path, caps
     assert len(err) == 1 and "--resume" in err[0]
     assert main(["sweep", str(spec), "--out", str(out), "--resume"]) == 0
     assert "0 computed, 2 resumed" in capsys.readouterr().out
+
+
+def test_progress_line_shows_rate_and_eta_on_a_terminal_only():
+    import io
+
+    from cno_analysis.sweep.runner import ProgressLine
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    quiet = io.StringIO()   # not a terminal: nothing at all
+    line = ProgressLine(10, stream=quiet)
+    line.update(5, force=True)
+    line.close()
+    assert quiet.getvalue() == ""
+    tty = Tty()
+    line = ProgressLine(10, stream=tty)
+    line.start -= 2.0   # as if two seconds had passed: 5 points in 2 s
+    line.update(5, force=True)
+    text = tty.getvalue()
+    assert "5/10 points" in text and "points/s" in text and "ETA" in text
+    rate = float(text.split("points, ")[1].split(" points/s")[0])
+    assert 2.0 <= rate <= 2.5   # 5 / (2 s + the time since start), start moved by 2 s
+    eta = float(text.split("ETA ")[1].split(" s")[0])
+    assert eta == pytest.approx(5 / rate, abs=1.0)
+
+
+def test_scalability_verdict_has_check_s_status_and_numbers():
+    from cno_analysis.sweep.task import evaluate_point
+
+    providers = [p for p in PROVIDERS if p[0] == "scalability"]
+    # one point on each branch of the rule, where check's spacing curve is quick (about 1 s;
+    # elsewhere it takes up to minutes, which is why the sweep analysis exists). The H-stable
+    # side is covered against the closed-form rule in test_sweep_hstability.py.
+    for c_r, l_r in [(0.5, 0.05), (0.5, 2.0)]:
+        d = params_mod.to_dict(params_mod.DEFAULT)
+        d["potential"].update(c_r=c_r, l_r=l_r)
+        d["formation"]["n_robots"] = 5
+        row = evaluate_point(0, "k", d, ("scalability.verdict",), 60.0)
+        direct = run_check(params_mod.from_dict(d), providers=providers)
+        want = {c.name: c.status for c in direct.checks}["scalability.h_stability"]
+        assert row["status.scalability.h_stability"] == want
+        assert row["scalability.h_stable"] == direct.sections["scalability"]["h_stable"]
+        assert row["scalability.with_cutoff"] == direct.sections["scalability"]["with_cutoff"]

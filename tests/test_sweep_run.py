@@ -229,3 +229,23 @@ def test_scalability_verdict_has_check_s_status_and_numbers():
         assert row["status.scalability.h_stability"] == want
         assert row["scalability.h_stable"] == direct.sections["scalability"]["h_stable"]
         assert row["scalability.with_cutoff"] == direct.sections["scalability"]["with_cutoff"]
+
+
+def test_a_timed_out_point_ends_its_worker_and_the_sweep_goes_on(client, tmp_path):
+    # check's scalability section takes about 100 s at this point (its spacing curve), so a
+    # 1 s limit times it out; pair still gives its numbers
+    spec = loads('[sweep]\nanalyses = ["pair", "scalability"]\ntimeout = 1.0\n[axes]\n'
+                 '"potential.c_r" = { values = [2.0] }\n"potential.l_r" = { values = [0.3] }\n')
+    before = set(client.scheduler_info()["workers"])
+    result = run_sweep(spec, tmp_path / "t", client=client, figures=False)
+    (row,) = pq.read_table(tmp_path / "t" / "results.parquet").to_pylist()
+    assert row["timed_out"] == "scalability" and row["status.scalability"] == "inconclusive"
+    assert row["verdict"] == "inconclusive" and row["pair.spacing"] is not None
+    assert result.complete
+    # the worker that ran it was ended (its thread cannot be stopped) and its nanny replaced it
+    client.wait_for_workers(2, timeout=120)
+    deadline = time.monotonic() + 120
+    while set(client.scheduler_info()["workers"]) == before and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert set(client.scheduler_info()["workers"]) != before
+    client.wait_for_workers(2, timeout=120)

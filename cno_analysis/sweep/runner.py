@@ -154,16 +154,22 @@ def _lost_rows(items, why: str) -> list[dict]:
     return rows
 
 
+async def _end_worker_process() -> None:  # pragma: no cover - runs on a worker, ends it
+    # a coroutine: Dask runs it on the worker's event loop without waiting for an answer
+    os._exit(75)
+
+
 def _restart(client, workers) -> None:
-    """Restart the worker processes that ran a timed-out analysis: its thread cannot be
-    stopped otherwise. Tasks in flight there are rerun by Dask elsewhere (their rows are
-    stored once). A worker without a nanny cannot be restarted: it is left as it is."""
+    """End the worker processes that ran a timed-out analysis: its thread cannot be stopped
+    otherwise. Their nannies start fresh ones (as for any worker that dies); a task in flight
+    there is rerun elsewhere and its row stored once. Not waited for: a graceful restart waits
+    for the busy thread, which may not return for minutes."""
     if not workers:
         return
     try:
-        client.restart_workers(workers, timeout=120, raise_for_error=False)
+        client.run(_end_worker_process, workers=list(workers), wait=False)
     except Exception as exc:  # noqa: BLE001 - best effort; the rows are already stored
-        print(f"cno-analysis sweep: warning: could not restart {', '.join(workers)} after a "
+        print(f"cno-analysis sweep: warning: could not end {', '.join(workers)} after a "
               f"time-out: {type(exc).__name__}: {exc}", file=sys.stderr)
 
 

@@ -45,8 +45,13 @@ def client():
                            silence_logs=logging.ERROR)
     c = Client(cluster)
     yield c
-    c.close()
-    cluster.close()
+    try:   # a worker ended by the time-out test may still be restarting: not a test result
+        c.close()
+        cluster.close()
+    except Exception as exc:  # noqa: BLE001
+        import warnings
+
+        warnings.warn(f"LocalCluster teardown: {type(exc).__name__}: {exc}")
 
 
 @pytest.fixture(scope="module")

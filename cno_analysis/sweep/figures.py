@@ -89,13 +89,24 @@ def _new_figure(n_panels):
     return fig, axs
 
 
+def _log_scaled(cols, field, log_axes) -> bool:
+    """Log scale for log-spaced axes, and for positive values spread over 20x or more."""
+    if field in log_axes:
+        return True
+    vals = [v for v in cols.get(field, []) if v is not None]
+    return bool(vals) and min(vals) > 0 and max(vals) / min(vals) >= 20
+
+
 def _setup(ax, x, y, log_axes, title):
+    from matplotlib.ticker import LogFormatterSciNotation, NullFormatter
+
     ax.set_xlabel(x)
     ax.set_ylabel(y)
-    if x in log_axes:
-        ax.set_xscale("log")
-    if y in log_axes:
-        ax.set_yscale("log")
+    for field, axis, set_scale in ((x, ax.xaxis, ax.set_xscale), (y, ax.yaxis, ax.set_yscale)):
+        if field in log_axes:
+            set_scale("log")
+            axis.set_major_formatter(LogFormatterSciNotation())
+            axis.set_minor_formatter(NullFormatter())   # minor labels overlap
     if title:
         ax.set_title(title, fontsize=9)
 
@@ -177,7 +188,8 @@ def phase_figures(path) -> dict[str, object]:
     """The phase diagrams of one results.parquet as ``{file name: matplotlib Figure}``."""
     cols, meta = _load(path)
     axes = [a for a in meta.get("axes", []) if a in cols]
-    meta = {**meta, "axes": axes}
+    log_axes = [a for a in axes if _log_scaled(cols, a, set(meta.get("log_axes", [])))]
+    meta = {**meta, "axes": axes, "log_axes": log_axes}
     figs: dict[str, object] = {}
     pairs = list(itertools.combinations(axes, 2))[:MAX_PAIRS]
     if len(axes) == 1:   # a one-axis sweep: the verdict against the axis

@@ -48,6 +48,8 @@ def code_version() -> str:
     root = Path(__file__).resolve().parent.parent
     h = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
+        if path.relative_to(root).as_posix() == "sweep/figures.py":
+            continue   # draws rows, never computes them
         h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
     return f"{ver}+{h.hexdigest()[:16]}"
 

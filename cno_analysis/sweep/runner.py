@@ -32,6 +32,9 @@ __all__ = ["SCHEMA", "SweepResult", "run_sweep", "batch_size", "ProgressLine"]
 SCHEMA = "cno-analysis/sweep/1"
 #: Largest number of points per task; small enough that a killed worker loses little work.
 MAX_BATCH = 32
+#: Times a task that Dask gave up on (KilledWorker) is submitted afresh before its points are
+#: stored as inconclusive rows.
+RESUBMIT_KILLED = 3
 #: Seconds to wait for ``--workers N`` workers to join a scheduler given by address.
 WAIT_FOR_WORKERS_S = 60.0
 
@@ -127,7 +130,10 @@ def _start(scheduler: str | None, workers: int | None):
     from dask.distributed import Client, LocalCluster
 
     if scheduler is None:
+        import dask
+
         n = workers or os.cpu_count() or 1
+        dask.config.set({"distributed.scheduler.allowed-failures": 10})
         # loopback only; the dashboard on a free port (8787 may be taken by another cluster)
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address="127.0.0.1:0",
@@ -315,9 +321,13 @@ def _run_points(client, spec: SweepSpec, todo: list[Point], rows, n_workers: int
                         for p in chunk])
     analyses = list(spec.analyses)
 
+    attempts: dict[str, int] = {}
+
     def submit(items):
+        first = items[0][1]
+        attempts[first] = attempts.get(first, 0) + 1
         return client.submit(evaluate_batch, items, analyses, spec.timeout, pure=False,
-                             key=f"cno-sweep-{items[0][1][:16]}-{len(items)}")
+                             key=f"cno-sweep-{first[:16]}-{len(items)}-{attempts[first]}")
 
     futures = {submit(items): items for items in batches}
     computed = 0
@@ -333,6 +343,14 @@ def _run_points(client, spec: SweepSpec, todo: list[Point], rows, n_workers: int
             holders = list(client.who_has([fut]).get(fut.key, ()))
             batch = fut.result()
         except KilledWorker as exc:
+            # Dask gives up after a few worker deaths; ours (ending a timed-out worker) can
+            # hit a point that merely ran next on it, so it gets fresh chances first
+            if attempts[items[0][1]] < RESUBMIT_KILLED:
+                again = submit(items)
+                futures[again] = items
+                queue.add(again)
+                fut.release()
+                continue
             batch = _lost_rows(items, f"the workers running this point died "
                                       f"({type(exc).__name__}: {exc})")
         new = rows.add(batch)

@@ -19,7 +19,8 @@ from cno_analysis.simulate import tolerances as tol
 from cno_analysis.simulate.obstacles import distance
 
 ROOT = Path(__file__).resolve().parents[1]
-EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
+# sweep_*.toml are sweep SPECs (tests/test_sweep_hstability.py), not scenario files
+EXAMPLES = sorted(p for p in (ROOT / "examples").glob("*.toml") if not p.name.startswith("sweep_"))
 SHORT = DEFAULT.replace(scenario={"duration": 1.0, "dt": 0.01})
 
 

@@ -150,16 +150,59 @@ def test_unconverged_formation_reports_no_spacing():
 
 
 def test_lanczos_spectrum_agrees_with_the_dense_one(monkeypatch):
-    # the sparse path (above DENSE_SPECTRUM_MAX unknowns) was untested: compare on N = 40
+    # the sparse path (above DENSE_SPECTRUM_MAX unknowns) was untested: compare on N = 40.
+    # The two paths diagonalise different matrices: dense the Hessian restricted to the
+    # complement of the symmetry mode q (P H P), Lanczos H itself, dropping the eigenvector
+    # that lies most along q. At an equilibrium solved to ||grad Phi|| ~ 1e-9, H q is not
+    # exactly 0 and q mixes with the softest mode (eigenvalues ~1.5e-7 in ||H|| ~ 190), so the
+    # two smallest eigenvalues differ by far more than rounding (2.8e-9 here), by an amount
+    # that depends on the equilibrium the solver lands on. The tolerance is what the methods
+    # guarantee, computed here from an independent diagonalisation:
+    # - rounding: a backward-stable dense eigensolver is within c n eps ||H|| of the exact
+    #   eigenvalues (c = 10 covers LAPACK's constants at n = 80);
+    # - ARPACK stops at a residual <= tol |theta| (tol = 1e-10): the Ritz value is within that;
+    # - P H P versus H: for the unit eigenvector x of P H P (x orthogonal to q) with Rayleigh
+    #   quotient rho and residual r = ||H x - rho x|| as an eigenpair of H, Temple's inequality
+    #   puts H's smallest eigenvalue in [rho - r^2 / (lambda_2 - rho), rho] when rho < lambda_2.
+    import scipy.linalg as sla
+
     from cno_analysis.formation import equilibrium as eqm
 
-    eq = eqm.solve_equilibrium(params.DEFAULT.potential, 40, 0.5, (0.0, 0.0))
-    dense = eqm.hessian_spectrum(eq.positions, params.DEFAULT.potential, 0.5, (0.0, 0.0))
+    pot, a1, ref = params.DEFAULT.potential, 0.5, (0.0, 0.0)
+    eq = eqm.solve_equilibrium(pot, 40, a1, ref)
+    dense = eqm.hessian_spectrum(eq.positions, pot, a1, ref)
     monkeypatch.setattr(eqm, "DENSE_SPECTRUM_MAX", 20)
-    lanczos = eqm.hessian_spectrum(eq.positions, params.DEFAULT.potential, 0.5, (0.0, 0.0))
+    lanczos = eqm.hessian_spectrum(eq.positions, pot, a1, ref)
     assert lanczos.method.startswith("Lanczos") and dense.method == "dense eigvalsh"
-    assert lanczos.max_eigenvalue == pytest.approx(dense.max_eigenvalue, rel=1e-8)
-    assert lanczos.min_eigenvalue == pytest.approx(dense.min_eigenvalue, rel=1e-6, abs=1e-9)
+
+    # the independent computation: H, an orthonormal basis Z of q's complement, eigh of Z^T H Z
+    t = eqm.phi_terms(eq.positions, pot, a1, ref, sparse=False)
+    H = t.hessian.toarray() if hasattr(t.hessian, "toarray") else np.asarray(t.hessian)
+    q = eqm.symmetry_modes(eq.positions, a1, ref)
+    assert q.shape[1] == 1                              # with the pull: the rotation about P_r
+    lam = sla.eigvalsh(H)
+    norm_h = float(np.max(np.abs(lam)))
+    rounding = 10 * H.shape[0] * np.finfo(float).eps * norm_h
+    Z = sla.null_space(q.T)
+    mu, X = sla.eigh(Z.T @ H @ Z)
+    x = Z @ X[:, 0]
+    rho = float(x @ H @ x)
+    r = float(np.linalg.norm(H @ x - rho * x))
+    assert rho < lam[1]                                 # Temple's inequality applies
+    temple = r * r / (lam[1] - rho)
+
+    # dense path = the restricted operator's eigenvalues, to rounding
+    assert abs(dense.min_eigenvalue - mu[0]) <= rounding
+    assert abs(dense.max_eigenvalue - mu[-1]) <= rounding
+    # Lanczos smallest = an eigenvalue of H, to ARPACK's tolerance and rounding
+    arpack = 1e-10 * abs(lanczos.min_eigenvalue) + rounding
+    assert np.min(np.abs(lam - lanczos.min_eigenvalue)) <= arpack
+    # ... and it lies where Temple's inequality puts H's smallest eigenvalue
+    assert rho - temple - arpack <= lanczos.min_eigenvalue <= rho + arpack
+    assert abs(lanczos.min_eigenvalue - dense.min_eigenvalue) <= temple + arpack + rounding
+    # the largest: both work on the projected operator, far from q's eigenvalue (no mixing)
+    assert abs(lanczos.max_eigenvalue - dense.max_eigenvalue) <= (
+        1e-10 * abs(dense.max_eigenvalue) + 2 * rounding)
     assert (lanczos.negative, lanczos.zero) == (dense.negative, dense.zero)
 
 

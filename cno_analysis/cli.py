@@ -198,7 +198,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if main_thread:
         interrupt.install()
     try:
-        return _COMMANDS[args.command](args)
+        code = _COMMANDS[args.command](args)
+        if interrupt.requested():   # a library swallowed the KeyboardInterrupt and went on
+            interrupt.announce(f"cno-analysis {args.command}: interrupted after its outputs "
+                               "were written whole")
+            return EXIT_INTERRUPTED
+        return code
     except InputError as exc:
         print(f"cno-analysis {args.command}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -217,11 +222,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if main_thread:
             signal.signal(signal.SIGINT, previous)
+            interrupt.restore_output()
 
 
 def _interrupted(command: str) -> int:
     """Ctrl-C: one line, exit 130 (128 + SIGINT); outputs are whole or absent (atomic writes)."""
-    print(f"cno-analysis {command}: interrupted; nothing more was written", file=sys.stderr)
+    from . import interrupt
+
+    interrupt.announce(f"cno-analysis {command}: interrupted; nothing more was written")
     return EXIT_INTERRUPTED
 
 

@@ -78,20 +78,3 @@ def test_check_progress_lines_only_when_asked():
     # Through a pipe (not a terminal) stderr stays silent.
     r = run("check", "--json")
     assert r.stderr == ""
-
-
-def test_ctrl_c_stops_report_with_one_line_and_writes_nothing(tmp_path):
-    # report takes several seconds; SIGINT 2 s in lands inside the analyses (CasADi may turn
-    # it into a SystemError, which must not become an "unavailable section")
-    import signal
-    import time
-
-    out = tmp_path / "r"
-    p = subprocess.Popen([sys.executable, "-m", "cno_analysis", "report", "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.0)
-    p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=120)
-    assert p.returncode == 130, err
-    assert err.strip() == "cno-analysis report: interrupted; nothing more was written"
-    assert not out.exists()

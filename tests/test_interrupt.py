@@ -1,0 +1,91 @@
+"""Ctrl-C gives exactly one line on stderr and exit code 130, whatever the libraries print or
+do with the KeyboardInterrupt (CasADi's CVODES printed ``rhs failed: KeyboardInterrupt`` and
+``At t = ..., the right-hand side routine failed`` in about one run in ten)."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+LINE = "cno-analysis check: interrupted; nothing more was written"
+
+# a stand-in for `check` that is interrupted the way the libraries are; deterministic:
+# the SIGINT is sent by the process to itself at a known point
+_SCRIPT = textwrap.dedent("""
+    import os, signal, sys
+    from cno_analysis import cli
+
+    def interrupted_inside_a_library(args):
+        print("partial table", flush=True)
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+        except KeyboardInterrupt:
+            # what CVODES / ctypes do: report it on the C-level stderr and in Python, then
+            # raise something else
+            os.write(2, b"rhs failed: KeyboardInterrupt\\n")
+            os.write(1, b"At t = 0.1, the right-hand side routine failed\\n")
+            print("Exception ignored in: <callback>", file=sys.stderr)
+            raise RuntimeError("the right-hand side routine failed")
+
+    def interrupt_swallowed(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+        except KeyboardInterrupt:
+            print("Exception ignored in: <callback>", file=sys.stderr)
+        print("verdict: pass")   # the work went on and finished
+        return 0
+
+    cli._COMMANDS["check"] = {"raise": interrupted_inside_a_library,
+                              "swallow": interrupt_swallowed}[sys.argv[1]]
+    code = cli.main(["check"])
+    print("after main", file=sys.stderr)   # streams are back once main returns
+    sys.exit(code)
+""")
+
+
+@pytest.mark.parametrize("mode", ["raise", "swallow"])
+def test_ctrl_c_inside_a_library_gives_one_line_and_exit_130(mode):
+    r = subprocess.run([sys.executable, "-c", _SCRIPT, mode], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 130, r.stderr
+    lines = r.stderr.splitlines()
+    assert lines[-1] == "after main"
+    (line,) = lines[:-1]
+    expected = LINE if mode == "raise" else (
+        "cno-analysis check: interrupted after its outputs were written whole")
+    assert line == expected
+    assert "partial table" in r.stdout or mode == "swallow"     # written before the interrupt
+    assert "right-hand side" not in r.stdout and "verdict" not in r.stdout
+
+
+def test_in_process_main_leaves_the_streams_as_they_were(capsys, monkeypatch):
+    # without a SIGINT nothing is silenced; a requested interrupt prints through sys.stderr
+    from cno_analysis import cli, interrupt
+
+    def flagged(args):
+        monkeypatch.setattr(interrupt, "_requested", True)
+        raise KeyboardInterrupt
+    monkeypatch.setitem(cli._COMMANDS, "check", flagged)
+    assert cli.main(["check"]) == 130
+    assert not interrupt.silenced()
+    assert capsys.readouterr().err.strip() == LINE
+
+
+@pytest.mark.parametrize("delay", [1.2, 2.0, 4.0])
+def test_ctrl_c_stops_report_with_one_line_and_writes_nothing(tmp_path, delay):
+    # the real thing: SIGINT at 1.2 s lands in the tracking section's CVODES runs (where
+    # "rhs failed: KeyboardInterrupt" came from), later ones in the formation and figures
+    out = tmp_path / "r"
+    p = subprocess.Popen([sys.executable, "-m", "cno_analysis", "report", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert err.strip() == "cno-analysis report: interrupted; nothing more was written"
+    assert not out.exists()

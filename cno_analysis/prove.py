@@ -173,8 +173,11 @@ def emit(verdict: ClaimVerdict) -> None:
 
 
 def proofs_dir() -> Path:
-    """The ``proofs/`` directory of the source tree this package was installed from."""
-    return Path(__file__).resolve().parents[1] / "proofs"
+    """The ``proofs/`` directory: the source tree's in a checkout, else the copy a wheel
+    ships (:func:`cno_analysis.resources.proofs_dir`)."""
+    from .resources import proofs_dir as located
+
+    return located()
 
 
 _ID_LINE = re.compile(r"^##+\s+`([a-z0-9_]+)`", re.MULTILINE)
@@ -186,8 +189,7 @@ def claim_ids(directory: Path | None = None) -> list[str]:
     Raises
     ------
     InputError
-        There is no ``claims.md`` (``prove`` runs from a source checkout, where ``proofs/``
-        sits beside the package).
+        There is no ``claims.md`` (a checkout or an install without ``proofs/``).
     """
     from .errors import InputError
 
@@ -196,7 +198,7 @@ def claim_ids(directory: Path | None = None) -> list[str]:
         text = (d / "claims.md").read_text(encoding="utf-8")
     except OSError as exc:
         raise InputError(f"{d}/claims.md: cannot read the list of claims ({exc.strerror}); "
-                         "prove runs from a source checkout of cno-analysis") from None
+                         "reinstall cno-analysis (a wheel ships proofs/)") from None
     return _ID_LINE.findall(text)
 
 

@@ -67,6 +67,12 @@ def test_json_is_the_contract_schema(result):
             assert "counterexample" in c["evidence"]
 
 
+def test_json_follows_the_shipped_schema(result):
+    from cno_analysis import schemas
+
+    schemas.validate(json.loads(json.dumps(result.to_dict(), allow_nan=False)), "prove")
+
+
 @pytest.mark.parametrize("cid", sorted(EXPECTED))
 def test_verdict(claims, cid):
     assert claims[cid].verdict == EXPECTED[cid], claims[cid].summary

@@ -29,6 +29,13 @@ def small(tmp_path_factory):
     return p, out, rep
 
 
+def test_report_json_follows_the_shipped_schema(small):
+    from cno_analysis import schemas
+
+    _, out, _ = small
+    schemas.validate(json.loads((out / "report.json").read_text()), "report")
+
+
 def test_files_exist(small):
     _, out, rep = small
     assert sorted(x.name for x in out.iterdir()) == ["figures", "report.html", "report.json",

@@ -580,7 +580,9 @@ def _run_scenario(ctx: _Context, p, name: str, label: str) -> tuple[dict, list[s
 
 
 def _examples_dir() -> Path:
-    return Path(__file__).resolve().parents[2] / "examples"
+    from ..resources import examples_dir
+
+    return examples_dir()
 
 
 def _section_scenario(ctx: _Context) -> Section:

@@ -8,6 +8,7 @@ Public index (the work lives in the submodules):
 - :mod:`cno_analysis.pair` -- pair equilibrium, Hessian, Theorem 1
 - :mod:`cno_analysis.check` -- ``run_check``: every analysis, one verdict
 - :mod:`cno_analysis.testing` -- assertions for users' own test suites
+- :mod:`cno_analysis.schemas` -- JSON Schemas of the commands' JSON output (docs/interface.md)
 
 Heavy submodules are imported on first attribute access, so ``import cno_analysis`` stays cheap.
 """
@@ -25,11 +26,17 @@ __version__ = "0.1.0"
 __all__ = ["errors", "params", "status", "CnoError", "InputError", "ParameterError",
            "SimulationError", "SolverError", "DEFAULT", "Params", "load", "__version__"]
 
+#: Submodules imported on first access (``cno_analysis.pair``), listed by ``dir(cno_analysis)``.
 _LAZY = {"model", "audit", "pair", "check", "formation", "tracking", "certify", "simulate",
-         "report", "testing", "prove", "cli"}
+         "report", "testing", "prove", "cli", "closed_loop", "scenario_check", "schemas",
+         "resources", "interrupt", "outdir"}
 
 
 def __getattr__(name):
     if name in _LAZY:
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'cno_analysis' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | _LAZY)

@@ -1,4 +1,4 @@
-"""Command line: argument parsing and I/O only (CONTRACT.md s. 2-4).
+"""Command line: argument parsing and I/O only (docs/interface.md s. 2-6).
 
 Exit codes: 0 = success / verdict ``pass``; 1 = verdict ``fail`` or ``inconclusive``;
 2 = unusable input (one line on stderr naming the field, the value and the rule; no traceback);
@@ -8,8 +8,10 @@ Exit codes: 0 = success / verdict ``pass``; 1 = verdict ``fail`` or ``inconclusi
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
+import warnings
 from typing import Sequence
 
 from .errors import CnoError, InputError
@@ -41,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Formal analysis and verification of the CNO swarm-formation controller "
                     "('Flexible and Scalable Formation for Unicycle Robots').",
     )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"cno-analysis {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
@@ -156,7 +161,8 @@ def _cmd_report(args) -> int:
     from . import params as params_mod
 
     params = params_mod.load(args.file)  # refuse bad input before the heavy imports
-    check_output_dir(args.out, kind="report", inputs=[args.file] if args.file else [])
+    out = check_output_dir(args.out, kind="report", inputs=[args.file] if args.file else [])
+    _refuse_unwritable(out)   # before the work: the report is written at the end
     from .report.build import build_report
     from .status import PASS
 
@@ -167,6 +173,23 @@ def _cmd_report(args) -> int:
           f"{len(failing)} not passing); wrote {args.out}/report.html, report.md, report.json "
           f"and {len(report.figures)} figures")
     return EXIT_PASS
+
+
+def _refuse_unwritable(out) -> None:
+    """Create and remove a directory where ``report`` will write, so a place the OS refuses
+    (``/proc``, ``/sys``, a read-only file system, which ``os.access`` lets root pass) is
+    refused at once rather than after the analyses."""
+    import tempfile
+    from pathlib import Path
+
+    parent = Path(out).parent   # the report is written beside it, then renamed over it
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    try:
+        tempfile.TemporaryDirectory(prefix=".cno-analysis-probe.", dir=parent).cleanup()
+    except OSError as exc:
+        raise InputError(f"--out {str(out)!r}: cannot write in {str(parent)!r} "
+                         f"({exc.strerror or exc})") from None
 
 
 def _cmd_prove(args) -> int:
@@ -198,7 +221,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if main_thread:
         interrupt.install()
     try:
-        code = _COMMANDS[args.command](args)
+        with _quiet_float_warnings():
+            code = _COMMANDS[args.command](args)
         if interrupt.requested():   # a library swallowed the KeyboardInterrupt and went on
             interrupt.announce(f"cno-analysis {args.command}: interrupted after its outputs "
                                "were written whole")
@@ -223,6 +247,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         if main_thread:
             signal.signal(signal.SIGINT, previous)
             interrupt.restore_output()
+
+
+@contextlib.contextmanager
+def _quiet_float_warnings():
+    """numpy's floating-point RuntimeWarnings (overflow, underflow, invalid value, divide by
+    zero) stay out of the command's output: extreme but valid parameters (alpha1 = 1e-300,
+    c_a = 1e300) overflow intermediates, and each analysis turns a non-finite result into
+    ``fail`` or ``inconclusive`` with its reason; the library API still warns."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=RuntimeWarning,
+                                message=r"(overflow|underflow|invalid value|divide by zero) "
+                                        r"encountered")
+        yield
 
 
 def _interrupted(command: str) -> int:

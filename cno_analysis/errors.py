@@ -46,7 +46,22 @@ class ParameterError(InputError):
         self.field = field
         self.value = value
         self.rule = rule
-        super().__init__(f"{field}: {rule}, got {value!r}")
+        super().__init__(f"{field}: {rule}, got {_short_repr(value)}")
+
+
+#: A value's repr longer than this is cut in messages (a 500-deep nested array is 1000
+#: characters of brackets; one line must stay readable).
+MAX_VALUE_REPR = 120
+
+
+def _short_repr(value: object) -> str:
+    try:
+        text = repr(value)
+    except RecursionError:
+        return f"<{type(value).__name__} nested too deeply to print>"
+    if len(text) <= MAX_VALUE_REPR:
+        return text
+    return f"{text[:MAX_VALUE_REPR - 20]}... ({len(text)} characters)"
 
 
 class SolverError(CnoError, RuntimeError):

@@ -270,6 +270,21 @@ def _vector_list(fq: str, v: Any, n: int, minimum: int) -> tuple[tuple[float, ..
     return tuple(_vector(f"{fq}[{i}]", row, n) for i, row in enumerate(v))
 
 
+def _point(fq: str, v: Any) -> tuple[float, float]:
+    """A position: both coordinates within +-COORDINATE_BOUND, like scenario.initial_state
+    (the simulator declares divergence beyond it; the analyses would be told a point at 1e300)."""
+    xy = _vector(fq, v, 2)
+    if max(abs(xy[0]), abs(xy[1])) > COORDINATE_BOUND:
+        raise ParameterError(fq, list(v), f"x and y must lie within +-{COORDINATE_BOUND:g}")
+    return xy
+
+
+def _bounded(fq: str, x: float) -> float:
+    if abs(x) > COORDINATE_BOUND:
+        raise ParameterError(fq, x, f"must be at most {COORDINATE_BOUND:g}")
+    return x
+
+
 # ----------------------------------------------------------------------------- sections
 
 
@@ -323,16 +338,18 @@ def _formation(d: dict) -> FormationParams:
 
 def _reference(d: dict) -> ReferenceParams:
     p = ReferenceParams()
+    points = _vector_list("reference.points", d.get("points", p.points), 2, 1)
     return ReferenceParams(
         max_speed=_nonnegative("reference.max_speed", d.get("max_speed", p.max_speed)),
         type=_choice("reference.type", d.get("type", p.type),
                      ("static", "line", "circle", "chirp", "waypoints")),
-        position=_vector("reference.position", d.get("position", p.position), 2),
+        position=_point("reference.position", d.get("position", p.position)),
         velocity=_vector("reference.velocity", d.get("velocity", p.velocity), 2),
-        center=_vector("reference.center", d.get("center", p.center), 2),
-        radius=_positive("reference.radius", d.get("radius", p.radius)),
+        center=_point("reference.center", d.get("center", p.center)),
+        radius=_bounded("reference.radius", _positive("reference.radius",
+                                                      d.get("radius", p.radius))),
         omega=_number("reference.omega", d.get("omega", p.omega)),
-        points=_vector_list("reference.points", d.get("points", p.points), 2, 1),
+        points=tuple(_point(f"reference.points[{i}]", row) for i, row in enumerate(points)),
         speed=_positive("reference.speed", d.get("speed", p.speed)),
     )
 
@@ -475,7 +492,14 @@ def loads(text: str, source: str = "<string>") -> Params:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{source}: malformed TOML: {exc}") from None
-    return from_dict(data)
+    except RecursionError:   # tomllib parses nested arrays / inline tables recursively
+        raise InputError(f"{source}: malformed TOML: arrays or inline tables nested too deeply "
+                         "to parse (no parameter nests more than 2 levels)") from None
+    try:
+        return from_dict(data)
+    except RecursionError:
+        raise InputError(f"{source}: a value is nested too deeply (no parameter nests more "
+                         "than 2 levels)") from None
 
 
 def load(path: str | Path | None) -> Params:

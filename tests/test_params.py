@@ -85,6 +85,12 @@ BAD = [
      "within +-1e+06"),
     ("[scenario]\nduration = 0.005\n", "scenario.dt", "got 0.01"),
     ("[scenario]\nduration = 1e12\n", "scenario.duration", "at most 1e+08 steps"),
+    # the reference is a position too: at 1e300 it was accepted and analysed as a saddle of Phi
+    ("[reference]\nposition = [1e300, -1e300]\n", "reference.position", "within +-1e+06"),
+    ("[reference]\ncenter = [0, 2e6]\n", "reference.center", "within +-1e+06"),
+    ("[reference]\ntype = \"waypoints\"\npoints = [[0, 0], [1e7, 0]]\n", "reference.points[1]",
+     "within +-1e+06"),
+    ("[reference]\nradius = 1e300\n", "reference.radius", "at most 1e+06"),
 ]
 
 
@@ -95,6 +101,29 @@ def test_bad_values_name_field_value_and_rule(text, field, rule):
     assert info.value.field == field
     message = str(info.value)
     assert message.startswith(field + ":") and rule in message and ", got " in message
+
+
+def test_the_coordinate_bound_itself_is_accepted():
+    p = params.loads("[reference]\nposition = [1e6, -1e6]\ncenter = [-1e6, 0]\nradius = 1e6\n")
+    assert p.reference.position == (1e6, -1e6) and p.reference.radius == 1e6
+
+
+@pytest.mark.parametrize("depth", [3, 400, 600, 5000])
+def test_deeply_nested_values_are_refused_in_one_short_line(depth):
+    # 600 nested arrays made tomllib raise RecursionError (a traceback, exit 1)
+    text = "[potential]\nc_a = " + "[" * depth + "]" * depth + "\n"
+    with pytest.raises(InputError) as info:
+        params.loads(text, source="deep.toml")
+    message = str(info.value)
+    assert "\n" not in message and len(message) < 300
+    assert message.startswith(("potential.c_a: must be a number", "deep.toml: malformed TOML"))
+
+
+def test_a_long_value_is_cut_in_the_message():
+    with pytest.raises(ParameterError) as info:
+        params.loads("[potential]\nc_a = \"" + "x" * 5000 + "\"\n")
+    assert len(str(info.value)) < 200 and "(5002 characters)" in str(info.value)
+    assert info.value.value == "x" * 5000     # the value itself is kept whole
 
 
 def test_malformed_and_missing_files(tmp_path):

@@ -226,6 +226,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if interrupt.requested():   # a library swallowed the KeyboardInterrupt and went on
             interrupt.announce(f"cno-analysis {args.command}: interrupted after its outputs "
                                "were written whole")
+            interrupt.forget_unhandled_mark()
             return EXIT_INTERRUPTED
         return code
     except InputError as exc:
@@ -267,6 +268,7 @@ def _interrupted(command: str) -> int:
     from . import interrupt
 
     interrupt.announce(f"cno-analysis {command}: interrupted; nothing more was written")
+    interrupt.forget_unhandled_mark()   # else `python -m` exits by SIGINT (-2), not 130
     return EXIT_INTERRUPTED
 
 

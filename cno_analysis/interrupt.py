@@ -19,7 +19,7 @@ import signal
 import sys
 
 __all__ = ["install", "requested", "reraise_if_interrupted", "announce", "restore_output",
-           "silenced"]
+           "silenced", "forget_unhandled_mark"]
 
 _requested = False
 #: fd -> a duplicate of what it pointed to before the interrupt silenced it
@@ -92,6 +92,18 @@ def restore_output() -> None:
             os.dup2(saved, fd)
         finally:
             os.close(saved)
+
+
+def forget_unhandled_mark() -> None:
+    """Clear CPython's "unhandled KeyboardInterrupt" mark after the interrupt was handled.
+
+    An interrupt raised inside ``exec`` / ``eval`` of a string (dataclasses and namedtuple build
+    their methods that way, so any lazy import may be in one) marks the interpreter even when
+    the exception is caught later, and ``python -m cno_analysis`` then kills itself with SIGINT
+    at exit (status -2, not 130). An ``exec`` of a string that completes clears the mark
+    (CPython's run_eval_code_obj resets it before each evaluation).
+    """
+    exec("None")  # noqa: S102 - a constant string, for its side effect above
 
 
 def reraise_if_interrupted() -> None:

@@ -40,26 +40,34 @@ _SCRIPT = textwrap.dedent("""
         print("verdict: pass")   # the work went on and finished
         return 0
 
+    def interrupted_inside_exec(args):
+        # dataclasses and namedtuple build methods with exec(): a lazy import may be in one
+        exec("import os, signal\\nos.kill(os.getpid(), signal.SIGINT)\\nfor i in range(9): pass")
+
     cli._COMMANDS["check"] = {"raise": interrupted_inside_a_library,
-                              "swallow": interrupt_swallowed}[sys.argv[1]]
+                              "swallow": interrupt_swallowed,
+                              "exec": interrupted_inside_exec}[sys.argv[1]]
     code = cli.main(["check"])
     print("after main", file=sys.stderr)   # streams are back once main returns
     sys.exit(code)
 """)
 
 
-@pytest.mark.parametrize("mode", ["raise", "swallow"])
-def test_ctrl_c_inside_a_library_gives_one_line_and_exit_130(mode):
-    r = subprocess.run([sys.executable, "-c", _SCRIPT, mode], capture_output=True, text=True,
-                       timeout=60)
+@pytest.mark.parametrize("mode", ["raise", "swallow", "exec"])
+def test_ctrl_c_inside_a_library_gives_one_line_and_exit_130(mode, tmp_path):
+    # run with -m, as `python -m cno_analysis` is: CPython then kills itself with SIGINT at exit
+    # (status -2) when an interrupt was raised inside exec() of a string, even a caught one
+    (tmp_path / "interrupt_probe.py").write_text(_SCRIPT)
+    r = subprocess.run([sys.executable, "-m", "interrupt_probe", mode], capture_output=True,
+                       text=True, timeout=60, cwd=tmp_path)
     assert r.returncode == 130, r.stderr
     lines = r.stderr.splitlines()
     assert lines[-1] == "after main"
     (line,) = lines[:-1]
-    expected = LINE if mode == "raise" else (
+    expected = LINE if mode != "swallow" else (
         "cno-analysis check: interrupted after its outputs were written whole")
     assert line == expected
-    assert "partial table" in r.stdout or mode == "swallow"     # written before the interrupt
+    assert "partial table" in r.stdout or mode != "raise"     # written before the interrupt
     assert "right-hand side" not in r.stdout and "verdict" not in r.stdout
 
 

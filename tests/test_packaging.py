@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ast
 import re
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -88,11 +89,19 @@ def test_every_imported_package_is_declared():
 def test_a_wheel_carries_what_the_commands_read(tmp_path):
     # `pip install .` used to drop proofs/ and examples/: prove exited 2 and report lost the
     # paper's scenarios. The full install is run by .ci/wheel-install-check.
+    # built from a copy: setuptools leaves build/ behind, whose stale files later wheels keep
+    src = tmp_path / "src"
+    skip = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", "build")
+    src.mkdir()
+    for name in ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md"):
+        shutil.copy2(ROOT / name, src / name)
+    for name in ("cno_analysis", "proofs", "examples"):
+        shutil.copytree(ROOT / name, src / name, ignore=skip)
     r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                        "-q", "-w", str(tmp_path), str(ROOT)], capture_output=True, text=True,
-                       timeout=300, cwd=tmp_path)
+                        "-q", "-w", str(tmp_path / "dist"), str(src)], capture_output=True,
+                       text=True, timeout=300, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    (wheel,) = tmp_path.glob("cno_analysis-*.whl")
+    (wheel,) = (tmp_path / "dist").glob("cno_analysis-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
     bundled = "cno_analysis/_bundled/"
     for sub in ("proofs", "examples"):

@@ -1,6 +1,6 @@
-"""Parameter sets: frozen dataclasses, TOML in and out, and all validation (CONTRACT.md s. 1, 3).
+"""Parameter sets: frozen dataclasses, TOML in and out, and all validation (docs/interface.md s. 1).
 
-No numerics live here. Every rule of CONTRACT.md is enforced in one place, :func:`from_dict`,
+No numerics live here. Every rule of docs/interface.md s. 1 is enforced in one place, :func:`from_dict`,
 which raises :class:`~cno_analysis.errors.ParameterError` naming the field, the value and the
 rule. The default :class:`Params` is the paper's flocking set (Fig. 5: l_a = 1, c_a = 1,
 l_r = 1/10, c_r = 1) with our choices for what the paper leaves open (README, "Parameters the
@@ -105,7 +105,7 @@ class ReferenceParams:
 
 @dataclass(frozen=True)
 class ScenarioParams:
-    """Simulation set-up (CONTRACT.md s. 3)."""
+    """Simulation set-up (docs/interface.md s. 1, scenario sections)."""
 
     duration: float = 10.0
     dt: float = 0.01
@@ -446,7 +446,7 @@ def from_dict(data: dict) -> Params:
     Raises
     ------
     ParameterError
-        On the first field that breaks its rule (CONTRACT.md s. 1): unknown section or key,
+        On the first field that breaks its rule (docs/interface.md s. 1): unknown section or key,
         wrong type, NaN, a value outside its range, ``l_r == l_a``, or an ``initial_state``
         whose length contradicts an explicit ``formation.n_robots``.
     """

@@ -197,10 +197,14 @@ def test_lanczos_spectrum_agrees_with_the_dense_one(monkeypatch):
     # dense path = the restricted operator's eigenvalues, to rounding
     assert abs(dense.min_eigenvalue - mu[0]) <= rounding
     assert abs(dense.max_eigenvalue - mu[-1]) <= rounding
-    # Lanczos smallest = an eigenvalue of H, to ARPACK's tolerance and rounding
+    # Lanczos smallest = an eigenvalue of H (when the shift-invert search runs on the full
+    # Hessian) or of the restricted operator (when it leaves the symmetry mode out), to
+    # ARPACK's tolerance and rounding; which one depends on where the rotation mode's
+    # eigenvalue falls, so both are accepted, and either lies in Temple's bracket
     arpack = 1e-10 * abs(lanczos.min_eigenvalue) + rounding
-    assert np.min(np.abs(lam - lanczos.min_eigenvalue)) <= arpack
-    # ... and it lies where Temple's inequality puts H's smallest eigenvalue
+    of_h = np.min(np.abs(lam - lanczos.min_eigenvalue)) <= arpack
+    of_restricted = abs(lanczos.min_eigenvalue - mu[0]) <= arpack
+    assert of_h or of_restricted
     assert rho - temple - arpack <= lanczos.min_eigenvalue <= rho + arpack
     assert abs(lanczos.min_eigenvalue - dense.min_eigenvalue) <= temple + arpack + rounding
     # the largest: both work on the projected operator, far from q's eigenvalue (no mixing)

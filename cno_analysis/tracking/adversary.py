@@ -291,7 +291,10 @@ def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float
                    + 3.0 / tracking.gamma)
         stiffness = t_cycle * max(tracking.k, tracking.gamma)
         if stiffness <= PASS_MAX_TIME_CONSTANTS:
-            passing = passthrough_run(tracking, W, cycles=2)
+            # exact feed-forward, one cycle: the start (dphi = 0, target ahead) makes the first
+            # pass restart dphi at pi exactly, and every later cycle repeats that turn; without
+            # feed-forward the restart angle drifts, so the second cycle is the estimate
+            passing = passthrough_run(tracking, W, cycles=1 if feedforward_flag(tracking) else 2)
         else:
             passing = {"skipped": f"one cycle lasts {stiffness:.3g} time constants "
                                   f"(> {PASS_MAX_TIME_CONSTANTS}): k / gamma = "

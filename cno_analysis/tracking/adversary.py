@@ -268,7 +268,13 @@ def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float
         circles.append((float(om), tr.limsup_rho(), cf.rho))
         best = max(best, (tr.limsup_rho(), tr.limsup_dphi(), f"circle Omega = {om:.4g}"))
     adv: dict = {}
-    if search:
+    if search and ff:
+        # with exact feed-forward dphi' = -k dphi whatever the target does, so no target holds
+        # an angle: the hold-angle family reduces to lines; the pass-through below is the
+        # worst case (proofs/tracking.md s. 2)
+        adv = {"skipped": "exact feed-forward: dphi' = -k dphi ignores the target, so the "
+                          "hold-angle family cannot hold an angle"}
+    elif search:
         def neg(th):
             return -fast_run(tracking, "adversary", W, th, duration=duration).limsup_rho()
         grid = np.linspace(0.2, 2.8, 14)

@@ -478,6 +478,18 @@ def from_dict(data: dict) -> Params:
     return Params(obstacles=obstacles, **sections)
 
 
+def parse_toml(text: str, source: str) -> dict:
+    """``tomllib.loads`` with its failures as one-line :class:`InputError` quoting ``source``
+    (shared by parameter files and sweep SPECs)."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{source}: malformed TOML: {exc}") from None
+    except RecursionError:   # tomllib parses nested arrays / inline tables recursively
+        raise InputError(f"{source}: malformed TOML: arrays or inline tables nested too deeply "
+                         "to parse (no field nests more than 2 levels)") from None
+
+
 def loads(text: str, source: str = "<string>") -> Params:
     """Parse TOML text into validated :class:`Params`.
 
@@ -488,13 +500,7 @@ def loads(text: str, source: str = "<string>") -> Params:
     ParameterError
         A field breaks its rule.
     """
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{source}: malformed TOML: {exc}") from None
-    except RecursionError:   # tomllib parses nested arrays / inline tables recursively
-        raise InputError(f"{source}: malformed TOML: arrays or inline tables nested too deeply "
-                         "to parse (no parameter nests more than 2 levels)") from None
+    data = parse_toml(text, source)
     try:
         return from_dict(data)
     except RecursionError:

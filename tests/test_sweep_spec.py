@@ -196,3 +196,18 @@ def test_cli_bad_options_exit_2(tmp_path, capsys):
     (tmp_path / "file").write_text("x")
     assert main(["sweep", str(spec), "--out", str(tmp_path / "file")]) == 2
     assert "--out" in capsys.readouterr().err
+
+
+def test_a_too_deeply_nested_spec_is_one_line_exit_2(tmp_path):
+    # the same rule as parameter files: tomllib recurses, a RecursionError is bad input
+    import subprocess
+    import sys
+
+    spec = tmp_path / "deep.toml"
+    spec.write_text("x = " + "[" * 600 + "]" * 600 + "\n")
+    r = subprocess.run([sys.executable, "-m", "cno_analysis", "sweep", str(spec), "--out",
+                        str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert "nested too deeply" in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -352,11 +351,9 @@ def loads(text: str, source: str = "<string>", source_dir: Path | None = None) -
     ParameterError
         A field breaks its rule.
     """
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{source}: malformed TOML: {exc}") from None
-    return from_dict(data, source_dir=source_dir, source_text=text)
+    from ..params import parse_toml
+
+    return from_dict(parse_toml(text, source), source_dir=source_dir, source_text=text)
 
 
 def load(path: str | Path) -> SweepSpec:

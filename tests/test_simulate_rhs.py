@@ -148,8 +148,11 @@ def _layout(kind, n, rng):
         P = rng.integers(-6, 6, (n, 2)).astype(float) + rng.choice([0.0, 1e-12, -1e-12], (n, 2))
     elif kind == "far-from-origin":
         P = 1e5 + rng.uniform(-10, 10, (n, 2))
-    elif kind == "sparse-wide":  # couples scattered so wide that a dense grid needs 1e6 cells
+    elif kind == "sparse-wide":  # couples over 1800 strips: the counting sort, many strips
         base = rng.uniform(-900, 900, (n // 2, 2))
+        P = np.concatenate([base, base + rng.uniform(-0.7, 0.7, base.shape)])
+    elif kind == "sparse-wider":  # 1e4 strips > 4 n + 64: the sort falls back to qsort
+        base = rng.uniform(-5000, 5000, (n // 2, 2))
         P = np.concatenate([base, base + rng.uniform(-0.7, 0.7, base.shape)])
     elif kind == "duplicates":  # robots on the same spot (d = 0: f = 0, J finite)
         P = np.repeat(rng.uniform(-3, 3, (n // 4, 2)), 4, axis=0)
@@ -159,7 +162,7 @@ def _layout(kind, n, rng):
 
 
 @pytest.mark.parametrize("kind", ["uniform", "clusters", "on-cell-edges", "far-from-origin",
-                                  "sparse-wide", "duplicates"])
+                                  "sparse-wide", "sparse-wider", "duplicates"])
 @pytest.mark.parametrize("sensing", [1.0, math.inf])
 def test_cell_list_finds_every_sensed_pair(kind, sensing):
     """P_d - P_r = alpha1 F_i: the compiled force over the cell list equals the brute-force sum
@@ -178,6 +181,27 @@ def test_cell_list_finds_every_sensed_pair(kind, sensing):
     # the same subtraction and squares, so the same bits below the cell radius, inf above
     want = np.where(near2 < sensing ** 2, near2, np.inf)
     assert np.array_equal(got_near2, want)
+
+
+def test_the_neighbour_sort_does_not_depend_on_the_previous_order():
+    """The strips are sorted from the previous evaluation's order (insertion sort) or afresh
+    (qsort, after a far move): the order is a strict total order of the positions, so the same
+    state gives the same bits whatever came before (a fresh context, one that saw a shuffled
+    far-away state, one that saw a nearby state)."""
+    p = DEFAULT.replace(potential={"sensing_distance": 1.0})
+    rng = np.random.default_rng(8)
+    q = _layout("clusters", 500, rng)
+    n = q.shape[0]
+    so, rot = no_obstacle(n)
+    ref4 = np.zeros(4)
+    fresh = CompiledBackend(make_par(p), n, threads=2).rhs(q, ref4, so, rot)
+    far = CompiledBackend(make_par(p), n, threads=1)
+    far.rhs(q[rng.permutation(n)] * 7.0, ref4, so, rot)
+    near = CompiledBackend(make_par(p), n, threads=3)
+    near.rhs(q + rng.normal(0, 0.05, q.shape), ref4, so, rot)
+    for be in (far, near):
+        for x, y in zip(fresh, be.rhs(q, ref4, so, rot)):
+            assert np.array_equal(x, y)
 
 
 def _reference_rk4(p, q0, dt, ref3):

@@ -135,6 +135,7 @@ def test_metrics_against_recorded_frames():
     assert r.summary["final_mean_nearest_spacing"] == pytest.approx(full.min(axis=1).mean(),
                                                                     rel=1e-12)
     collided = {(a, b) for a, b, hit in zip(i, j, (dist < 2 * 0.05).any(axis=0)) if hit}
+    assert collided  # the Fig. 5 start collides: the pair search among close robots is used
     assert r.summary["collisions"] == len(collided)
     rho = np.linalg.norm(r.desired - P, axis=-1)
     assert r.summary["max_tracking_error_final"] == pytest.approx(rho[r.t >= 0.9 - 1e-12].max(),

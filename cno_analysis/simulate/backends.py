@@ -1,7 +1,7 @@
 """Two evaluations of the same closed-loop right-hand side: compiled C and CasADi's VM.
 
 Both follow the same sequence (driver.c documents it): pass 1 sums the pair force (eq. 7) over
-the pairs closer than s_d, found afresh at every evaluation (compiled: a cell list in C;
+the pairs closer than s_d, found afresh at every evaluation (compiled: sorted strips in C;
 CasADi: a k-d tree); stage A gives P_d (eq. 10) and each robot's velocity (eq. 3, 4); pass 2
 sums dF_i/dt = sum_j J(P_i - P_j)(Pdot_i - Pdot_j); stage C applies (eq. 4) with the exact
 feed-forward and (eq. 3). The compiled path folds stages A and C into one evaluation of
@@ -62,7 +62,8 @@ class CompiledBackend:
     threads : int
         OpenMP threads (the result does not depend on it).
     cell : float, optional
-        Side of the cell list's cells, at least the sensing distance (default: it); the engine
+        Strip height and search radius of the neighbour search, at least the sensing distance
+        (default: it); the engine
         passes max(s_d, 2 robot_radius), the distance below which ``near2`` is exact.
     """
 
@@ -93,7 +94,7 @@ class CompiledBackend:
 
     @property
     def builds(self) -> int:
-        """Cell-list builds so far (one per evaluation of the right-hand side)."""
+        """Neighbour-search builds so far (one per evaluation of the right-hand side)."""
         return int(self.lib.ctx_builds(self._ctx))
 
     @property

@@ -1,40 +1,46 @@
 /* Hand-written loops of the compiled simulator backend (cno_analysis/simulate/compiled.py).
  *
- * This file holds glue only: a cell list, loops over robots and their neighbours, the leader
- * bookkeeping, the sensing cut-off test and the RK4 stages. Every formula of the paper is
- * evaluated by calling the C functions that CasADi generated from the model's Functions
+ * This file holds glue only: a neighbour search, loops over robots and their neighbours, the
+ * leader bookkeeping, the sensing cut-off test and the RK4 stages. Every formula of the paper
+ * is evaluated by calling the C functions that CasADi generated from the model's Functions
  * (cno_pair_force = eq. 7, cno_stage_lin = eq. 3, 4, 8, 10, cno_unicycle = eq. 3);
  * the generated code is prepended to this file before compilation, together with the macros
  * SZ_ARG, SZ_RES, SZ_IW, SZ_W (the largest work sizes of those functions).
  *
- * Neighbour search: a cell list rebuilt at every evaluation of the right-hand side (every RK4
- * stage), from the stage's own positions. Cells are squares of side `cell` = max(s_d,
- * 2 robot_radius) anchored at the origin; a robot's cell (floor(x / cell), floor(y / cell)) is
- * hashed into 2^b >= 2 n buckets and the robots are counting-sorted by bucket (stable, so in
- * index order inside a bucket). Every pair closer than `cell` lies in the 3 x 3 block of cells
- * around either robot; a candidate is kept only if its own cell is the block's cell (two cells
- * sharing a bucket never give a robot twice) and r^2 < s_d^2 (the exact cut-off). So the list
- * is exact at every stage, whatever the robots' speeds: there is no skin, nothing expires, and
- * the cost of a stage is O(n + candidates), independent of how far a robot moves per step.
+ * Neighbour search: sorted strips, rebuilt at every evaluation of the right-hand side (every
+ * RK4 stage) from the stage's own positions. With `cell` = max(s_d, 2 robot_radius), a robot's
+ * strip is floor(y / (cell (1 + 1e-12))) and the robots are sorted by (strip, x, index), a
+ * strict total order (an insertion sort from the previous stage's order, nearly sorted, so
+ * O(n); qsort when robots moved far). A pair closer than `cell` lies in one strip or in two
+ * consecutive ones, with |dx| < cell. Each robot scans *forward* only: the later entries of
+ * its strip and the next strip up, both in the x window xi +- cell (a pointer into the next
+ * strip advances with xi); the exact tests are r^2 < cell^2 (nearest distance) and
+ * r^2 < s_d^2 (sensed, the cut-off). So every unordered pair is found once, at every stage,
+ * whatever the robots' speeds: there is no skin, nothing expires, and a stage costs
+ * O(n + candidates), candidates covering 3 cell^2 per robot (the 3 x 3 cells of a cell list
+ * cover 9), independent of how far a robot moves per step.
  *
  * Structure of one evaluation (inside one parallel region, barriers between phases):
- * (0) per robot its cell and bucket; one thread counting-sorts the robots into the buckets;
- * (A) per robot i: scan the 3 x 3 cells, collect the sensed neighbours j (in scan order), the
- *     pair force f(P_i - P_j) and Jacobian J (eq. 7) by the generated kernel on chunks of
- *     CHUNK neighbours, F_i = sum f in that order, the nearest squared distance, then
- *     stage_lin (eq. 3, 4, 8, 10); j and J are kept in the thread's row buffer (J only while
- *     the buffer is within its memory budget; beyond it the row keeps j and phase C evaluates
- *     J again from the same d, bitwise the same values);
- * (C) per robot i: dF_i/dt = sum_j J (Pdot_i - Pdot_j) over its row, w, q_dot and that robot's
- *     RK4 stage update.
- * Each unordered pair is evaluated from both ends (f is odd, J even in d); the price of that is
- * one kernel call per directed pair, the gain is that every sum is a per-robot gather with no
- * shared pair arrays and no second barrier.
+ * (0) per robot its key (F and the nearest distance zeroed); one thread sorts and lists the
+ *     strips by parity;
+ * (A) per strip (one task): each robot's forward neighbours j, the pair force f(P_i - P_j)
+ *     and Jacobian J (eq. 7) by the generated kernel on chunks of CHUNK pairs;
+ *     F_i += sum f in row order, F_j -= f (f is odd in d: bitwise the value j would compute);
+ *     j and J are kept in the thread's row buffer (J only while the buffer is within its
+ *     memory budget; beyond it the row keeps j and phase C evaluates J again from the same d,
+ *     bitwise the same values). A strip's pairs reach only its own and the next strip, so the
+ *     even strips run in parallel, then (barrier) the odd ones: no two tasks write one sum;
+ * (A2) per robot: stage_lin (eq. 3, 4, 8, 10) with its F_i;
+ * (C) per strip, even then odd: c = J (Pdot_i - Pdot_j) over each forward row, G_i += c,
+ *     G_j -= c (J even in d), so G_i = dF_i/dt;
+ * (C2) per robot: w, q_dot and that robot's RK4 stage update.
+ * Each pair's kernel runs once per stage (Newton's third law), not once per end.
  *
- * Determinism: a robot's row is scanned in an order fixed by the positions alone (cells, then
- * buckets in index order), by the same code for any thread count; each pair's values depend
- * only on its d. So no result depends on the thread count or schedule (bitwise), and a run is
- * bitwise reproducible on one machine and build.
+ * Determinism: the sorted order is a function of the positions alone; a strip is one task and
+ * its sums accumulate in its sort order; the even strips' contributions to a sum come before or
+ * after the odd strips' ones by the strip's parity alone; each pair's values depend only on its
+ * d. So no result depends on the thread count or schedule (bitwise), and a run is bitwise
+ * reproducible on one machine and build.
  *
  * Layout: q is (n, 3) row-major; per-robot 2-vectors are (n, 2) row-major;
  * rot = (cos theta_oi, sin theta_oi) per robot. par (doubles):
@@ -55,13 +61,6 @@
 /* f0, f1, J00, J10, J01, J11 per pair, as the generated pair kernel writes them */
 #define FJ_W 6
 #define LIN_W 11
-/* A dense grid (padded by one empty cell on every side) is used while it has at most this many
- * cells; a wider, sparser swarm is hashed instead. */
-#define DENSE_SLOTS(n) (4 * (n) + 64)
-/* Cells have side cell / REACH, so every pair closer than `cell` lies in the
- * (2 REACH + 1)^2 block around either robot. REACH = 2 scans 6.25 cell^2 instead of 9, but in
- * five runs per robot instead of three: measured no faster (N = 1e4, 15 and 60 neighbours). */
-#define REACH 1
 /* neighbours evaluated per kernel batch (a robot's row is processed in chunks of this size) */
 #define CHUNK 64
 
@@ -192,23 +191,32 @@ typedef struct {
   long long cap_j, cap_J, used_j, used_J;
 } row_buffer;
 
+/* A robot's sort key: its strip (floor(y / cell)), then x, then its index: a strict total
+ * order, so the sorted order is a function of the positions alone, whatever sort made it. */
+typedef struct { long long r; double x; int i; } strip_key;
+
 /* Everything an evaluation needs besides its inputs; allocated once per swarm (cno_ctx_new). */
 typedef struct {
-  long long n, nb;           /* robots, buckets (a power of two >= 2 n) */
-  unsigned shift;            /* 64 - log2(nb): the hash's top bits pick the bucket */
-  double cell;               /* cell side: max(s_d, 2 robot_radius), may be inf */
+  long long n;
+  double cell;               /* window half-width: max(s_d, 2 robot_radius) */
+  double strip;              /* strip height: cell (1 + 1e-12), so |dy| < cell spans <= 2 strips
+                              * even after the rounding of y / strip */
   long long J_budget;        /* doubles of J storage, all threads together */
   long long J_thread;        /* this call's share of it per thread */
-  long long *cx, *cy, *bucket, *bstart, *rowstart, *rowJ;
-  int *rowlen, *rowthr;
-  /* the robots sorted by bucket (structure of arrays): position, cell, index */
-  double *sx, *sy; long long *scx, *scy; int* sj;
-  long long nslots;          /* bstart holds nslots + 1 entries: max(nb, DENSE_SLOTS(n)) */
-  int dense;                 /* this build: 1 = dense grid (bucket = padded row-major cell) */
-  long long gx0, gy0, gw;    /* dense grid: the cell (gx0, gy0) is slot gw + 1; row length gw */
+  strip_key* key;            /* the sorted order of the last build (the next one starts from it) */
+  strip_key* keytmp;         /* the counting sort's target (swapped with key) */
+  long long* slot;           /* the counting sort's strip counts: nslots + 1 */
+  long long nslots;          /* strips spanned that the counting sort handles: 4 n + 64 */
+  double *sx, *sy; int* sj;  /* positions and index of the robots in sorted order */
+  long long *run0, *runrow, *runnext;  /* strips present: first sorted entry, strip, next strip */
+  long long *runpar;         /* the strips, even ones first (npar0 of them), then odd ones */
+  long long nruns, npar0;
+  long long *rowstart, *rowJ; int *rowlen, *rowthr;  /* per sorted entry: its forward row */
+  double *F, *G, *near;      /* per robot: force sum, dF/dt sum, nearest squared distance */
   double *Pdot, *lin, *Pdtmp, *outtmp, *qs, *k;  /* qs: two stage states (3 n each) */
   row_buffer* tb; int ntb;
-  long long builds, pairs_last;  /* cell-list builds; directed sensed pairs of the last one */
+  long long builds, pairs_last;  /* neighbour builds; directed sensed pairs of the last one */
+  int want_near;             /* this evaluation returns the nearest distances (near2) */
   /* flags, written only inside a work-shared loop and read after its barrier */
   volatile int err;
 } cno_ctx;
@@ -217,53 +225,56 @@ CASADI_SYMBOL_EXPORT void cno_ctx_free(cno_ctx* c) {
   int t;
   if (!c) return;
   for (t = 0; t < c->ntb; ++t) { free(c->tb[t].j); free(c->tb[t].J); }
-  free(c->tb); free(c->cx); free(c->cy); free(c->bucket); free(c->bstart); free(c->rowstart);
-  free(c->rowJ); free(c->rowlen); free(c->rowthr); free(c->sx); free(c->sy); free(c->scx);
-  free(c->scy); free(c->sj); free(c->Pdot); free(c->lin);
-  free(c->Pdtmp); free(c->outtmp); free(c->qs); free(c->k); free(c);
+  free(c->tb); free(c->key); free(c->keytmp); free(c->slot); free(c->sx); free(c->sy); free(c->sj); free(c->run0);
+  free(c->runrow); free(c->runnext); free(c->runpar); free(c->rowstart); free(c->rowJ);
+  free(c->rowlen); free(c->rowthr); free(c->F); free(c->G); free(c->near); free(c->Pdot);
+  free(c->lin); free(c->Pdtmp); free(c->outtmp); free(c->qs); free(c->k); free(c);
 }
 
-/* A context for n robots and cells of side `cell`; J_budget_bytes caps the Jacobian storage of
- * all threads together. NULL when out of memory. */
+/* A context for n robots and strips of height `cell`; J_budget_bytes caps the Jacobian storage
+ * of all threads together. NULL when out of memory. */
 CASADI_SYMBOL_EXPORT cno_ctx* cno_ctx_new(long long n, double cell, long long J_budget_bytes) {
   cno_ctx* c = (cno_ctx*) calloc(1, sizeof(cno_ctx));
-  long long m = n > 0 ? n : 1, nb = 2;
-  unsigned bits = 1;
+  const long long m = n > 0 ? n : 1;
+  long long i;
   if (!c) return 0;
-  while (nb < 2 * m) { nb *= 2; ++bits; }
-  c->n = n; c->nb = nb; c->shift = 64 - bits; c->cell = cell;
+  c->n = n; c->cell = cell; c->strip = cell * (1.0 + 1e-12);
   c->J_budget = J_budget_bytes / (long long) sizeof(double);
-  c->cx = (long long*) malloc(m * sizeof(long long));
-  c->cy = (long long*) malloc(m * sizeof(long long));
-  c->bucket = (long long*) malloc(m * sizeof(long long));
-  c->nslots = DENSE_SLOTS(m) > nb ? DENSE_SLOTS(m) : nb;
-  c->bstart = (long long*) malloc((c->nslots + 1) * sizeof(long long));
+  c->key = (strip_key*) malloc(m * sizeof(strip_key));
+  c->keytmp = (strip_key*) malloc(m * sizeof(strip_key));
+  c->nslots = 4 * m + 64;
+  c->slot = (long long*) malloc((c->nslots + 1) * sizeof(long long));
+  c->sx = (double*) malloc(m * sizeof(double));
+  c->sy = (double*) malloc(m * sizeof(double));
+  c->sj = (int*) malloc(m * sizeof(int));
+  c->run0 = (long long*) malloc((m + 1) * sizeof(long long));
+  c->runrow = (long long*) malloc(m * sizeof(long long));
+  c->runnext = (long long*) malloc(m * sizeof(long long));
+  c->runpar = (long long*) malloc(m * sizeof(long long));
   c->rowstart = (long long*) malloc(m * sizeof(long long));
   c->rowJ = (long long*) malloc(m * sizeof(long long));
   c->rowlen = (int*) malloc(m * sizeof(int));
   c->rowthr = (int*) malloc(m * sizeof(int));
-  c->sx = (double*) malloc(m * sizeof(double));
-  c->sy = (double*) malloc(m * sizeof(double));
-  c->scx = (long long*) malloc(m * sizeof(long long));
-  c->scy = (long long*) malloc(m * sizeof(long long));
-  c->sj = (int*) malloc(m * sizeof(int));
+  c->F = (double*) malloc(2 * m * sizeof(double));
+  c->G = (double*) malloc(2 * m * sizeof(double));
+  c->near = (double*) malloc(m * sizeof(double));
   c->Pdot = (double*) malloc(2 * m * sizeof(double));
   c->lin = (double*) malloc(LIN_W * m * sizeof(double));
   c->Pdtmp = (double*) malloc(2 * m * sizeof(double));
   c->outtmp = (double*) malloc(4 * m * sizeof(double));
   c->qs = (double*) malloc(6 * m * sizeof(double));
   c->k = (double*) malloc(12 * m * sizeof(double));
-  if (!c->cx || !c->cy || !c->bucket || !c->bstart || !c->rowstart || !c->rowJ || !c->rowlen
-      || !c->rowthr || !c->sx || !c->sy || !c->scx || !c->scy || !c->sj || !c->Pdot
-      || !c->lin || !c->Pdtmp || !c->outtmp || !c->qs
-      || !c->k) {
+  if (!c->key || !c->keytmp || !c->slot || !c->sx || !c->sy || !c->sj || !c->run0 || !c->runrow || !c->runnext
+      || !c->runpar || !c->rowstart || !c->rowJ || !c->rowlen || !c->rowthr || !c->F || !c->G
+      || !c->near || !c->Pdot || !c->lin || !c->Pdtmp || !c->outtmp || !c->qs || !c->k) {
     cno_ctx_free(c);
     return 0;
   }
+  for (i = 0; i < n; ++i) c->key[i].i = (int) i;  /* the first build starts from index order */
   return c;
 }
 
-/* Cell-list builds so far, and directed sensed pairs (2 x unordered) at the last build. */
+/* Neighbour builds so far, and directed sensed pairs (2 x unordered) at the last build. */
 CASADI_SYMBOL_EXPORT long long cno_ctx_builds(const cno_ctx* c) { return c->builds; }
 CASADI_SYMBOL_EXPORT long long cno_ctx_pairs(const cno_ctx* c) { return c->pairs_last; }
 
@@ -303,87 +314,151 @@ static int grow_J(row_buffer* b, long long need, long long budget) {
   return 1;
 }
 
-static inline long long cell_coord(double x, double cell) {
-  const double c = x / cell;  /* x / inf = 0: one cell holds everyone */
-  /* non-finite or absurd coordinates (a diverging step, reported after it) share one cell */
+static inline long long strip_of(double y, double cell) {
+  const double c = y / cell;  /* y / inf = 0: one strip holds everyone */
+  /* non-finite or absurd coordinates (a diverging step, reported after it) share one strip */
   if (!(c > -4e18 && c < 4e18)) return 0x3fffffffffffffffLL;
   return (long long) floor(c);
 }
 
-static inline long long bucket_of(const cno_ctx* c, long long cx, long long cy) {
-  const unsigned long long h = (unsigned long long) cx * 0x9E3779B97F4A7C15ULL
-                             ^ (unsigned long long) cy * 0xC2B2AE3D27D4EB4FULL;
-  return (long long) ((h ^ (h >> 29)) * 0xBF58476D1CE4E5B9ULL >> c->shift);
+static inline int key_less(const strip_key* a, const strip_key* b) {
+  if (a->r != b->r) return a->r < b->r;
+  if (a->x != b->x) return a->x < b->x;
+  return a->i < b->i;
 }
 
-/* Phase 0: the cell list at positions q (work-shared; ends with a barrier). Dense mode when
- * the cells' bounding box, padded by REACH cells, has at most nslots cells: then a robot's
- * block is 2 REACH + 1 runs of consecutive slots and no cell check is needed; otherwise the
- * cells are hashed into nb buckets and a candidate's own cell is compared. */
-static void build_cells(cno_ctx* c, const double* q) {
+static int key_cmp(const void* pa, const void* pb) {
+  const strip_key* a = (const strip_key*) pa;
+  const strip_key* b = (const strip_key*) pb;
+  return key_less(a, b) ? -1 : key_less(b, a) ? 1 : 0;
+}
+
+/* Sort keys[0..n) that share one strip by x: insertion sort from the previous order (nearly
+ * sorted: O(n)), or qsort once the moves exceed 8 n (robots that moved far). */
+static void sort_strip(strip_key* key, long long n) {
+  long long p, moves = 0;
+  for (p = 1; p < n; ++p) {
+    strip_key v = key[p];
+    long long q = p;
+    while (q > 0 && key_less(&v, key + q - 1)) {
+      key[q] = key[q - 1]; --q;
+      if (++moves > 8 * n) break;
+    }
+    key[q] = v;
+    if (moves > 8 * n) { qsort(key, (size_t) n, sizeof(strip_key), key_cmp); return; }
+  }
+}
+
+/* Sort the keys by (strip, x, index): a stable counting sort by strip from the previous order
+ * when the strips span at most nslots, then each strip by x (sort_strip); otherwise qsort.
+ * The result is the same either way (a strict total order). Uses c->keytmp and c->slot. */
+static void sort_keys(cno_ctx* c) {
   const long long n = c->n;
-  long long i;
+  strip_key* key = c->key;
+  long long p, r0, r1, s, g;
+  if (n == 0) return;
+  r0 = r1 = key[0].r;
+  for (p = 1; p < n; ++p) {
+    r0 = key[p].r < r0 ? key[p].r : r0; r1 = key[p].r > r1 ? key[p].r : r1;
+  }
+  if (!(r1 - r0 >= 0 && r1 - r0 < c->nslots)) {  /* also catches r1 - r0 overflowing */
+    qsort(key, (size_t) n, sizeof(strip_key), key_cmp);
+    return;
+  }
+  for (g = 0; g <= r1 - r0 + 1; ++g) c->slot[g] = 0;
+  for (p = 0; p < n; ++p) c->slot[key[p].r - r0 + 1]++;
+  for (g = 0, s = 0; g <= r1 - r0; ++g) { s += c->slot[g + 1]; c->slot[g + 1] = s; }
+  for (p = 0; p < n; ++p) c->keytmp[c->slot[key[p].r - r0]++] = key[p];
+  c->key = c->keytmp; c->keytmp = key; key = c->key;
+  for (p = 0; p < n; p = g) {
+    for (g = p + 1; g < n && key[g].r == key[p].r; ++g) {}
+    sort_strip(key + p, g - p);
+  }
+}
+
+/* Order the strips t[0..m) largest first, then by index (insertion sort: a few hundred strips
+ * at most in a compact swarm; the order only schedules, it changes no result). */
+static void largest_strips_first(long long* t, long long m, const long long* run0) {
+  long long a, q;
+  for (a = 1; a < m; ++a) {
+    const long long v = t[a], nv = run0[v + 1] - run0[v];
+    for (q = a; q > 0; --q) {
+      const long long u = t[q - 1], nu = run0[u + 1] - run0[u];
+      if (nu > nv || (nu == nv && u < v)) break;
+      t[q] = u;
+    }
+    t[q] = v;
+  }
+}
+
+/* The neighbour structure at positions q (work-shared; ends with a barrier): the robots sorted
+ * by (strip, x, index), the strips present, each strip's successor when it is the next strip
+ * up, and the strips listed by parity. Also zeroes F and `near`. */
+static void build_strips(cno_ctx* c, const double* q) {
+  const long long n = c->n;
+  long long p;
 #pragma omp for schedule(static)
-  for (i = 0; i < n; ++i) {
-    c->cx[i] = cell_coord(q[3 * i], c->cell / REACH);
-    c->cy[i] = cell_coord(q[3 * i + 1], c->cell / REACH);
+  for (p = 0; p < n; ++p) {
+    strip_key* k = c->key + p;
+    const double x = q[3 * k->i];
+    k->r = strip_of(q[3 * k->i + 1], c->strip);
+    k->x = x == x ? x : INFINITY;  /* NaN sorts last (a diverging step) */
+    c->F[2 * p] = 0.0; c->F[2 * p + 1] = 0.0; c->near[p] = INFINITY;
   }
 #pragma omp single
   {
-    long long b, s = 0, x0 = c->cx[0], x1 = c->cx[0], y0 = c->cy[0], y1 = c->cy[0], nslots;
-    for (i = 1; i < n; ++i) {
-      x0 = c->cx[i] < x0 ? c->cx[i] : x0; x1 = c->cx[i] > x1 ? c->cx[i] : x1;
-      y0 = c->cy[i] < y0 ? c->cy[i] : y0; y1 = c->cy[i] > y1 ? c->cy[i] : y1;
+    long long g = 0, e0 = 0, e1;
+    sort_keys(c);
+    for (p = 0; p < n; ++p) {
+      const int i = c->key[p].i;
+      c->sx[p] = q[3 * i]; c->sy[p] = q[3 * i + 1]; c->sj[p] = i;
+      if (p == 0 || c->key[p].r != c->key[p - 1].r) {
+        c->run0[g] = p; c->runrow[g] = c->key[p].r; ++g;
+      }
     }
-    /* the box padded by REACH empty cells on every side, without overflow: each side first */
-    c->dense = (x1 - x0 < c->nslots && y1 - y0 < c->nslots
-                && (double) (x1 - x0 + 1 + 2 * REACH) * (double) (y1 - y0 + 1 + 2 * REACH)
-                   <= (double) c->nslots);
-    if (c->dense) {
-      c->gx0 = x0; c->gy0 = y0; c->gw = x1 - x0 + 1 + 2 * REACH;
-      nslots = c->gw * (y1 - y0 + 1 + 2 * REACH);
-      for (i = 0; i < n; ++i)
-        c->bucket[i] = (c->cy[i] - y0 + REACH) * c->gw + (c->cx[i] - x0 + REACH);
-    } else {
-      nslots = c->nb;
-      for (i = 0; i < n; ++i) c->bucket[i] = bucket_of(c, c->cx[i], c->cy[i]);
+    c->nruns = g; c->run0[g] = n;
+    for (g = 0; g < c->nruns; ++g)
+      c->runnext[g] = g + 1 < c->nruns && c->runrow[g + 1] == c->runrow[g] + 1 ? g + 1 : -1;
+    /* strips of one parity never touch each other's robots' sums (a pair spans at most two
+     * consecutive strips), so each parity class is processed in parallel, one strip per task */
+    e1 = 0;
+    for (g = 0; g < c->nruns; ++g) e1 += (c->runrow[g] & 1) == 0;
+    c->npar0 = e1;
+    for (g = 0; g < c->nruns; ++g) {
+      if ((c->runrow[g] & 1) == 0) c->runpar[e0++] = g;
+      else c->runpar[e1++] = g;
     }
-    for (b = 0; b <= nslots; ++b) c->bstart[b] = 0;
-    for (i = 0; i < n; ++i) c->bstart[c->bucket[i] + 1]++;
-    for (b = 0; b < nslots; ++b) { s += c->bstart[b + 1]; c->bstart[b + 1] = s; }
-    /* stable scatter: bstart[b] walks through bucket b, then the starts are restored */
-    for (i = 0; i < n; ++i) {
-      const long long e = c->bstart[c->bucket[i]]++;
-      c->sx[e] = q[3 * i]; c->sy[e] = q[3 * i + 1]; c->sj[e] = (int) i;
-      c->scx[e] = c->cx[i]; c->scy[e] = c->cy[i];
+    /* largest strips first, so the dynamic schedule ends with small tasks (the order of the
+     * tasks changes no sum: a class's tasks write disjoint robots) */
+    if (c->nruns <= 512) {  /* O(m^2) worst case; many strips balance well unsorted */
+      largest_strips_first(c->runpar, c->npar0, c->run0);
+      largest_strips_first(c->runpar + c->npar0, c->nruns - c->npar0, c->run0);
     }
-    for (b = nslots; b > 0; --b) c->bstart[b] = c->bstart[b - 1];
-    c->bstart[0] = 0;
     c->builds++;
   }
 }
 
-/* f and J of the chunk's cnt pairs (cd = dx, dy, local index) into fJ (cnt x FJ_W). */
-static int eval_chunk(const double* cd, long long cnt, const double* theta, double* fJ) {
-  return eval_sensed(cd, 0, cnt, theta, fJ);
-}
-
-/* One chunk of robot i's sensed neighbours: f and J by the pair kernel, f added to (a0, a1)
- * in row order, j (and J while the row is within the budget) appended to the thread's row. */
+/* One chunk of sorted entry p's forward neighbours: f and J by the pair kernel; f added to
+ * (a0, a1) in row order and subtracted from each neighbour's F (f is odd in d, bitwise); j (and
+ * J while the row is within the budget) appended to the thread's row. */
 static void flush_chunk(cno_ctx* c, row_buffer* b, const double* cd, const int* jc,
                         long long cnt, const double* theta, double* fJ, int* store,
                         long long J0, double* a0, double* a1) {
   long long e;
-  if (eval_chunk(cd, cnt, theta, fJ)) { c->err = ERR_PAIR; return; }
+  if (eval_sensed(cd, 0, cnt, theta, fJ)) { c->err = ERR_PAIR; return; }
   if (grow_j(b, cnt)) { c->err = ERR_MEMORY; return; }
   if (*store && !grow_J(b, 4 * cnt, c->J_thread)) { *store = 0; b->used_J = J0; }
   {
     /* locals, so that the stores below do not make the compiler reload the buffer state */
     int* restrict js = b->j + b->used_j;
+    double* restrict F = c->F;
     double s0 = *a0, s1 = *a1;
     for (e = 0; e < cnt; ++e) {
-      s0 += fJ[FJ_W * e]; s1 += fJ[FJ_W * e + 1];
-      js[e] = jc[e];
+      const int j = jc[e];
+      const double f0 = fJ[FJ_W * e], f1 = fJ[FJ_W * e + 1];
+      s0 += f0; s1 += f1;
+      F[2 * j] -= f0; F[2 * j + 1] -= f1;
+      js[e] = j;
     }
     if (*store) {
       double* restrict Js = b->J + b->used_J;
@@ -398,79 +473,75 @@ static void flush_chunk(cno_ctx* c, row_buffer* b, const double* cd, const int* 
   }
 }
 
-/* Phase A (work-shared over robots; ends with a barrier): row, F_i, nearest r^2 and stage_lin
- * of every robot at positions q. near2 may be NULL. */
-static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const double* par,
-                           const double* so, const double* rot, double* out, double* Pd,
-                           double* near2) {
-  const long long n = c->n;
+/* Candidates of one sorted entry in [k, k1) of the sorted arrays whose x is at most xhi: the
+ * squared distance of each updates both nearest distances; the sensed ones (r^2 < s_d^2) go to
+ * the chunk, flushed every CHUNK. Branch-free: every candidate is written to the chunk and kept
+ * (cnt advances) only when sensed, so the cut-off test is not a mispredicted branch. */
+#define SCAN_CANDIDATES(K0, K1, XHI, NEAR)                                                  \
+  for (k = (K0); k < (K1) && sx[k] <= (XHI); ++k) {                                     \
+    const double ex = xi - sx[k], ey = yi - sy[k];                                      \
+    const double rr = ex * ex + ey * ey;                                                \
+    const int j = sj[k];                                                                \
+    if (NEAR) {                                                                         \
+      m = rr < m ? rr : m;                                                              \
+      near[j] = rr < near[j] ? rr : near[j];                                            \
+    }                                                                                   \
+    cd[3 * cnt] = ex; cd[3 * cnt + 1] = ey; cd[3 * cnt + 2] = (double) cnt;            \
+    jc[cnt] = j;                                                                        \
+    cnt += rr < sd2;                                                                    \
+    if (cnt == CHUNK) {                                                                 \
+      flush_chunk(c, b, cd, jc, cnt, theta, fJ, &store, J0, &a0, &a1);                  \
+      len += cnt; cnt = 0;                                                              \
+    }                                                                                   \
+  }
+
+/* Phase A, one strip g (one task): for each sorted entry p of the strip, in x order, its
+ * forward neighbours (later entries of its strip, then the next strip up, both within
+ * x +- cell), their f and J; F_i += sum f, F_j -= f. Every unordered pair closer than `cell`
+ * is visited exactly once, from its lower (strip, x, index) end. */
+static void forces_of_strip(cno_ctx* c, long long g, const double* par, row_buffer* b,
+                            int t) {
   const double sd2 = par[4];
-  const int leader = par[13] != 0.0;
   const double theta[4] = {par[0], par[1], par[2], par[3]};
-  const int t = thread_id();
-  row_buffer* b = c->tb + t;
-  long long i;
+  const double* restrict sx = c->sx;
+  const double* restrict sy = c->sy;
+  const int* restrict sj = c->sj;
+  double* restrict near = c->near;
+  const long long p0 = c->run0[g], p1 = c->run0[g + 1], g2 = c->runnext[g];
+  long long w = g2 >= 0 ? c->run0[g2] : 0, w1 = g2 >= 0 ? c->run0[g2 + 1] : 0, p;
   double cd[3 * CHUNK], fJ[FJ_W * CHUNK];
   int jc[CHUNK];
-  DECLARE_WORK;
-  double F[2], Pr[2];
-  b->used_j = 0; b->used_J = 0;
-#pragma omp for schedule(static)
-  for (i = 0; i < n; ++i) {
-    const double xi = q[3 * i], yi = q[3 * i + 1];
-    const long long cx = c->cx[i], cy = c->cy[i];
+  for (p = p0; p < p1 && !c->err; ++p) {
+    const double xi = sx[p], yi = sy[p];
+    /* the window is a pruning only (the exact tests are on r^2): widened past round-off */
+    const double mg = 1e-9 * c->cell + 4e-16 * fabs(xi);
+    const double xlo = xi - c->cell - mg, xhi = xi + c->cell + mg;
+    const int i = sj[p];
     double a0 = 0.0, a1 = 0.0, m = INFINITY;
-    long long cnt = 0, row0 = b->used_j, J0 = b->used_J, len = 0;
-    int store = 1, dx, dy;
-    double* L = c->lin + LIN_W * i;
-    if (c->err) continue;
-    if (c->dense) {
-      /* 2 REACH + 1 runs of 2 REACH + 1 consecutive cells: every entry is in the block.
-       * Branch-free:
-       * every candidate is written to the chunk and kept (cnt advances) only when sensed, so
-       * the cut-off test is not a mispredicted branch (robot i itself counts as r^2 = inf). */
-      const long long slot = c->bucket[i], gw = c->gw;
-      const double* restrict sx = c->sx;
-      const double* restrict sy = c->sy;
-      const int* restrict sj = c->sj;
-      const long long* restrict bs = c->bstart;
-      for (dy = -REACH; dy <= REACH; ++dy) {
-        const long long k1 = bs[slot + dy * gw + REACH + 1];
-        long long k;
-        for (k = bs[slot + dy * gw - REACH]; k < k1; ++k) {
-          const double ex = xi - sx[k], ey = yi - sy[k];
-          const int j = sj[k];
-          const double rr = j == i ? INFINITY : ex * ex + ey * ey;
-          m = rr < m ? rr : m;
-          cd[3 * cnt] = ex; cd[3 * cnt + 1] = ey; cd[3 * cnt + 2] = (double) cnt;
-          jc[cnt] = j;
-          cnt += rr < sd2;
-          if (cnt == CHUNK) {
-            flush_chunk(c, b, cd, jc, cnt, theta, fJ, &store, J0, &a0, &a1);
-            len += cnt; cnt = 0;
-          }
-        }
-      }
+    long long cnt = 0, row0 = b->used_j, J0 = b->used_J, len = 0, k;
+    int store = 1;
+    /* the nearest distances are wanted at the step's first stage only */
+    if (c->want_near) {
+      SCAN_CANDIDATES(p + 1, p1, xhi, 1)
     } else {
-      for (dy = -REACH; dy <= REACH; ++dy) {
-        for (dx = -REACH; dx <= REACH; ++dx) {
-          const long long ccx = cx + dx, ccy = cy + dy;
-          const long long bk = bucket_of(c, ccx, ccy);
-          long long k;
-          for (k = c->bstart[bk]; k < c->bstart[bk + 1]; ++k) {
-            double ex, ey, rr;
-            if (c->scx[k] != ccx || c->scy[k] != ccy || c->sj[k] == i) continue;
-            ex = xi - c->sx[k]; ey = yi - c->sy[k];
-            rr = ex * ex + ey * ey;
-            m = rr < m ? rr : m;
-            if (!(rr < sd2)) continue;
-            cd[3 * cnt] = ex; cd[3 * cnt + 1] = ey; cd[3 * cnt + 2] = (double) cnt;
-            jc[cnt] = c->sj[k];
-            if (++cnt == CHUNK) {
-              flush_chunk(c, b, cd, jc, cnt, theta, fJ, &store, J0, &a0, &a1);
-              len += cnt; cnt = 0;
-            }
-          }
+      SCAN_CANDIDATES(p + 1, p1, xhi, 0)
+    }
+    if (g2 >= 0) {
+      /* every robot of the next strip is at least dy >= top - yi above: |dx| < sqrt(cell^2 -
+       * dy^2) there (dy lowered past the round-off of the strips' bounds) */
+      const double top = (double) (c->runrow[g] + 1) * c->strip;
+      const double dy = top - yi - 1e-6 * c->cell - 1e-14 * fabs(top);
+      const double wx = dy > 0.0 ? (dy < c->cell ? sqrt(c->cell * c->cell - dy * dy) : -1.0)
+                                 : c->cell;
+      while (w < w1 && sx[w] < xlo) ++w;  /* xi grows along the strip: w only advances */
+      if (wx >= 0.0) {
+        const double lo2 = xi - wx - mg, hi2 = xi + wx + mg;
+        long long k2 = w;
+        while (k2 < w1 && sx[k2] < lo2) ++k2;
+        if (c->want_near) {
+          SCAN_CANDIDATES(k2, w1, hi2, 1)
+        } else {
+          SCAN_CANDIDATES(k2, w1, hi2, 0)
         }
       }
     }
@@ -478,12 +549,103 @@ static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const
       flush_chunk(c, b, cd, jc, cnt, theta, fJ, &store, J0, &a0, &a1);
       len += cnt;
     }
-    c->rowstart[i] = row0; c->rowlen[i] = (int) len; c->rowthr[i] = t;
-    c->rowJ[i] = store ? J0 : -1;
-    if (near2) near2[i] = m < c->cell * c->cell ? m : INFINITY;
+    c->F[2 * i] += a0; c->F[2 * i + 1] += a1;
+    if (c->want_near) near[i] = m < near[i] ? m : near[i];
+    c->rowstart[p] = row0; c->rowlen[p] = (int) len; c->rowthr[p] = t;
+    c->rowJ[p] = store ? J0 : -1;
+  }
+}
+
+/* Phase C, one strip g: for each entry's forward row, c = J (Pdot_i - Pdot_j) (J even in d),
+ * G_i += c, G_j -= c. J is the stored one, or evaluated again from the same d (bitwise). */
+static void rates_of_strip(cno_ctx* c, long long g, const double* q, const double* par) {
+  const double theta[4] = {par[0], par[1], par[2], par[3]};
+  const double* Pdot = c->Pdot;
+  double* restrict G = c->G;
+  const long long p0 = c->run0[g], p1 = c->run0[g + 1];
+  double cd[3 * CHUNK], fJ[FJ_W * CHUNK];
+  long long p, e;
+  for (p = p0; p < p1 && !c->err; ++p) {
+    const int i = c->sj[p];
+    const double px = Pdot[2 * i], py = Pdot[2 * i + 1];
+    const row_buffer* b = c->tb + c->rowthr[p];
+    const int* js = b->j + c->rowstart[p];
+    const long long len = c->rowlen[p];
+    double a0 = 0.0, a1 = 0.0;
+    if (c->rowJ[p] >= 0) {
+      const double* Js = b->J + c->rowJ[p];
+      for (e = 0; e < len; ++e) {
+        const double* J = Js + 4 * e;  /* column-major: J00, J10, J01, J11 */
+        const int o = js[e];
+        const double u0 = px - Pdot[2 * o], u1 = py - Pdot[2 * o + 1];
+        const double c0 = J[0] * u0 + J[2] * u1, c1 = J[1] * u0 + J[3] * u1;
+        a0 += c0; a1 += c1;
+        G[2 * o] -= c0; G[2 * o + 1] -= c1;
+      }
+    } else {
+      long long e0;
+      for (e0 = 0; e0 < len; e0 += CHUNK) {
+        const long long cnt = len - e0 < CHUNK ? len - e0 : CHUNK;
+        for (e = 0; e < cnt; ++e) {
+          const int o = js[e0 + e];
+          cd[3 * e] = q[3 * i] - q[3 * o]; cd[3 * e + 1] = q[3 * i + 1] - q[3 * o + 1];
+          cd[3 * e + 2] = (double) e;
+        }
+        if (eval_sensed(cd, 0, cnt, theta, fJ)) { c->err = ERR_PAIR; break; }
+        for (e = 0; e < cnt; ++e) {
+          const double* J = fJ + FJ_W * e + 2;
+          const int o = js[e0 + e];
+          const double u0 = px - Pdot[2 * o], u1 = py - Pdot[2 * o + 1];
+          const double c0 = J[0] * u0 + J[2] * u1, c1 = J[1] * u0 + J[3] * u1;
+          a0 += c0; a1 += c1;
+          G[2 * o] -= c0; G[2 * o + 1] -= c1;
+        }
+      }
+    }
+    G[2 * i] += a0; G[2 * i + 1] += a1;
+  }
+}
+
+/* Both parity classes of strips, one after the other (work-shared; barrier after each):
+ * which = 0 the forces (phase A), 1 the rates (phase C). A strip is one task, so its sums are
+ * accumulated in the same order by whichever thread runs it. */
+static void over_strips(cno_ctx* c, int which, const double* q, const double* par) {
+  const int t = thread_id();
+  row_buffer* b = c->tb + t;
+  int cls;
+  if (which == 0) { b->used_j = 0; b->used_J = 0; }
+  for (cls = 0; cls < 2; ++cls) {
+    const long long lo = cls ? c->npar0 : 0, hi = cls ? c->nruns : c->npar0;
+    long long e;
+#pragma omp for schedule(dynamic, 1)
+    for (e = lo; e < hi; ++e) {
+        if (c->err) continue;
+      if (which == 0) forces_of_strip(c, c->runpar[e], par, b, t);
+      else rates_of_strip(c, c->runpar[e], q, par);
+    }
+  }
+}
+
+/* Phase A2 (work-shared over robots; barrier): stage_lin (eq. 3, 4, 8, 10) of every robot with
+ * its force F_i, the nearest distances out, and G zeroed for phase C. near2 may be NULL. */
+static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const double* par,
+                           const double* so, const double* rot, double* out, double* Pd,
+                           double* near2) {
+  const long long n = c->n;
+  const int leader = par[13] != 0.0;
+  const double cell2 = c->cell * c->cell;
+  long long i;
+  DECLARE_WORK;
+  double F[2], Pr[2];
+#pragma omp for schedule(static)
+  for (i = 0; i < n; ++i) {
+    double* L = c->lin + LIN_W * i;
+    if (c->err) continue;
+    if (near2) near2[i] = c->near[i] < cell2 ? c->near[i] : INFINITY;  /* want_near */
+    c->G[2 * i] = 0.0; c->G[2 * i + 1] = 0.0;
     /* The leader (robot 0) ignores the formation and tracks P_r; the others track it. */
-    if (leader && i == 0) { a0 = 0.0; a1 = 0.0; }
-    F[0] = a0; F[1] = a1;
+    if (leader && i == 0) { F[0] = 0.0; F[1] = 0.0; }
+    else { F[0] = c->F[2 * i]; F[1] = c->F[2 * i + 1]; }
     if (leader && i > 0) { Pr[0] = q[0]; Pr[1] = q[1]; }
     else { Pr[0] = ref[0]; Pr[1] = ref[1]; }
     arg[0] = q + 3 * i; arg[1] = Pr; arg[2] = F; arg[3] = so + i;
@@ -495,66 +657,29 @@ static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const
   }
 }
 
-/* What phase C does with robot i's q_dot (k = the stage's slope, qs = the next stage's state). */
+/* What phase C2 does with robot i's q_dot (k = the stage's slope, qs = the next stage's state). */
 enum { COMBINE_NONE, COMBINE_STAGE, COMBINE_FINAL };
 
-/* Phase C (work-shared over robots): dF_i/dt = sum_j J(P_i - P_j) (Pdot_i - Pdot_j) over the
- * row (J even in d); w = w0 + (dw/drates) . (P_r_dot, F_dot), exact because w is affine in the
- * rates; saturation; q_dot = q_dot0 + (dq_dot/dw) w, exact because eq. 3 is linear in w. Then
- * the RK4 combination `mode`:
+/* Phase C2 (work-shared over robots): dF_i/dt = G_i; w = w0 + (dw/drates) . (P_r_dot, F_dot),
+ * exact because w is affine in the rates; saturation; q_dot = q_dot0 + (dq_dot/dw) w, exact
+ * because eq. 3 is linear in w. Then the RK4 combination `mode`:
  *   COMBINE_NONE:  qdot = q_dot;
  *   COMBINE_STAGE: k = q_dot, qs = q0 + h k;
  *   COMBINE_FINAL: k = q_dot (the k4 slope), qs = q0 + h/6 (k1 + 2 k2 + 2 k3 + k4) (ks). */
-static void phase_robots_c(cno_ctx* c, const double* q, const double* ref, const double* par,
-                           double* out, double* qdot, int mode, const double* q0, double h,
+static void phase_robots_c(cno_ctx* c, const double* ref, const double* par, double* out,
+                           double* qdot, int mode, const double* q0, double h,
                            const double* ks, double* qs) {
   const long long n = c->n;
   const double* Pdot = c->Pdot;
   const double wmax = par[11];
   const int leader = par[13] != 0.0;
-  const double theta[4] = {par[0], par[1], par[2], par[3]};
   const long long m3 = 3 * n;
-  double cd[3 * CHUNK], fJ[FJ_W * CHUNK];
   long long i;
 #pragma omp for schedule(static)
   for (i = 0; i < n; ++i) {
     const double* L = c->lin + LIN_W * i;
-    const double px = Pdot[2 * i], py = Pdot[2 * i + 1];
-    const row_buffer* b = c->tb + c->rowthr[i];
-    const int* js = b->j + c->rowstart[i];
-    const long long len = c->rowlen[i];
-    double a0 = 0.0, a1 = 0.0, prx, pry, wi;
-    long long e;
+    double a0 = c->G[2 * i], a1 = c->G[2 * i + 1], prx, pry, wi;
     if (c->err) continue;
-    if (c->rowJ[i] >= 0) {
-      const double* Js = b->J + c->rowJ[i];
-      for (e = 0; e < len; ++e) {
-        const double* J = Js + 4 * e;  /* column-major: J00, J10, J01, J11 */
-        const int o = js[e];
-        const double u0 = px - Pdot[2 * o], u1 = py - Pdot[2 * o + 1];
-        a0 += J[0] * u0 + J[2] * u1;
-        a1 += J[1] * u0 + J[3] * u1;
-      }
-    } else {
-      /* J again from the same d = P_i - P_j (bitwise the values phase A had), CHUNK at a time */
-      long long e0;
-      for (e0 = 0; e0 < len; e0 += CHUNK) {
-        const long long cnt = len - e0 < CHUNK ? len - e0 : CHUNK;
-        for (e = 0; e < cnt; ++e) {
-          const int o = js[e0 + e];
-          cd[3 * e] = q[3 * i] - q[3 * o]; cd[3 * e + 1] = q[3 * i + 1] - q[3 * o + 1];
-          cd[3 * e + 2] = (double) e;
-        }
-        if (eval_chunk(cd, cnt, theta, fJ)) { c->err = ERR_PAIR; break; }
-        for (e = 0; e < cnt; ++e) {
-          const double* J = fJ + FJ_W * e + 2;
-          const int o = js[e0 + e];
-          const double u0 = px - Pdot[2 * o], u1 = py - Pdot[2 * o + 1];
-          a0 += J[0] * u0 + J[2] * u1;
-          a1 += J[1] * u0 + J[3] * u1;
-        }
-      }
-    }
     if (leader && i == 0) { a0 = 0.0; a1 = 0.0; }
     if (leader && i > 0) { prx = Pdot[0]; pry = Pdot[1]; }
     else { prx = ref[2]; pry = ref[3]; }
@@ -578,11 +703,11 @@ static void phase_robots_c(cno_ctx* c, const double* q, const double* ref, const
   }
 }
 
-/* Directed sensed pairs of the last phase A (one thread, after it). */
+/* Directed sensed pairs of the last phase A (one thread, after it): 2 x the forward rows. */
 static void count_pairs(cno_ctx* c) {
-  long long i, s = 0;
-  for (i = 0; i < c->n; ++i) s += c->rowlen[i];
-  c->pairs_last = s;
+  long long p, s = 0;
+  for (p = 0; p < c->n; ++p) s += c->rowlen[p];
+  c->pairs_last = 2 * s;
 }
 
 static int prepare(cno_ctx* c) {
@@ -596,23 +721,34 @@ static int prepare(cno_ctx* c) {
   return ensure_buffers(c, nt);
 }
 
+/* One evaluation of the closed loop (inside a parallel region): neighbours, forces, stage_lin,
+ * rates, then phase C2 with `mode`. */
+static void evaluate(cno_ctx* c, const double* q, const double* ref, const double* so,
+                     const double* rot, const double* par, double* out, double* Pd,
+                     double* near2, double* qdot, int mode, const double* q0, double h,
+                     const double* ks, double* qs) {
+#pragma omp single
+  c->want_near = near2 != 0;
+  /* No early return on an error: every thread passes every barrier (a thread that left while
+   * another still works would deadlock it); the phases skip their work once err is set. */
+  build_strips(c, q);
+  over_strips(c, 0, q, par);
+  phase_robots_a(c, q, ref, par, so, rot, out, Pd, near2);
+  over_strips(c, 1, q, par);
+  phase_robots_c(c, ref, par, out, qdot, mode, q0, h, ks, qs);
+}
+
 /* One evaluation of the closed-loop right-hand side at state q.
  * ref = [P_r(2), P_r_dot(2)] of the scenario; so, rot = obstacle switch and rotation per robot.
  * Outputs: qdot (n,3); out (n,4) = v, w, rho, dphi; Pd (n,2); near2 (n, may be NULL) each
- * robot's smallest squared distance to another robot when it is below cell^2 (every such
- * robot is in the 3 x 3 cells), else inf. */
+ * robot's smallest squared distance to another robot when it is below cell^2, else inf. */
 CASADI_SYMBOL_EXPORT int cno_rhs(cno_ctx* c, const double* q, const double* ref,
                                  const double* so, const double* rot, const double* par,
                                  double* qdot, double* out, double* Pd, double* near2) {
   int flag = prepare(c);
   if (flag) return flag;
 #pragma omp parallel
-  {
-    build_cells(c, q);
-    phase_robots_a(c, q, ref, par, so, rot, out, Pd, near2);
-#pragma omp barrier
-    if (!c->err) phase_robots_c(c, q, ref, par, out, qdot, COMBINE_NONE, 0, 0.0, 0, 0);
-  }
+  evaluate(c, q, ref, so, rot, par, out, Pd, near2, qdot, COMBINE_NONE, 0, 0.0, 0, 0);
   count_pairs(c);
   return c->err;
 }
@@ -620,7 +756,7 @@ CASADI_SYMBOL_EXPORT int cno_rhs(cno_ctx* c, const double* q, const double* ref,
 /* One classical RK4 step of the closed loop from q0 over dt. ref3 = the reference at t,
  * t + dt/2, t + dt (4 doubles each). The obstacle switches so, rot are held over the step.
  * The outputs out, Pd, near2 are those of the evaluation at q0. The whole step is one
- * parallel region; every stage rebuilds the cell list at its own positions. */
+ * parallel region; every stage finds the neighbours again at its own positions. */
 CASADI_SYMBOL_EXPORT int cno_rk4(cno_ctx* c, const double* q0, double dt, const double* ref3,
                                  const double* so, const double* rot, const double* par,
                                  double* q1, double* out, double* Pd, double* near2) {
@@ -632,27 +768,21 @@ CASADI_SYMBOL_EXPORT int cno_rk4(cno_ctx* c, const double* q0, double dt, const 
   {
     int s;
     for (s = 0; s < 4; ++s) {
-      /* Stage states alternate between two buffers: phase C writes the next stage's state
-       * while phase C of other robots may still read this stage's positions (J again). */
+      /* Stage states alternate between two buffers: phase C2 writes the next stage's state
+       * while other threads may still read this stage's positions (J again, phase C). */
       const double* qin = s == 0 ? q0 : c->qs + ((s - 1) % 2) * m;
       double* qnext = c->qs + (s % 2) * m;
       const double* rs = ref3 + (s == 0 ? 0 : s == 3 ? 8 : 4);
       double* outs = s == 0 ? out : c->outtmp;
       const double h = s == 2 ? dt : 0.5 * dt;  /* qs = q0 + h k_{s+1} */
-      build_cells(c, qin);
-      phase_robots_a(c, qin, rs, par, so, rot, outs, s == 0 ? Pd : c->Pdtmp,
-                     s == 0 ? near2 : 0);
-      if (c->err) break;  /* read after phase A's barrier: every thread breaks */
+      evaluate(c, qin, rs, so, rot, par, outs, s == 0 ? Pd : c->Pdtmp, s == 0 ? near2 : 0,
+               k + s * m, s < 3 ? COMBINE_STAGE : COMBINE_FINAL, q0, s < 3 ? h : dt,
+               s < 3 ? 0 : k, s < 3 ? qnext : q1);
       if (s == 0) {
 #pragma omp single nowait
         count_pairs(c);
       }
-      if (s < 3) {
-        phase_robots_c(c, qin, rs, par, outs, k + s * m, COMBINE_STAGE, q0, h, 0, qnext);
-      } else {
-        phase_robots_c(c, qin, rs, par, outs, k + s * m, COMBINE_FINAL, q0, dt, k, q1);
-      }
-      if (c->err) break;
+#pragma omp barrier  /* count_pairs reads the rows that the next stage rewrites */
     }
   }
   return c->err;

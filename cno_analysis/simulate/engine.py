@@ -70,7 +70,7 @@ class SimulationResult:
         adds ``scenario.dt`` beyond RK4's stability limits at the final configuration. The CLI
         prints them on stderr.
     neighbour_builds : int
-        Cell-list builds (one per evaluation of the right-hand side).
+        Neighbour-search builds (one per evaluation of the right-hand side).
     final_reference : ndarray, shape (4,)
         P_r and dP_r/dt at the last sample (for the step-size diagnostic).
     """

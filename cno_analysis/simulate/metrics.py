@@ -61,8 +61,11 @@ class Metrics:
             smallest = math.sqrt(smallest2)
             self.min_r2 = min(self.min_r2, smallest2)
             if smallest2 < self.collide2:  # else no pair is closer (skip the search)
-                i, j = pairs_within(q, self.collide)
-                self.colliding.update(zip(i.tolist(), j.tolist()))
+                # both robots of a colliding pair have near2 < collide^2 (exact there, since
+                # collide <= the cell radius): search among those robots only
+                close = np.flatnonzero(near2 < self.collide2)
+                i, j = pairs_within(q[close], self.collide)
+                self.colliding.update(zip(close[i].tolist(), close[j].tolist()))
         if self.obstacles:
             self.intrusions += int(np.count_nonzero(obst.inside(q[:, :2], self.obstacles)))
         if t >= self.window_start - 1e-12 * max(1.0, abs(t)):

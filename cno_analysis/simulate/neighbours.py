@@ -1,6 +1,6 @@
 """Neighbour pairs for the sensing cut-off of (eq. 6-7), on the Python side.
 
-The compiled backend finds neighbours itself: a cell list rebuilt at every RK4 stage from that
+The compiled backend finds neighbours itself: sorted strips rebuilt at every RK4 stage from that
 stage's positions (driver.c, "Neighbour search"), so nothing here is on its hot path and no list
 can expire however fast the robots move. This module gives the same pairs to the CasADi backend
 and to the metrics: every unordered pair closer than a radius, from a k-d tree

@@ -4,10 +4,12 @@ Baseline measured in the same run: one ``check`` of the Fig. 5 set (what a user 
 hand pays per trial). Prints the wall time of ``repair``, the number of whole ``check`` runs
 and scenario-only screens it made, and the ratio repair time / one check.
 
-Two repairs of Fig. 5:
-- the default free fields (potential, alpha1, k, gamma): refused at once, because the
-  scenario's random start already has two robots closer than 2 robot_radius at t = 0;
-- the default free fields plus ``scenario.initial_region`` (spread of the start): found.
+Three repairs of Fig. 5:
+- the default free fields (potential, alpha1, k, gamma), the start drawn without overlaps
+  (``scenario.redraw_overlaps``, the default): the issue's case;
+- the literal overlapping draw (``redraw_overlaps = false``), default free fields: refused at
+  once, because two robots start closer than 2 robot_radius at t = 0;
+- the literal draw, default free fields plus ``scenario.initial_region`` (spread the start).
 
 Run: ``python benchmarks/bench_repair.py``. Each repair starts with an empty check cache.
 """
@@ -24,10 +26,13 @@ from cno_analysis.repair import search
 GOAL_S = 60.0
 
 
-def timed_repair(free):
+LITERAL = DEFAULT.replace(scenario={"redraw_overlaps": False})
+
+
+def timed_repair(params, free):
     search._CHECK_CACHE.clear()
     t0 = time.perf_counter()
-    res = repair(DEFAULT, free=free)
+    res = repair(params, free=free)
     return time.perf_counter() - t0, res
 
 
@@ -37,10 +42,12 @@ def main() -> None:
     base = run_check(DEFAULT)
     t_check = time.perf_counter() - t0
     print(f"baseline: one check of the Fig. 5 set: {t_check:.2f} s (verdict {base.verdict})")
-    for label, free in (("default free fields", None),
-                        ("default + scenario.initial_region",
-                         list(DEFAULT_FREE) + ["scenario.initial_region"])):
-        t, res = timed_repair(free)
+    for label, params, free in (
+            ("default free fields", DEFAULT, None),
+            ("literal start, default free fields", LITERAL, None),
+            ("literal start, default + scenario.initial_region", LITERAL,
+             list(DEFAULT_FREE) + ["scenario.initial_region"])):
+        t, res = timed_repair(params, free)
         print(f"repair ({label}): {t:.1f} s, found = {res.found}, distance "
               f"{res.distance:.4g}, {res.check_calls} check runs + {res.scenario_runs} scenario "
               f"screens, {len(res.rounds)} rounds; ratio to one check {t / t_check:.1f}x; "

@@ -112,6 +112,9 @@ class ScenarioParams:
     seed: int = 0
     initial_state: tuple[tuple[float, float, float], ...] | None = None
     initial_region: tuple[float, float, float, float] = (-2.0, 2.0, -2.0, 2.0)
+    #: the random start redraws a robot closer than 2 robot_radius to another (physical robots
+    #: cannot start overlapped); false: the literal independent uniform draw
+    redraw_overlaps: bool = True
 
 
 @dataclass(frozen=True)
@@ -379,8 +382,9 @@ def _scenario(d: dict) -> ScenarioParams:
     if not (region[0] < region[1] and region[2] < region[3]):
         raise ParameterError("scenario.initial_region", d.get("initial_region"),
                              "must be [xmin, xmax, ymin, ymax] with xmin < xmax and ymin < ymax")
+    redraw = _boolean("scenario.redraw_overlaps", d.get("redraw_overlaps", p.redraw_overlaps))
     return ScenarioParams(duration=duration, dt=dt, seed=seed, initial_state=initial_state,
-                          initial_region=region)
+                          initial_region=region, redraw_overlaps=redraw)
 
 
 def _leader(d: dict) -> LeaderParams:

@@ -1,7 +1,7 @@
 """The ``scenario`` section of ``check``: the file's own scenario, simulated (eq. 3, 4, 7-11).
 
 The equilibrium analyses say where the swarm ends, not what happens on the way: the Fig. 5
-flocking run has 8 pairs closer than 2 robot_radius during its transient although its
+flocking run has 9 pairs closer than 2 robot_radius during its transient although its
 equilibrium is safe. So ``check`` also runs the scenario the file describes (initial region or
 state, reference, obstacles) through the reference simulator and judges the run:
 

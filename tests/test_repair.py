@@ -20,9 +20,13 @@ from cno_analysis.params import DEFAULT, load, loads, to_dict
 from cno_analysis.repair import DEFAULT_FREE, log_distance, repaired_toml
 from cno_analysis.repair.search import initial_min_distance
 
-#: The Fig. 5 set's scenario starts two robots 0.0547 apart (< 2 robot_radius = 0.1), so no
-#: controller field can pass scenario.collisions: the spread of the start must be free too.
-FIG5_FREE = list(DEFAULT_FREE) + ["scenario.initial_region"]
+#: The issue's case: the Fig. 5 set with the default free fields (its random start is drawn
+#: without overlaps, ``scenario.redraw_overlaps``).
+FIG5_FREE = list(DEFAULT_FREE)
+
+#: The literal independent draw of the Fig. 5 start: two robots 0.0547 apart (< 2
+#: robot_radius = 0.1) at t = 0, which no controller field changes.
+FIG5_LITERAL = DEFAULT.replace(scenario={"redraw_overlaps": False})
 
 
 def _flat(params) -> dict:
@@ -96,20 +100,24 @@ def test_fig5_repair_satisfies_the_analytic_rules(fig5_repair):
     assert fig5_repair.distance == pytest.approx(total, rel=1e-12)
 
 
-def test_fig5_with_default_free_fields_is_refused_with_the_reason():
-    res = cno_analysis.repair(DEFAULT)
+def test_an_overlapping_start_with_default_free_fields_is_refused_with_the_reason():
+    res = cno_analysis.repair(FIG5_LITERAL)
     assert not res.found
     assert "t = 0" in res.reason and "scenario.initial_region" in res.reason
     assert res.check.verdict == "fail"
-    assert res.params == DEFAULT
+    assert res.params == FIG5_LITERAL
 
 
-def test_initial_min_distance_is_the_simulators_first_sample():
+@pytest.mark.parametrize("params", [DEFAULT, FIG5_LITERAL], ids=["redrawn", "literal"])
+def test_initial_min_distance_is_the_simulators_first_sample(params):
     from cno_analysis.simulate import simulate
 
-    run = simulate(DEFAULT.replace(scenario={"duration": 0.02}), progress=False)
-    assert initial_min_distance(DEFAULT) == pytest.approx(float(run.min_distance_t[0]),
-                                                          rel=1e-12)
+    run = simulate(params.replace(scenario={"duration": 0.02}), progress=False)
+    assert initial_min_distance(params) == pytest.approx(float(run.min_distance_t[0]),
+                                                         rel=1e-12)
+    # the literal draw overlaps at t = 0, the redrawn one does not
+    assert (initial_min_distance(params) >= 2 * params.formation.robot_radius) \
+        == params.scenario.redraw_overlaps
 
 
 # ----------------------------------------------------------------------------- H-stability
@@ -247,13 +255,13 @@ def test_a_section_name_frees_its_repairable_fields():
 # ----------------------------------------------------------------------------- report
 
 
-def test_report_section_says_why_the_default_free_fields_cannot_repair_fig5():
+def test_report_section_says_why_the_default_free_fields_cannot_repair_an_overlapping_start():
     from cno_analysis.repair.report_section import nearest_passing_set
 
     from cno_analysis.repair.search import _cached_check
 
-    chk = _cached_check(DEFAULT)   # the Fig. 5 check the tests above computed already
-    out = nearest_passing_set(DEFAULT, chk)
+    chk = _cached_check(FIG5_LITERAL)   # the check the refusal test above computed already
+    out = nearest_passing_set(FIG5_LITERAL, chk)
     assert out["data"]["found"] is False and "t = 0" in out["data"]["reason"]
     assert out["data"]["check_calls"] == 0   # the report's own check is reused
 

@@ -32,7 +32,7 @@ def test_fig5_transient_collisions_fail_the_gate_and_match_the_trajectory():
     r = simulate(params.DEFAULT, progress=False)
     assert r.state.shape[0] == r.summary["steps"] + 1
     pairs = _colliding_pairs(r.state, 2 * params.DEFAULT.formation.robot_radius)
-    assert sec.data["collisions"] == len(pairs) == 8
+    assert pairs and sec.data["collisions"] == len(pairs)
 
 
 def test_the_passing_set_runs_without_collisions():

@@ -35,12 +35,50 @@ def test_same_seed_same_run_other_seed_other_run():
 
 
 def test_initial_state_follows_the_region_and_heading_rule():
-    p = DEFAULT.replace(formation={"n_robots": 500},
+    # radius 0.005: packing fraction 0.08, so some robots are redrawn (inside the region too)
+    p = DEFAULT.replace(formation={"n_robots": 500, "robot_radius": 0.005},
                         scenario={"duration": 0.01, "initial_region": [1.0, 2.0, -3.0, -2.5]})
     q0 = simulate(p, progress=False).state[0]
     assert np.all((q0[:, 0] >= 1.0) & (q0[:, 0] <= 2.0))
     assert np.all((q0[:, 1] >= -3.0) & (q0[:, 1] <= -2.5))
     assert np.all((q0[:, 2] > -math.pi) & (q0[:, 2] <= math.pi))
+
+
+def _start(p):
+    from cno_analysis.simulate.engine import initial_state
+    return initial_state(p, np.random.default_rng(np.random.SeedSequence(p.scenario.seed).spawn(2)[0]))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_random_start_redraws_overlapping_robots_and_keeps_the_rest(seed):
+    """redraw_overlaps (default): no pair of the start closer than 2 robot_radius; the robots
+    that did not overlap keep the literal draw's positions and every robot its heading; the
+    literal draw (redraw_overlaps = false) is the independent uniform one."""
+    from scipy.spatial.distance import pdist, squareform
+
+    p = DEFAULT.replace(formation={"n_robots": 200, "robot_radius": 0.08},
+                        scenario={"seed": seed, "initial_region": [-3.0, 3.0, -3.0, 3.0]})
+    literal = _start(p.replace(scenario={"redraw_overlaps": False}))
+    redrawn = _start(p)
+    gap = 2 * p.formation.robot_radius
+    assert pdist(literal[:, :2]).min() < gap  # the test needs overlaps (packing 0.11)
+    assert pdist(redrawn[:, :2]).min() >= gap
+    assert np.array_equal(literal[:, 2], redrawn[:, 2])
+    d = squareform(pdist(literal[:, :2]))
+    np.fill_diagonal(d, np.inf)
+    lower = np.tril(d < gap)  # i overlaps a lower-numbered robot: i is redrawn
+    kept = ~lower.any(axis=1)
+    assert np.array_equal(literal[kept], redrawn[kept])
+    assert not np.allclose(literal[~kept, :2], redrawn[~kept, :2])
+
+
+def test_a_start_that_cannot_be_separated_is_a_parameter_error():
+    p = DEFAULT.replace(formation={"n_robots": 400, "robot_radius": 0.1})  # packing 0.79
+    with pytest.raises(ParameterError, match="scenario.initial_region.*packing fraction"):
+        simulate(p, progress=False)
+    # the literal draw is still available
+    assert simulate(p.replace(scenario={"redraw_overlaps": False, "duration": 0.01}),
+                    progress=False).status == "ok"
 
 
 def test_divergence_stops_with_step_and_robot_and_keeps_the_run():

@@ -2,8 +2,9 @@
 
 1. ``check`` the original set (pass: nothing to repair).
 2. Refuse at once what no free field can change: a failing H-stability rule whose four potential
-   fields are all fixed, a random start that already has two robots closer than 2 robot_radius
-   with neither ``scenario.initial_region`` nor ``formation.robot_radius`` free, a tracking bound
+   fields are all fixed, a literal random start (``scenario.redraw_overlaps = false``) that
+   already has two robots closer than 2 robot_radius with neither ``scenario.initial_region``
+   nor ``formation.robot_radius`` free, a tracking bound
    above ``max_d`` with neither gain free.
 3. Each round: the NLP without the formation (the closed-form conditions) gives the nearest
    point of the analytic region; the formation equilibrium is carried there by continuation
@@ -348,7 +349,9 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
                           f"original gains ({bound.message}), so --max-d cannot be enforced", [])
         d_now = bound.d
         d_unit = bound.d / W if W > 0 else None
-    d0 = (initial_min_distance(params) if params.scenario.initial_state is None
+    # a random start with redraw_overlaps is separated by construction, whatever the region
+    d0 = (initial_min_distance(params)
+          if params.scenario.initial_state is None and not params.scenario.redraw_overlaps
           else None)
     reasons = _pre_checks(params, free_list, c0, d0, max_d, d_now)
     if reasons:

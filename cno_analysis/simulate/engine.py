@@ -100,9 +100,25 @@ class SimulationResult:
         return self.status == OK
 
 
+#: Random sequential redraws of the start: rounds before giving up, and the packing fraction
+#: N pi r^2 / area above which no round is tried (random sequential addition of disks jams at
+#: about 0.547; well below it a few rounds suffice).
+REDRAW_ROUNDS = 1000
+REDRAW_MAX_PACKING = 0.4
+
+
 def initial_state(params, rng: np.random.Generator) -> np.ndarray:
     """Initial (N, 3) state: ``scenario.initial_state``, else uniform in ``initial_region``
-    with headings uniform in (-pi, pi]."""
+    with headings uniform in (-pi, pi].
+
+    With ``scenario.redraw_overlaps`` (default), every robot of the random start that is closer
+    than 2 ``robot_radius`` to a lower-numbered one is drawn again, uniformly in the region,
+    after the headings; then, round by round, a redrawn robot that lands on another is drawn
+    again, until no pair overlaps (physical robots cannot start overlapped; the paper gives no
+    radius). The other robots keep the literal draw, bit for bit, and every robot its heading. Raises :class:`ParameterError` (``scenario.initial_region``) when the region cannot
+    hold the robots (packing fraction above :data:`REDRAW_MAX_PACKING`, or no separated start
+    after :data:`REDRAW_ROUNDS` rounds).
+    """
     sc = params.scenario
     if sc.initial_state is not None:
         return np.array(sc.initial_state, dtype=float).reshape(-1, 3)
@@ -112,7 +128,46 @@ def initial_state(params, rng: np.random.Generator) -> np.ndarray:
     q[:, 0] = rng.uniform(x0, x1, n)
     q[:, 1] = rng.uniform(y0, y1, n)
     q[:, 2] = math.pi - rng.uniform(0.0, 2.0 * math.pi, n)
+    gap = 2.0 * params.formation.robot_radius
+    if sc.redraw_overlaps and n >= 2 and gap > 0:
+        _redraw_overlaps(q, gap, sc.initial_region, rng)
     return q
+
+
+def _redraw_overlaps(q: np.ndarray, gap: float, region, rng: np.random.Generator) -> None:
+    """Redraw in place, round by round, a robot of every pair closer than ``gap`` (see
+    :func:`initial_state`)."""
+    from scipy.spatial import cKDTree
+
+    x0, x1, y0, y1 = region
+    n = q.shape[0]
+    packing = n * math.pi * (0.5 * gap) ** 2 / ((x1 - x0) * (y1 - y0))
+    rule = (f"must hold n_robots = {n} robots of formation.robot_radius = {0.5 * gap:g} "
+            f"without overlap for the random start")
+    if packing > REDRAW_MAX_PACKING:
+        raise ParameterError("scenario.initial_region", list(region),
+                             f"{rule}: their packing fraction is {packing:.3g} > "
+                             f"{REDRAW_MAX_PACKING:g} (enlarge the region, or set "
+                             "scenario.redraw_overlaps = false)")
+    moved = np.ones(n, dtype=bool)  # drawn in the last round (the first: everyone)
+    for _ in range(REDRAW_ROUNDS):
+        pairs = cKDTree(q[:, :2]).query_pairs(gap, output_type="ndarray")
+        if pairs.size:
+            d = q[pairs[:, 0], :2] - q[pairs[:, 1], :2]
+            pairs = pairs[np.einsum("ij,ij->i", d, d) < gap * gap]  # strict, as a collision
+        if not pairs.size:
+            return
+        lo, hi = pairs.min(axis=1), pairs.max(axis=1)
+        # a robot that has settled stays: of a pair, the one just drawn is drawn again (both
+        # just drawn: the higher-numbered); so robots clear of every overlap never move
+        bad = np.unique(np.where(moved[hi], hi, lo))
+        moved[:] = False
+        moved[bad] = True
+        q[bad, 0] = rng.uniform(x0, x1, bad.size)
+        q[bad, 1] = rng.uniform(y0, y1, bad.size)
+    raise ParameterError("scenario.initial_region", list(region),
+                         f"{rule}: no separated start after {REDRAW_ROUNDS} rounds of redraws "
+                         f"(packing fraction {packing:.3g}; enlarge the region)")
 
 
 def _pack(ref: Callable, t: float) -> np.ndarray:

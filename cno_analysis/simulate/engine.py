@@ -322,6 +322,9 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
     sc, tr = params.scenario, params.tracking
     ref = checked(reference) if reference is not None else from_params(params.reference)
     seeds = np.random.SeedSequence(sc.seed).spawn(2)
+    n_given = (len(sc.initial_state) if sc.initial_state is not None
+               else params.formation.n_robots)
+    check_all_pairs_size(n_given, params.potential.sensing_distance)  # before drawing a start
     q = initial_state(params, np.random.default_rng(seeds[0]))
     n = q.shape[0]
     radius = max(params.potential.sensing_distance, 2.0 * params.formation.robot_radius)

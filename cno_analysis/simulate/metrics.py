@@ -47,7 +47,9 @@ class Metrics:
         self.obstacles = tuple(obstacles)
         self.window_start = final_window_start
         self.min_r2 = math.inf
-        self.colliding: set[tuple[int, int]] = set()
+        # colliding pairs as keys i n + j (i < j): arrays per sample, merged now and then
+        self._pairs = np.zeros(0, dtype=np.int64)
+        self._pending: list[np.ndarray] = []
         self.intrusions = 0
         self.max_rho_final = 0.0
 
@@ -65,12 +67,28 @@ class Metrics:
                 # collide <= the cell radius): search among those robots only
                 close = np.flatnonzero(near2 < self.collide2)
                 i, j = pairs_within(q[close], self.collide)
-                self.colliding.update(zip(close[i].tolist(), close[j].tolist()))
+                self._pending.append(close[i] * self.n + close[j])
+                if len(self._pending) >= 64:
+                    self._merge()
         if self.obstacles:
             self.intrusions += int(np.count_nonzero(obst.inside(q[:, :2], self.obstacles)))
         if t >= self.window_start - 1e-12 * max(1.0, abs(t)):
             self.max_rho_final = max(self.max_rho_final, float(np.max(rho)))
         return smallest
+
+    def _count_colliding(self) -> int:
+        self._merge()
+        return int(self._pairs.size)
+
+    def _merge(self) -> None:
+        self._pairs = np.unique(np.concatenate([self._pairs, *self._pending]))
+        self._pending = []
+
+    @property
+    def colliding(self) -> set[tuple[int, int]]:
+        """Every pair (i, j), i < j, that came closer than 2 robot_radius at a sample."""
+        self._merge()
+        return {(int(k // self.n), int(k % self.n)) for k in self._pairs}
 
     def summary(self, n: int, duration: float, steps: int, q_final: np.ndarray) -> dict:
         """The summary.json mapping of the run's metrics: :data:`SUMMARY_KEYS` but the timings
@@ -87,7 +105,7 @@ class Metrics:
             "final_min_spacing": float(np.min(finite)) if finite.size else None,
             "final_mean_nearest_spacing": float(np.mean(finite)) if finite.size else None,
             "max_tracking_error_final": float(self.max_rho_final),
-            "collisions": len(self.colliding),
+            "collisions": self._count_colliding(),
             "obstacle_intrusions": int(self.intrusions),
             "wall_time_s": None,   # the timings are filled in by the engine
             "step_stability": None,

@@ -346,3 +346,25 @@ def test_rk4_step_is_bitwise_the_same_for_any_thread_count_cell_and_memory_budge
     for x, y in zip(got[5], got[6]):
         assert np.array_equal(x, y)
     assert _rel(got[5][0], got[0][0]) < tol.NEIGHBOUR_VS_ALL_PAIRS
+
+
+def test_fallback_builds_without_libmvec_or_openmp_agree_with_the_default_build(monkeypatch):
+    """The library as built without glibc's libmvec (scalar pair kernel) and without OpenMP
+    (serial loops): the same RK4 step as the default build, to the last bits of exp."""
+    from cno_analysis.simulate import compiled
+
+    p = DEFAULT
+    n = 300
+    q = random_state(n, 6.0, seed=12)
+    so, rot = no_obstacle(n)
+    ref3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
+    want = CompiledBackend(make_par(p), n, threads=2).rk4(q, 0.01, ref3, so, rot)[0].copy()
+    scalar = compiled.generate_source().replace("#define CNO_PAIR_V2 1", "#define CNO_PAIR_V2 0")
+    for flags in (compiled.CFLAGS + compiled.OPENMP, compiled.CFLAGS):
+        lib = compiled.CompiledKernels(
+            compiled._build_with(scalar, compiled.find_compiler(), flags))
+        assert lib.set_lanes(True) == 1  # the scalar build has no vector kernel
+        monkeypatch.setattr(compiled, "load", lambda lib=lib: lib)
+        got = CompiledBackend(make_par(p), n, threads=2).rk4(q, 0.01, ref3, so, rot)[0]
+        monkeypatch.undo()
+        assert _rel(got, want) < tol.COMPILED_VS_CASADI

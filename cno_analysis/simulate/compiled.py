@@ -259,7 +259,7 @@ class CompiledKernels:
         m = d.shape[0]
         out = np.zeros((max(m, 1), 6))
         code = self._pair_values(m, d, np.ascontiguousarray(potential, dtype=float), out,
-                                 np.zeros(3 * max(m, 1)))
+                                 np.zeros(8 * (max(m, 1) + 4)))  # scratch: driver.c's PAD
         if code < 0:
             raise SimulationError(f"the pair kernel returned error flag {-code}")
         out = out[:m]

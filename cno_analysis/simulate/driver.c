@@ -96,26 +96,29 @@ static int thread_id(void) {
 #endif
 }
 
+/* Pair values are kept as structure of arrays: dx, dy (the pairs' d = P_i - P_j) and the six
+ * outputs fo[0..5] = f0, f1, J00, J10, J01, J11, each with PAD entries of room past the last
+ * pair, so the vector kernels load and store whole vectors (the lanes past the last pair
+ * repeat it and their results are ignored). */
+#define PAD 4
+
+/* Copies the last pair into the PAD slots past it (m >= 1). */
+static inline void pad_pairs(double* dx, double* dy, long long m) {
+  int l;
+  for (l = 0; l < PAD; ++l) { dx[m + l] = dx[m - 1]; dy[m + l] = dy[m - 1]; }
+}
+
 #if CNO_PAIR_V2
-/* Four pairs per call on AVX2 (a short last group repeats its last pair in the free lanes). */
-static CNO_AVX2 void eval_sensed_v4(const double* cd, long long lo, long long hi,
-                                    const double* theta, double* fJ) {
+/* Four pairs per call on AVX2. */
+static CNO_AVX2 void eval_pairs_v4(const double* dx, const double* dy, long long m,
+                                   const double* theta, double* const* fo) {
   long long e;
-  for (e = lo; e < hi; e += 4) {
-    const long long e1 = e + 1 < hi ? e + 1 : hi - 1, e2 = e + 2 < hi ? e + 2 : hi - 1;
-    const long long e3 = e + 3 < hi ? e + 3 : hi - 1;
-    const cno_v4d d0 = {cd[3 * e], cd[3 * e1], cd[3 * e2], cd[3 * e3]};
-    const cno_v4d d1 = {cd[3 * e + 1], cd[3 * e1 + 1], cd[3 * e2 + 1], cd[3 * e3 + 1]};
-    cno_v4d o[FJ_W];
-    double* oa = fJ + FJ_W * (long long) cd[3 * e + 2];
-    double* ob = fJ + FJ_W * (long long) cd[3 * e1 + 2];
-    double* oc = fJ + FJ_W * (long long) cd[3 * e2 + 2];
-    double* od = fJ + FJ_W * (long long) cd[3 * e3 + 2];
+  for (e = 0; e < m; e += 4) {
+    cno_v4d d0, d1, o[FJ_W];
     int l;
+    memcpy(&d0, dx + e, sizeof d0); memcpy(&d1, dy + e, sizeof d1);
     cno_pair_force_v4(&d0, &d1, theta, o);
-    for (l = 0; l < FJ_W; ++l) {
-      oa[l] = o[l][0]; ob[l] = o[l][1]; oc[l] = o[l][2]; od[l] = o[l][3];
-    }
+    for (l = 0; l < FJ_W; ++l) memcpy(fo[l] + e, o + l, sizeof o[l]);
   }
 }
 
@@ -130,52 +133,56 @@ CASADI_SYMBOL_EXPORT int cno_set_lanes(int four) {
 }
 #endif
 
-/* The pair kernel on the compacted entries e = lo .. hi-1 of cd = (dx, dy, p): f and J of pair p
- * into fJ + FJ_W p. Returns a kernel error flag (0). A pair's values depend only on its own d
- * (libmvec computes every lane independently), not on the pairs sharing its vector. */
-static int eval_sensed(const double* cd, long long lo, long long hi, const double* theta,
-                       double* fJ) {
+/* The pair kernel on the m >= 1 pairs (dx, dy) into fo (see PAD; pads dx, dy itself).
+ * Returns a kernel error flag (0). A pair's values depend only on its own d (libmvec computes
+ * every lane independently), not on the pairs sharing its vector. */
+static int eval_pairs(double* dx, double* dy, long long m, const double* theta,
+                      double* const* fo) {
   long long e;
+  pad_pairs(dx, dy, m);
 #if CNO_PAIR_V2
   if (g_simd4 < 0) g_simd4 = __builtin_cpu_supports("avx2");  /* same answer in every thread */
-  if (g_simd4) { eval_sensed_v4(cd, lo, hi, theta, fJ); return 0; }
-  /* Two pairs per call (an odd last pair fills both lanes). */
-  for (e = lo; e < hi; e += 2) {
-    const long long e2 = e + 1 < hi ? e + 1 : e;
-    const cno_v2d d0 = {cd[3 * e], cd[3 * e2]}, d1 = {cd[3 * e + 1], cd[3 * e2 + 1]};
-    cno_v2d o[FJ_W];
-    double* oa = fJ + FJ_W * (long long) cd[3 * e + 2];
-    double* ob = fJ + FJ_W * (long long) cd[3 * e2 + 2];
+  if (g_simd4) { eval_pairs_v4(dx, dy, m, theta, fo); return 0; }
+  for (e = 0; e < m; e += 2) {  /* two pairs per call */
+    cno_v2d d0, d1, o[FJ_W];
     int l;
+    memcpy(&d0, dx + e, sizeof d0); memcpy(&d1, dy + e, sizeof d1);
     cno_pair_force_v2(&d0, &d1, theta, o);
-    for (l = 0; l < FJ_W; ++l) { oa[l] = o[l][0]; ob[l] = o[l][1]; }
+    for (l = 0; l < FJ_W; ++l) memcpy(fo[l] + e, o + l, sizeof o[l]);
   }
   return 0;
 #else
   DECLARE_WORK;
-  double d[2];
+  double d[2], out[FJ_W];
   arg[0] = d; arg[1] = theta;
-  for (e = lo; e < hi; ++e) {
-    double* out = fJ + FJ_W * (long long) cd[3 * e + 2];
-    d[0] = cd[3 * e]; d[1] = cd[3 * e + 1];
-    res[0] = out; res[1] = out + 2;
+  res[0] = out; res[1] = out + 2;
+  for (e = 0; e < m; ++e) {
+    int l;
+    d[0] = dx[e]; d[1] = dy[e];
     if (cno_pair_force(arg, res, iw, w, 0)) return ERR_PAIR;
+    for (l = 0; l < FJ_W; ++l) fo[l][e] = out[l];
   }
   return 0;
 #endif
 }
 
 /* Test hook: the pair kernel as the pair phase evaluates it, on m relative positions d (m, 2)
- * with the potential par[0..3]; out (m, 6) = f0, f1, J00, J10, J01, J11; cd: 3 m doubles.
- * Returns the lanes of the kernel used (4 AVX2, 2 SSE2, 1 scalar), < 0 on error. */
+ * with the potential par[0..3]; out (m, 6) = f0, f1, J00, J10, J01, J11; scratch: 8 (m + PAD)
+ * doubles. Returns the lanes of the kernel used (4 AVX2, 2 SSE2, 1 scalar), < 0 on error. */
 CASADI_SYMBOL_EXPORT int cno_pair_values(long long m, const double* d, const double* par,
-                                         double* out, double* cd) {
-  long long e;
+                                         double* out, double* scratch) {
   const double theta[4] = {par[0], par[1], par[2], par[3]};
-  for (e = 0; e < m; ++e) {
-    cd[3 * e] = d[2 * e]; cd[3 * e + 1] = d[2 * e + 1]; cd[3 * e + 2] = (double) e;
-  }
-  if (eval_sensed(cd, 0, m, theta, out)) return -11;
+  const long long w = m + PAD;
+  double* dx = scratch; double* dy = scratch + w;
+  double* fo[FJ_W];
+  long long e;
+  int l;
+  if (m <= 0) return 0;
+  for (l = 0; l < FJ_W; ++l) fo[l] = scratch + (2 + l) * w;
+  for (e = 0; e < m; ++e) { dx[e] = d[2 * e]; dy[e] = d[2 * e + 1]; }
+  if (eval_pairs(dx, dy, m, theta, fo)) return -11;
+  for (e = 0; e < m; ++e)
+    for (l = 0; l < FJ_W; ++l) out[FJ_W * e + l] = fo[l][e];
 #if CNO_PAIR_V2
   return g_simd4 ? 4 : 2;
 #else
@@ -438,24 +445,33 @@ static void build_strips(cno_ctx* c, const double* q) {
   }
 }
 
+/* A chunk of pairs: d and the kernel's outputs (see PAD), with the neighbours' indices. */
+typedef struct {
+  double dx[CHUNK + PAD], dy[CHUNK + PAD], out[FJ_W][CHUNK + PAD];
+  int j[CHUNK];
+} pair_chunk;
+
 /* One chunk of sorted entry p's forward neighbours: f and J by the pair kernel; f added to
  * (a0, a1) in row order and subtracted from each neighbour's F (f is odd in d, bitwise); j (and
  * J while the row is within the budget) appended to the thread's row. */
-static void flush_chunk(cno_ctx* c, row_buffer* b, const double* cd, const int* jc,
-                        long long cnt, const double* theta, double* fJ, int* store,
-                        long long J0, double* a0, double* a1) {
+static void flush_chunk(cno_ctx* c, row_buffer* b, pair_chunk* ch, long long cnt,
+                        const double* theta, int* store, long long J0, double* a0,
+                        double* a1) {
+  double* fo[FJ_W] = {ch->out[0], ch->out[1], ch->out[2], ch->out[3], ch->out[4], ch->out[5]};
   long long e;
-  if (eval_sensed(cd, 0, cnt, theta, fJ)) { c->err = ERR_PAIR; return; }
+  if (eval_pairs(ch->dx, ch->dy, cnt, theta, fo)) { c->err = ERR_PAIR; return; }
   if (grow_j(b, cnt)) { c->err = ERR_MEMORY; return; }
   if (*store && !grow_J(b, 4 * cnt, c->J_thread)) { *store = 0; b->used_J = J0; }
   {
     /* locals, so that the stores below do not make the compiler reload the buffer state */
     int* restrict js = b->j + b->used_j;
     double* restrict F = c->F;
+    const double* restrict f0s = ch->out[0];
+    const double* restrict f1s = ch->out[1];
     double s0 = *a0, s1 = *a1;
     for (e = 0; e < cnt; ++e) {
-      const int j = jc[e];
-      const double f0 = fJ[FJ_W * e], f1 = fJ[FJ_W * e + 1];
+      const int j = ch->j[e];
+      const double f0 = f0s[e], f1 = f1s[e];
       s0 += f0; s1 += f1;
       F[2 * j] -= f0; F[2 * j + 1] -= f1;
       js[e] = j;
@@ -463,8 +479,8 @@ static void flush_chunk(cno_ctx* c, row_buffer* b, const double* cd, const int* 
     if (*store) {
       double* restrict Js = b->J + b->used_J;
       for (e = 0; e < cnt; ++e) {
-        Js[4 * e] = fJ[FJ_W * e + 2]; Js[4 * e + 1] = fJ[FJ_W * e + 3];
-        Js[4 * e + 2] = fJ[FJ_W * e + 4]; Js[4 * e + 3] = fJ[FJ_W * e + 5];
+        Js[4 * e] = ch->out[2][e]; Js[4 * e + 1] = ch->out[3][e];
+        Js[4 * e + 2] = ch->out[4][e]; Js[4 * e + 3] = ch->out[5][e];
       }
       b->used_J += 4 * cnt;
     }
@@ -486,11 +502,10 @@ static void flush_chunk(cno_ctx* c, row_buffer* b, const double* cd, const int* 
       m = rr < m ? rr : m;                                                              \
       near[j] = rr < near[j] ? rr : near[j];                                            \
     }                                                                                   \
-    cd[3 * cnt] = ex; cd[3 * cnt + 1] = ey; cd[3 * cnt + 2] = (double) cnt;            \
-    jc[cnt] = j;                                                                        \
+    ch.dx[cnt] = ex; ch.dy[cnt] = ey; ch.j[cnt] = j;                                    \
     cnt += rr < sd2;                                                                    \
     if (cnt == CHUNK) {                                                                 \
-      flush_chunk(c, b, cd, jc, cnt, theta, fJ, &store, J0, &a0, &a1);                  \
+      flush_chunk(c, b, &ch, cnt, theta, &store, J0, &a0, &a1);                         \
       len += cnt; cnt = 0;                                                              \
     }                                                                                   \
   }
@@ -509,8 +524,7 @@ static void forces_of_strip(cno_ctx* c, long long g, const double* par, row_buff
   double* restrict near = c->near;
   const long long p0 = c->run0[g], p1 = c->run0[g + 1], g2 = c->runnext[g];
   long long w = g2 >= 0 ? c->run0[g2] : 0, w1 = g2 >= 0 ? c->run0[g2 + 1] : 0, p;
-  double cd[3 * CHUNK], fJ[FJ_W * CHUNK];
-  int jc[CHUNK];
+  pair_chunk ch;
   for (p = p0; p < p1 && !c->err; ++p) {
     const double xi = sx[p], yi = sy[p];
     /* the window is a pruning only (the exact tests are on r^2): widened past round-off */
@@ -546,7 +560,7 @@ static void forces_of_strip(cno_ctx* c, long long g, const double* par, row_buff
       }
     }
     if (cnt) {
-      flush_chunk(c, b, cd, jc, cnt, theta, fJ, &store, J0, &a0, &a1);
+      flush_chunk(c, b, &ch, cnt, theta, &store, J0, &a0, &a1);
       len += cnt;
     }
     c->F[2 * i] += a0; c->F[2 * i + 1] += a1;
@@ -563,7 +577,8 @@ static void rates_of_strip(cno_ctx* c, long long g, const double* q, const doubl
   const double* Pdot = c->Pdot;
   double* restrict G = c->G;
   const long long p0 = c->run0[g], p1 = c->run0[g + 1];
-  double cd[3 * CHUNK], fJ[FJ_W * CHUNK];
+  pair_chunk ch;
+  double* fo[FJ_W] = {ch.out[0], ch.out[1], ch.out[2], ch.out[3], ch.out[4], ch.out[5]};
   long long p, e;
   for (p = p0; p < p1 && !c->err; ++p) {
     const int i = c->sj[p];
@@ -588,12 +603,11 @@ static void rates_of_strip(cno_ctx* c, long long g, const double* q, const doubl
         const long long cnt = len - e0 < CHUNK ? len - e0 : CHUNK;
         for (e = 0; e < cnt; ++e) {
           const int o = js[e0 + e];
-          cd[3 * e] = q[3 * i] - q[3 * o]; cd[3 * e + 1] = q[3 * i + 1] - q[3 * o + 1];
-          cd[3 * e + 2] = (double) e;
+          ch.dx[e] = q[3 * i] - q[3 * o]; ch.dy[e] = q[3 * i + 1] - q[3 * o + 1];
         }
-        if (eval_sensed(cd, 0, cnt, theta, fJ)) { c->err = ERR_PAIR; break; }
+        if (eval_pairs(ch.dx, ch.dy, cnt, theta, fo)) { c->err = ERR_PAIR; break; }
         for (e = 0; e < cnt; ++e) {
-          const double* J = fJ + FJ_W * e + 2;
+          const double J[4] = {ch.out[2][e], ch.out[3][e], ch.out[4][e], ch.out[5][e]};
           const int o = js[e0 + e];
           const double u0 = px - Pdot[2 * o], u1 = py - Pdot[2 * o + 1];
           const double c0 = J[0] * u0 + J[2] * u1, c1 = J[1] * u0 + J[3] * u1;

@@ -10,8 +10,9 @@
  * Neighbour search: sorted strips, rebuilt at every evaluation of the right-hand side (every
  * RK4 stage) from the stage's own positions. With `cell` = max(s_d, 2 robot_radius), a robot's
  * strip is floor(y / (cell (1 + 1e-12))) and the robots are sorted by (strip, x, index), a
- * strict total order (an insertion sort from the previous stage's order, nearly sorted, so
- * O(n); qsort when robots moved far). A pair closer than `cell` lies in one strip or in two
+ * strict total order (a stable counting sort by strip from the previous stage's order, then a
+ * binary insertion sort of each strip by x: nearly sorted, so O(n); qsort when robots moved
+ * far). A pair closer than `cell` lies in one strip or in two
  * consecutive ones, with |dx| < cell. Each robot scans *forward* only: the later entries of
  * its strip and the next strip up, both in the x window xi +- cell (a pointer into the next
  * strip advances with xi); the exact tests are r^2 < cell^2 (nearest distance) and
@@ -340,19 +341,24 @@ static int key_cmp(const void* pa, const void* pb) {
   return key_less(a, b) ? -1 : key_less(b, a) ? 1 : 0;
 }
 
-/* Sort keys[0..n) that share one strip by x: insertion sort from the previous order (nearly
- * sorted: O(n)), or qsort once the moves exceed 8 n (robots that moved far). */
+/* Sort keys[0..n) that share one strip by x: binary insertion from the previous order, which
+ * is nearly sorted (a robot that changed strips arrives at one end of its new strip: a binary
+ * search and one memmove place it), or qsort once the shifted entries exceed 64 n. */
 static void sort_strip(strip_key* key, long long n) {
   long long p, moves = 0;
   for (p = 1; p < n; ++p) {
-    strip_key v = key[p];
-    long long q = p;
-    while (q > 0 && key_less(&v, key + q - 1)) {
-      key[q] = key[q - 1]; --q;
-      if (++moves > 8 * n) break;
+    strip_key v;
+    long long lo = 0, hi = p - 1;
+    if (!key_less(key + p, key + p - 1)) continue;
+    v = key[p];
+    while (lo < hi) {  /* the first entry in [0, p - 1] that v precedes */
+      const long long mid = lo + (hi - lo) / 2;
+      if (key_less(&v, key + mid)) hi = mid; else lo = mid + 1;
     }
-    key[q] = v;
-    if (moves > 8 * n) { qsort(key, (size_t) n, sizeof(strip_key), key_cmp); return; }
+    memmove(key + lo + 1, key + lo, (size_t) (p - lo) * sizeof(strip_key));
+    key[lo] = v;
+    moves += p - lo;
+    if (moves > 64 * n) { qsort(key, (size_t) n, sizeof(strip_key), key_cmp); return; }
   }
 }
 

@@ -10,9 +10,9 @@
  * Neighbour search: sorted strips, rebuilt at every evaluation of the right-hand side (every
  * RK4 stage) from the stage's own positions. With `cell` = max(s_d, 2 robot_radius), a robot's
  * strip is floor(y / (cell (1 + 1e-12))) and the robots are sorted by (strip, x, index), a
- * strict total order (a stable counting sort by strip from the previous stage's order, then a
- * binary insertion sort of each strip by x: nearly sorted, so O(n); qsort when robots moved
- * far). A pair closer than `cell` lies in one strip or in two
+ * strict total order (a stable counting sort by cells of cell x cell / 8 from the previous
+ * stage's order, then an insertion sort inside each cell: O(n); by strips, or qsort, for a swarm
+ * spread too wide for a dense grid of such cells). A pair closer than `cell` lies in one strip or in two
  * consecutive ones, with |dx| < cell. Each robot scans *forward* only: the later entries of
  * its strip and the next strip up, both in the x window xi +- cell (a pointer into the next
  * strip advances with xi); the exact tests are r^2 < cell^2 (nearest distance) and
@@ -213,7 +213,8 @@ typedef struct {
   long long J_thread;        /* this call's share of it per thread */
   strip_key* key;            /* the sorted order of the last build (the next one starts from it) */
   strip_key* keytmp;         /* the counting sort's target (swapped with key) */
-  long long* slot;           /* the counting sort's strip counts: nslots + 1 */
+  long long* slot;           /* the counting sort's counts: nslots + 1 */
+  long long* cellof;         /* the counting sort's slot of each key */
   long long nslots;          /* strips spanned that the counting sort handles: 4 n + 64 */
   double *sx, *sy; int* sj;  /* positions and index of the robots in sorted order */
   long long *run0, *runrow, *runnext;  /* strips present: first sorted entry, strip, next strip */
@@ -233,7 +234,7 @@ CASADI_SYMBOL_EXPORT void cno_ctx_free(cno_ctx* c) {
   int t;
   if (!c) return;
   for (t = 0; t < c->ntb; ++t) { free(c->tb[t].j); free(c->tb[t].J); }
-  free(c->tb); free(c->key); free(c->keytmp); free(c->slot); free(c->sx); free(c->sy); free(c->sj); free(c->run0);
+  free(c->tb); free(c->key); free(c->keytmp); free(c->slot); free(c->cellof); free(c->sx); free(c->sy); free(c->sj); free(c->run0);
   free(c->runrow); free(c->runnext); free(c->runpar); free(c->rowstart); free(c->rowJ);
   free(c->rowlen); free(c->rowthr); free(c->F); free(c->G); free(c->near); free(c->Pdot);
   free(c->lin); free(c->Pdtmp); free(c->outtmp); free(c->qs); free(c->k); free(c);
@@ -252,6 +253,7 @@ CASADI_SYMBOL_EXPORT cno_ctx* cno_ctx_new(long long n, double cell, long long J_
   c->keytmp = (strip_key*) malloc(m * sizeof(strip_key));
   c->nslots = 4 * m + 64;
   c->slot = (long long*) malloc((c->nslots + 1) * sizeof(long long));
+  c->cellof = (long long*) malloc(m * sizeof(long long));
   c->sx = (double*) malloc(m * sizeof(double));
   c->sy = (double*) malloc(m * sizeof(double));
   c->sj = (int*) malloc(m * sizeof(int));
@@ -272,7 +274,7 @@ CASADI_SYMBOL_EXPORT cno_ctx* cno_ctx_new(long long n, double cell, long long J_
   c->outtmp = (double*) malloc(4 * m * sizeof(double));
   c->qs = (double*) malloc(6 * m * sizeof(double));
   c->k = (double*) malloc(12 * m * sizeof(double));
-  if (!c->key || !c->keytmp || !c->slot || !c->sx || !c->sy || !c->sj || !c->run0 || !c->runrow || !c->runnext
+  if (!c->key || !c->keytmp || !c->slot || !c->cellof || !c->sx || !c->sy || !c->sj || !c->run0 || !c->runrow || !c->runnext
       || !c->runpar || !c->rowstart || !c->rowJ || !c->rowlen || !c->rowthr || !c->F || !c->G
       || !c->near || !c->Pdot || !c->lin || !c->Pdtmp || !c->outtmp || !c->qs || !c->k) {
     cno_ctx_free(c);
@@ -362,27 +364,64 @@ static void sort_strip(strip_key* key, long long n) {
   }
 }
 
-/* Sort the keys by (strip, x, index): a stable counting sort by strip from the previous order
- * when the strips span at most nslots, then each strip by x (sort_strip); otherwise qsort.
- * The result is the same either way (a strict total order). Uses c->keytmp and c->slot. */
+/* Counting sort of key into c->keytmp by slot[] (values in [0, ns)), stable; swaps the two
+ * arrays. c->slot needs ns + 1 entries. */
+static void counting_sort(cno_ctx* c, const long long* slot_of, long long ns) {
+  const long long n = c->n;
+  strip_key* key = c->key;
+  long long p, g, s;
+  for (g = 0; g <= ns; ++g) c->slot[g] = 0;
+  for (p = 0; p < n; ++p) c->slot[slot_of[p] + 1]++;
+  for (g = 0, s = 0; g < ns; ++g) { s += c->slot[g + 1]; c->slot[g + 1] = s; }
+  for (p = 0; p < n; ++p) c->keytmp[c->slot[slot_of[p]]++] = key[p];
+  c->key = c->keytmp; c->keytmp = key;
+}
+
+/* Sort the keys by (strip, x, index), a strict total order, so the result is the same whatever
+ * path sorts them. While the strips and x-columns of width cell / 8 span at most nslots cells,
+ * a stable counting sort by cell from the previous order, then an insertion sort inside each
+ * cell (a few robots); else a counting sort by strip and sort_strip per strip (when the strips
+ * span at most nslots); else qsort. Uses c->keytmp, c->slot and c->cellof. */
 static void sort_keys(cno_ctx* c) {
   const long long n = c->n;
   strip_key* key = c->key;
-  long long p, r0, r1, s, g;
+  long long p, r0, r1, g;
+  double x0, x1;
+  int finite = 1;
   if (n == 0) return;
-  r0 = r1 = key[0].r;
-  for (p = 1; p < n; ++p) {
+  r0 = r1 = key[0].r; x0 = x1 = key[0].x;
+  for (p = 0; p < n; ++p) {
+    const double x = key[p].x;
     r0 = key[p].r < r0 ? key[p].r : r0; r1 = key[p].r > r1 ? key[p].r : r1;
+    x0 = x < x0 ? x : x0; x1 = x > x1 ? x : x1;
+    finite &= x - x == 0.0;
   }
   if (!(r1 - r0 >= 0 && r1 - r0 < c->nslots)) {  /* also catches r1 - r0 overflowing */
     qsort(key, (size_t) n, sizeof(strip_key), key_cmp);
     return;
   }
-  for (g = 0; g <= r1 - r0 + 1; ++g) c->slot[g] = 0;
-  for (p = 0; p < n; ++p) c->slot[key[p].r - r0 + 1]++;
-  for (g = 0, s = 0; g <= r1 - r0; ++g) { s += c->slot[g + 1]; c->slot[g + 1] = s; }
-  for (p = 0; p < n; ++p) c->keytmp[c->slot[key[p].r - r0]++] = key[p];
-  c->key = c->keytmp; c->keytmp = key; key = c->key;
+  {
+    const double w = c->cell / 8.0;
+    const double cols = finite ? floor((x1 - x0) / w) + 1.0 : INFINITY;
+    if (cols * (double) (r1 - r0 + 1) <= (double) c->nslots) {
+      const long long nc = (long long) cols, ns = nc * (r1 - r0 + 1);
+      for (p = 0; p < n; ++p) {
+        long long col = (long long) floor((key[p].x - x0) / w);
+        col = col < 0 ? 0 : col >= nc ? nc - 1 : col;  /* monotone in x: the order holds */
+        c->cellof[p] = (key[p].r - r0) * nc + col;
+      }
+      counting_sort(c, c->cellof, ns);
+      key = c->key;
+      for (g = 0; g < ns; ++g) {  /* slot[g] is now the end of cell g */
+        const long long lo = g ? c->slot[g - 1] : 0, hi = c->slot[g];
+        if (hi - lo > 1) sort_strip(key + lo, hi - lo);
+      }
+      return;
+    }
+  }
+  for (p = 0; p < n; ++p) c->cellof[p] = key[p].r - r0;
+  counting_sort(c, c->cellof, r1 - r0 + 1);
+  key = c->key;
   for (p = 0; p < n; p = g) {
     for (g = p + 1; g < n && key[g].r == key[p].r; ++g) {}
     sort_strip(key + p, g - p);
@@ -404,22 +443,28 @@ static void largest_strips_first(long long* t, long long m, const long long* run
   }
 }
 
-/* The neighbour structure at positions q (work-shared; ends with a barrier): the robots sorted
+/* The neighbour structure at positions q (one thread; ends with a barrier): the robots sorted
  * by (strip, x, index), the strips present, each strip's successor when it is the next strip
- * up, and the strips listed by parity. Also zeroes F and `near`. */
-static void build_strips(cno_ctx* c, const double* q) {
+ * up, and the strips listed by parity. Also zeroes F and `near`, sets want_near, and with
+ * count_rows first counts the previous evaluation's directed pairs. */
+static void count_pairs(cno_ctx* c);
+
+static void build_strips(cno_ctx* c, const double* q, int want_near, int count_rows) {
   const long long n = c->n;
   long long p;
-#pragma omp for schedule(static)
-  for (p = 0; p < n; ++p) {
-    strip_key* k = c->key + p;
-    const double x = q[3 * k->i];
-    k->r = strip_of(q[3 * k->i + 1], c->strip);
-    k->x = x == x ? x : INFINITY;  /* NaN sorts last (a diverging step) */
-    c->F[2 * p] = 0.0; c->F[2 * p + 1] = 0.0; c->near[p] = INFINITY;
-  }
+  /* one thread: a work-shared key loop would cost a barrier more than its O(n) work */
 #pragma omp single
   {
+    if (count_rows) count_pairs(c);  /* the previous evaluation's rows, before they change */
+    c->want_near = want_near;
+    for (p = 0; p < n; ++p) {
+      strip_key* k = c->key + p;
+      const double x = q[3 * k->i];
+      k->r = strip_of(q[3 * k->i + 1], c->strip);
+      k->x = x == x ? x : INFINITY;  /* NaN sorts last (a diverging step) */
+      c->F[2 * p] = 0.0; c->F[2 * p + 1] = 0.0; c->near[p] = INFINITY;
+    }
+    {
     long long g = 0, e0 = 0, e1;
     sort_keys(c);
     for (p = 0; p < n; ++p) {
@@ -448,6 +493,7 @@ static void build_strips(cno_ctx* c, const double* q) {
       largest_strips_first(c->runpar + c->npar0, c->nruns - c->npar0, c->run0);
     }
     c->builds++;
+    }
   }
 }
 
@@ -746,12 +792,10 @@ static int prepare(cno_ctx* c) {
 static void evaluate(cno_ctx* c, const double* q, const double* ref, const double* so,
                      const double* rot, const double* par, double* out, double* Pd,
                      double* near2, double* qdot, int mode, const double* q0, double h,
-                     const double* ks, double* qs) {
-#pragma omp single
-  c->want_near = near2 != 0;
+                     const double* ks, double* qs, int count_rows) {
   /* No early return on an error: every thread passes every barrier (a thread that left while
    * another still works would deadlock it); the phases skip their work once err is set. */
-  build_strips(c, q);
+  build_strips(c, q, near2 != 0, count_rows);
   over_strips(c, 0, q, par);
   phase_robots_a(c, q, ref, par, so, rot, out, Pd, near2);
   over_strips(c, 1, q, par);
@@ -768,7 +812,7 @@ CASADI_SYMBOL_EXPORT int cno_rhs(cno_ctx* c, const double* q, const double* ref,
   int flag = prepare(c);
   if (flag) return flag;
 #pragma omp parallel
-  evaluate(c, q, ref, so, rot, par, out, Pd, near2, qdot, COMBINE_NONE, 0, 0.0, 0, 0);
+  evaluate(c, q, ref, so, rot, par, out, Pd, near2, qdot, COMBINE_NONE, 0, 0.0, 0, 0, 0);
   count_pairs(c);
   return c->err;
 }
@@ -795,14 +839,10 @@ CASADI_SYMBOL_EXPORT int cno_rk4(cno_ctx* c, const double* q0, double dt, const 
       const double* rs = ref3 + (s == 0 ? 0 : s == 3 ? 8 : 4);
       double* outs = s == 0 ? out : c->outtmp;
       const double h = s == 2 ? dt : 0.5 * dt;  /* qs = q0 + h k_{s+1} */
+      /* the directed pairs are counted at the first stage (by the second stage's build) */
       evaluate(c, qin, rs, so, rot, par, outs, s == 0 ? Pd : c->Pdtmp, s == 0 ? near2 : 0,
                k + s * m, s < 3 ? COMBINE_STAGE : COMBINE_FINAL, q0, s < 3 ? h : dt,
-               s < 3 ? 0 : k, s < 3 ? qnext : q1);
-      if (s == 0) {
-#pragma omp single nowait
-        count_pairs(c);
-      }
-#pragma omp barrier  /* count_pairs reads the rows that the next stage rewrites */
+               s < 3 ? 0 : k, s < 3 ? qnext : q1, s == 1);
     }
   }
   return c->err;

@@ -18,7 +18,11 @@ gradient, started from a sign-change bracket found on a grid, never from the clo
 
 from __future__ import annotations
 
+import collections
+import dataclasses
+import functools
 import math
+import threading
 from dataclasses import dataclass
 
 import casadi as ca
@@ -78,6 +82,33 @@ def _bracket(potential, r_max: float, n_grid: int = 4000) -> tuple[float, float]
     return float(r[i]), float(r[i + 1])
 
 
+@functools.cache
+def _residual() -> ca.Function:
+    """g(log r; theta, l_max) = u'(r)/r e^{r^2/l_max}, built once per process: the potential
+    is an input, not constants folded into a Function built per call (which cost ~1 ms)."""
+    r = ca.SX.sym("r")
+    theta = ca.SX.sym("potential", 4)
+    l_max = ca.SX.sym("l_max")
+    _, du, _ = sym.radial_profile()(r, theta)
+    # Solve in s = log r so Newton cannot step to r <= 0, and rescale by the slower Gaussian
+    # e^{-r^2/max(l)} so the residual stays O(c/l) however far out r* lies.
+    s = ca.SX.sym("s")
+    g = ca.substitute(du / r * ca.exp(r ** 2 / l_max), r, ca.exp(s))
+    return ca.Function("radial_gradient_residual", [s, ca.vertcat(theta, l_max)], [g],
+                       ["log_r", "potential_l_max"], ["g"])
+
+
+@functools.lru_cache(maxsize=64)
+def _solver(abstol: float) -> ca.Function:
+    # abstol is a construction option of CasADi's Newton: one solver per tolerance
+    return ca.rootfinder("pair_spacing", "newton", _residual(),
+                         {"abstol": abstol, "max_iter": 100, "error_on_fail": False})
+
+
+#: CasADi Functions keep one evaluation memory: calls from two threads must not interleave.
+_SOLVER_LOCK = threading.Lock()
+
+
 def rootfinder_spacing(potential) -> RootResult:
     """r* by CasADi's Newton rootfinder on the symbolic radial gradient u'(r)/r.
 
@@ -89,27 +120,22 @@ def rootfinder_spacing(potential) -> RootResult:
     bracket = _bracket(potential, r_max)
     if bracket is None:
         return RootResult("none", None, None, f"u'(r)/r has no sign change on (0, {r_max:.3g}]")
-    r = ca.SX.sym("r")
-    _, du, _ = sym.radial_profile()(r, theta)
-    # Solve in s = log r so Newton cannot step to r <= 0, and rescale by the slower Gaussian
-    # e^{-r^2/max(l)} so the residual stays O(c/l) however far out r* lies.
-    s = ca.SX.sym("s")
     l_max = max(potential.l_a, potential.l_r)
-    g = ca.substitute(du / r * ca.exp(r ** 2 / l_max), r, ca.exp(s))
-    residual = ca.Function("radial_gradient_residual", [s], [g], ["log_r"], ["g"])
     scale = max(potential.c_a / potential.l_a, potential.c_r / potential.l_r)
-    solver = ca.rootfinder("pair_spacing", "newton", residual,
-                           {"abstol": ROOT_ABSTOL * scale, "max_iter": 100, "error_on_fail": False})
+    p = np.append(theta, l_max)
     s0 = math.log(0.5 * (bracket[0] + bracket[1]))
-    s_star = float(solver(s0))
-    ok = solver.stats().get("success", False)
+    with _SOLVER_LOCK:
+        solver = _solver(ROOT_ABSTOL * scale)
+        s_star = float(solver(s0, p))
+        stats = solver.stats()
+        res = abs(float(_residual()(s_star, p)))
+    ok = stats.get("success", False)
     r_star = math.exp(s_star)
-    res = abs(float(residual(s_star)))
     inside = bracket[0] * 0.5 <= r_star <= bracket[1] * 2.0
     if not ok or not math.isfinite(r_star) or not inside:
         return RootResult("failed", None, res,
                           f"Newton did not converge inside the bracket {bracket} "
-                          f"(return status {solver.stats().get('return_status')})")
+                          f"(return status {stats.get('return_status')})")
     return RootResult("found", r_star, res, "converged")
 
 
@@ -182,8 +208,23 @@ def _max_force(potential) -> float:
     return float(np.max(np.abs(du)))
 
 
+#: analyse_pair's last results, keyed by the exact bits of the potential: check's ``pair`` and
+#: ``theorem1`` sections both need the pair analysis of one parameter set (a sweep point).
+_RECENT: collections.OrderedDict = collections.OrderedDict()
+_RECENT_SIZE = 8
+_RECENT_LOCK = threading.Lock()
+
+
+def _potential_key(potential) -> tuple:
+    return tuple(float(getattr(potential, f)).hex()
+                 for f in ("c_a", "l_a", "c_r", "l_r", "sensing_distance"))
+
+
 def analyse_pair(potential) -> PairAnalysis:
     """Equilibrium spacing, Hessian and sensing of two robots (eq. 6-7, Theorem 1).
+
+    A deterministic function of the potential; the last few results are kept (per process,
+    keyed by the exact bits of its five numbers) and returned as copies.
 
     Examples
     --------
@@ -191,6 +232,21 @@ def analyse_pair(potential) -> PairAnalysis:
     >>> round(analyse_pair(DEFAULT.potential).spacing, 6)     # Fig. 5 parameters
     0.505809
     """
+    key = _potential_key(potential)
+    with _RECENT_LOCK:
+        hit = _RECENT.get(key)
+    if hit is None:
+        hit = _analyse_pair(potential)
+        with _RECENT_LOCK:
+            _RECENT[key] = hit
+            while len(_RECENT) > _RECENT_SIZE:
+                _RECENT.popitem(last=False)
+    # a fresh list: the cached result stays what was computed whatever a caller does with it
+    eig = None if hit.hessian_eigenvalues is None else list(hit.hessian_eigenvalues)
+    return dataclasses.replace(hit, hessian_eigenvalues=eig)
+
+
+def _analyse_pair(potential) -> PairAnalysis:
     closed = closed_form_spacing(potential)
     root = rootfinder_spacing(potential)
     s_d = potential.sensing_distance

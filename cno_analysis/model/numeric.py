@@ -12,8 +12,8 @@ import numpy as np
 
 from . import symbolic as sym
 
-__all__ = ["theta", "pair_force_batch", "pair_potential_batch", "radial", "n_robot_force",
-           "n_robot_energy"]
+__all__ = ["theta", "pair_force_batch", "pair_potential_batch", "radial", "radial_vm",
+           "n_robot_force", "n_robot_energy"]
 
 
 def theta(potential) -> np.ndarray:
@@ -71,8 +71,37 @@ def pair_potential_batch(d, potential) -> np.ndarray:
     return np.asarray(_mapped("pair_potential", m)(a.T, th)).ravel()
 
 
+@functools.cache
+def _compiled_radial():
+    """The C build of :func:`~.symbolic.radial_profile`, or ``None`` without a C compiler."""
+    from .compiled import CompilerUnavailable
+    from .compiled_radial import load
+
+    try:
+        return load()
+    except CompilerUnavailable:
+        return None
+
+
 def radial(r, potential) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """u(r), u'(r), u''(r) at the distances ``r`` (any shape), by automatic differentiation."""
+    """u(r), u'(r), u''(r) at the distances ``r`` (any shape), by automatic differentiation.
+
+    Evaluated by the C build of :func:`~.symbolic.radial_profile`
+    (:mod:`.compiled_radial`, the same bits, ~20x faster), or by :func:`radial_vm` when no C
+    compiler is available.
+    """
+    lib = _compiled_radial()
+    if lib is None:
+        return radial_vm(r, potential)
+    rr = np.asarray(r, dtype=float)
+    if rr.size == 0:
+        z = np.zeros_like(rr)
+        return z, z, z
+    return lib.radial(rr, theta(potential))
+
+
+def radial_vm(r, potential) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`radial` on CasADi's virtual machine (the mapped Function), the reference."""
     rr = np.asarray(r, dtype=float)
     flat = rr.ravel()
     m = flat.size

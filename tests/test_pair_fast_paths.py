@@ -1,0 +1,97 @@
+"""The fast paths of the pair analysis give the reference implementation's bits (issue 14).
+
+``numeric.radial`` runs the C build of the radial profile; the reference is CasADi's virtual
+machine (``numeric.radial_vm``). ``pair.rootfinder_spacing`` builds its Newton solver once per
+tolerance with the potential as an input; the reference below is the earlier construction,
+which folds the potential into a Function built per call. Both must agree bit for bit (no
+tolerance: a sweep row must equal ``check``, and check's numbers must not change).
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from cno_analysis import pair
+from cno_analysis.model import numeric as num
+from cno_analysis.model import symbolic as sym
+from cno_analysis.params import PotentialParams
+
+
+def random_potentials(n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        c_a = 1.0 if i % 2 else float(10 ** rng.uniform(-2, 2))   # 1.0 as in most files
+        out.append(PotentialParams(c_a=c_a, l_a=float(10 ** rng.uniform(-2, 1)),
+                                   c_r=float(10 ** rng.uniform(-2, 2)),
+                                   l_r=float(10 ** rng.uniform(-2, 1))))
+    return out
+
+
+def bits(a) -> np.ndarray:
+    return np.asarray(a, dtype=np.float64).view(np.int64)
+
+
+def test_compiled_radial_profile_has_the_virtual_machine_s_bits():
+    if num._compiled_radial() is None:
+        pytest.skip("no C compiler: radial() is radial_vm() itself")
+    for pot in random_potentials(60, seed=1):
+        r_max = math.sqrt(700 * max(pot.l_a, pot.l_r))
+        # the rootfinder's grid, and beyond it where both Gaussians underflow
+        r = np.concatenate([np.geomspace(1e-7 * r_max, 2 * r_max, 2000), [0.0, 1e-300]])
+        for fast, ref in zip(num.radial(r, pot), num.radial_vm(r, pot)):
+            assert np.array_equal(bits(fast), bits(ref))
+
+
+def reference_rootfinder(potential):
+    """The per-call construction: the potential folded into the residual as constants."""
+    theta = num.theta(potential)
+    r_max = math.sqrt(700.0 * max(potential.l_a, potential.l_r))
+    bracket = pair._bracket(potential, r_max)
+    if bracket is None:
+        return None
+    r = ca.SX.sym("r")
+    _, du, _ = sym.radial_profile()(r, theta)
+    s = ca.SX.sym("s")
+    l_max = max(potential.l_a, potential.l_r)
+    g = ca.substitute(du / r * ca.exp(r ** 2 / l_max), r, ca.exp(s))
+    residual = ca.Function("radial_gradient_residual", [s], [g])
+    scale = max(potential.c_a / potential.l_a, potential.c_r / potential.l_r)
+    solver = ca.rootfinder("pair_spacing", "newton", residual,
+                           {"abstol": pair.ROOT_ABSTOL * scale, "max_iter": 100,
+                            "error_on_fail": False})
+    s_star = float(solver(math.log(0.5 * (bracket[0] + bracket[1]))))
+    return (math.exp(s_star), bool(solver.stats().get("success", False)),
+            abs(float(residual(s_star))))
+
+
+def test_rootfinder_built_once_has_the_per_call_construction_s_bits():
+    compared = 0
+    for pot in random_potentials(300, seed=2):
+        got = pair.rootfinder_spacing(pot)
+        ref = reference_rootfinder(pot)
+        if ref is None:
+            assert got.status == "none"
+            continue
+        r_star, ok, res = ref
+        compared += 1
+        assert got.residual.hex() == res.hex()
+        if got.status == "found":
+            assert ok and got.spacing.hex() == r_star.hex()
+        else:
+            assert got.status == "failed"
+    assert compared > 100    # the sample must exercise the solver, not only "no root"
+
+
+def test_repeated_pair_analysis_is_a_copy_of_the_first():
+    pot = PotentialParams(c_r=3.0, l_r=0.2)
+    first = pair.analyse_pair(pot)
+    first.hessian_eigenvalues.append(-1.0)      # a caller's edit must not reach the cache
+    again = pair.analyse_pair(pot)
+    fresh = pair._analyse_pair(pot)
+    assert again.to_dict() == fresh.to_dict()
+    assert again.hessian_eigenvalues is not first.hessian_eigenvalues

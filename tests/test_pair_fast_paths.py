@@ -95,3 +95,14 @@ def test_repeated_pair_analysis_is_a_copy_of_the_first():
     fresh = pair._analyse_pair(pot)
     assert again.to_dict() == fresh.to_dict()
     assert again.hessian_eigenvalues is not first.hessian_eigenvalues
+
+
+def test_compiled_pair_energy_has_the_virtual_machine_s_bits():
+    if num._compiled_pair_terms() is None:
+        pytest.skip("no C compiler: pair_potential_batch() is the VM itself")
+    rng = np.random.default_rng(3)
+    for pot in random_potentials(40, seed=4):
+        # lattice sites as the H-stability witness uses them, the origin included
+        d = np.vstack([[0.0, 0.0], rng.normal(size=(500, 2)) * 10 ** rng.uniform(-3, 1.5)])
+        fast = num.pair_potential_batch(d, pot)
+        assert np.array_equal(bits(fast), bits(num.pair_potential_batch_vm(d, pot)))

@@ -12,7 +12,8 @@ import numpy as np
 
 from . import symbolic as sym
 
-__all__ = ["theta", "pair_force_batch", "pair_potential_batch", "radial", "radial_vm",
+__all__ = ["theta", "pair_force_batch", "pair_potential_batch",
+           "pair_potential_batch_vm", "radial", "radial_vm",
            "n_robot_force", "n_robot_energy"]
 
 
@@ -61,8 +62,36 @@ def pair_force_batch(d, potential) -> tuple[np.ndarray, np.ndarray]:
     return f, jac
 
 
+@functools.cache
+def _compiled_pair_terms():
+    """The C build of the pair terms (:mod:`.compiled`), or ``None`` without a C compiler."""
+    from .compiled import CompilerUnavailable, load
+
+    try:
+        return load()
+    except CompilerUnavailable:
+        return None
+
+
 def pair_potential_batch(d, potential) -> np.ndarray:
-    """Pair energy u(|d|) for M relative positions; shape (M,)."""
+    """Pair energy u(|d|) for M relative positions; shape (M,).
+
+    Evaluated by the C build of the pair terms (:func:`.compiled.load`; its u has the mapped
+    Function's bits, tested in ``tests/test_pair_fast_paths.py``), or the mapped CasADi Function
+    without a C compiler.
+    """
+    a = _as_rows(d, 2, "d")
+    m = a.shape[0]
+    if m == 0:
+        return np.zeros(0)
+    lib = _compiled_pair_terms()
+    if lib is not None:
+        return lib.pair_batch(a, theta(potential))[0]
+    return pair_potential_batch_vm(a, potential)
+
+
+def pair_potential_batch_vm(d, potential) -> np.ndarray:
+    """:func:`pair_potential_batch` on CasADi's virtual machine, the reference."""
     a = _as_rows(d, 2, "d")
     m = a.shape[0]
     if m == 0:

@@ -86,6 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_report.add_argument("--out", default="report", metavar="DIR",
                           help="output directory (default ./report), replaced whole: it must be new, "
                                "empty or an earlier report")
+    p_report.add_argument("--sweep", metavar="DIR", default=None,
+                          help="embed the sweep in DIR (the --out of `cno-analysis sweep`): its "
+                               "phase diagrams and counts, as the report's `sweep` section")
     _add_quiet(p_report)
 
     p_repair = sub.add_parser(
@@ -262,11 +265,15 @@ def _cmd_report(args) -> int:
     params = params_mod.load(args.file)  # refuse bad input before the heavy imports
     out = check_output_dir(args.out, kind="report", inputs=[args.file] if args.file else [])
     _refuse_unwritable(out)   # before the work: the report is written at the end
+    if args.sweep is not None:
+        from .report.sweep_section import check_sweep_dir
+
+        check_sweep_dir(args.sweep)   # a bad DIR is refused before the analyses
     from .report.build import build_report
     from .status import PASS
 
     report = build_report(params, args.out, progress=_progress_printer(args),
-                          source=args.file)
+                          source=args.file, sweep=args.sweep)
     failing = [c for c in report.check.checks if c.status != PASS]
     print(f"verdict: {report.check.verdict} ({len(report.check.checks)} checks, "
           f"{len(failing)} not passing); wrote {args.out}/report.html, report.md, report.json "

@@ -703,22 +703,31 @@ SECTION_BUILDERS: list[tuple[str, Callable[[_Context], Section]]] = [
 
 def gather(params, *, source: str | None = None,
            progress: Callable[[str], None] | None = None,
-           paper_scenarios: bool = True) -> Report:
+           paper_scenarios: bool = True, sweep=None) -> Report:
     """Run ``check`` and every section's analysis; return the :class:`Report` (nothing written).
 
     A section whose analysis raises is kept, marked not available, with the error as reason:
     the report never shows numbers an analysis did not produce. ``paper_scenarios=False``
     leaves out the runs of the paper's Fig. 4-6 scenarios with these gains (the section then
-    says so).
+    says so). ``sweep``: the output directory of a ``cno-analysis sweep`` to embed as the
+    ``sweep`` section (:mod:`.sweep_section`; checked first, :class:`InputError` if unusable).
     """
+    builders = list(SECTION_BUILDERS)
+    if sweep is not None:
+        from .sweep_section import check_sweep_dir, sweep_section
+
+        sweep_dir = check_sweep_dir(sweep)
+        # before the check list, which stays last
+        builders.insert(len(builders) - 1,
+                        ("sweep", lambda ctx: sweep_section(ctx, sweep_dir)))
     t0 = time.perf_counter()
     if progress:
         progress("running check")
     check = run_check(params)
     ctx = _Context(params, check, progress)
     sections = []
-    for i, (key, build) in enumerate(SECTION_BUILDERS):
-        ctx.say(f"[{i + 1}/{len(SECTION_BUILDERS)}] {key}")
+    for i, (key, build) in enumerate(builders):
+        ctx.say(f"[{i + 1}/{len(builders)}] {key}")
         if key == "paper_scenarios" and not paper_scenarios:
             sections.append(Section(key, "The paper's scenarios (Fig. 4-6) with these gains",
                                     available=False, reason="left out of this report "
@@ -805,7 +814,8 @@ def write_report(report: Report, out_dir) -> Path:
 
 
 def build_report(params, out_dir, *, progress: Callable[[str], None] | None = None,
-                 source: str | None = None, paper_scenarios: bool = True) -> Report:
+                 source: str | None = None, paper_scenarios: bool = True,
+                 sweep=None) -> Report:
     """Gather the report of ``params`` and write it to ``out_dir`` (CONTRACT.md s. 4).
 
     Parameters
@@ -819,6 +829,9 @@ def build_report(params, out_dir, *, progress: Callable[[str], None] | None = No
         The parameter file's path, shown in the report.
     paper_scenarios : bool
         Also run the paper's Fig. 4-6 scenarios (``examples/``) with these gains.
+    sweep : path, optional
+        Output directory of ``cno-analysis sweep`` to embed (its phase diagrams and counts, the
+        ``sweep`` section).
 
     Returns
     -------
@@ -831,6 +844,7 @@ def build_report(params, out_dir, *, progress: Callable[[str], None] | None = No
     >>> sorted(p.name for p in Path("/tmp/cno-report").iterdir())  # doctest: +SKIP
     ['figures', 'report.html', 'report.json', 'report.md']
     """
-    report = gather(params, source=source, progress=progress, paper_scenarios=paper_scenarios)
+    report = gather(params, source=source, progress=progress, paper_scenarios=paper_scenarios,
+                    sweep=sweep)
     write_report(report, out_dir)
     return report

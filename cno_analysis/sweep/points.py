@@ -54,10 +54,25 @@ def code_version() -> str:
     return f"{ver}+{h.hexdigest()[:16]}"
 
 
+def _copy_plain(x):
+    """A deep copy of plain data (dicts, lists and scalars), much faster than copy.deepcopy."""
+    if isinstance(x, dict):
+        return {k: _copy_plain(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_copy_plain(v) for v in x]
+    return x
+
+
+#: (base Params, its to_dict) of the last call: a sweep makes every point from one base.
+_LAST_BASE: list = [None, None]
+
+
 def point_params_dict(base: params_mod.Params, values: dict) -> dict:
     """The parameter set of a point as a nested dict (unvalidated: a combination may break a
     cross-field rule, which the task reports as an inconclusive row)."""
-    data = params_mod.to_dict(base)
+    if _LAST_BASE[0] is not base:   # identity, not ==: 0.0 == -0.0 but their dicts differ
+        _LAST_BASE[:] = [base, params_mod.to_dict(base)]
+    data = _copy_plain(_LAST_BASE[1])
     for field, value in values.items():
         section, key = field.split(".", 1)
         data[section][key] = value

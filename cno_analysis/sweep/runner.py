@@ -1,7 +1,7 @@
 """Running a sweep on Dask: an embedded ``LocalCluster`` by default, or a scheduler address.
 
-The driver submits one task per batch of points (:func:`.task.evaluate_batch`, imported by the
-workers by name), stores each batch as it finishes (:class:`.store.RowStore`), and writes
+The driver submits one task per batch of points (:func:`.task.evaluate_packed`, imported by
+the workers by name; the batch's parameter dicts travel as one packed value), stores each batch as it finishes (:class:`.store.RowStore`), and writes
 ``summary.json`` and the figures at the end. Dask reruns the tasks of a worker that dies; the
 store keeps one row per point key whatever Dask does, and a batch that Dask gives up on (its
 workers died too often, ``KilledWorker``) becomes ``inconclusive`` rows naming the reason, so
@@ -25,7 +25,7 @@ from ..status import FAIL, INCONCLUSIVE, PASS
 from . import store as store_mod
 from .points import Point, code_version, generate_points, point_params_dict
 from .spec import SweepSpec
-from .task import evaluate_batch, evaluate_point
+from .task import evaluate_batch, evaluate_packed, evaluate_point, pack_batch
 
 __all__ = ["SCHEMA", "SweepResult", "run_sweep", "batch_size", "ProgressLine"]
 
@@ -326,7 +326,8 @@ def _run_points(client, spec: SweepSpec, todo: list[Point], rows, n_workers: int
     def submit(items):
         first = items[0][1]
         attempts[first] = attempts.get(first, 0) + 1
-        return client.submit(evaluate_batch, items, analyses, spec.timeout, pure=False,
+        return client.submit(evaluate_packed, pack_batch(items), analyses, spec.timeout,
+                             pure=False,
                              key=f"cno-sweep-{first[:16]}-{len(items)}-{attempts[first]}")
 
     futures = {submit(items): items for items in batches}

@@ -3,7 +3,8 @@
 Every batch of rows that comes back from a worker is appended at once to ``.journal.jsonl``
 (one JSON line per row, one write per batch, flushed and fsynced), so a kill loses at most the
 tasks in flight. ``results.parquet`` is rewritten from all rows at most every
-:data:`FLUSH_SECONDS` and at the end, under a temporary name then renamed, so it is always
+:data:`FLUSH_SECONDS` (and every :data:`FLUSH_COST_FACTOR` times its last rewrite's duration)
+and at the end, under a temporary name then renamed, so it is always
 whole; its schema metadata carries the axes, the analyses, the base set and the SPEC, which is
 all the figures need. Reading merges the Parquet file and the journal and keeps one row per
 point key.
@@ -17,7 +18,8 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["RESULTS", "JOURNAL", "SUMMARY", "METADATA_KEY", "FLUSH_SECONDS", "RowStore",
+__all__ = ["RESULTS", "JOURNAL", "SUMMARY", "METADATA_KEY", "FLUSH_SECONDS",
+           "FLUSH_COST_FACTOR", "RowStore",
            "read_rows", "read_rows_file", "read_metadata", "write_parquet", "arrow_schema"]
 
 RESULTS = "results.parquet"
@@ -25,8 +27,11 @@ JOURNAL = ".journal.jsonl"
 SUMMARY = "summary.json"
 METADATA_KEY = b"cno-analysis.sweep"
 #: results.parquet is rewritten at most this often while a sweep runs (the journal holds the
-#: rows in between).
+#: rows in between) ...
 FLUSH_SECONDS = 2.0
+#: ... and at most once per this many times its last rewrite took: a rewrite costs in
+#: proportion to the rows stored, so a long sweep spends at most ~5 % of the driver on it.
+FLUSH_COST_FACTOR = 20.0
 
 
 def _column_type(name: str, values):
@@ -166,6 +171,7 @@ class RowStore:
         self._journal = open(self.dir / JOURNAL, "a", encoding="utf-8")
         self._dirty = False
         self._last_flush = 0.0
+        self._flush_cost = 0.0
 
     def __contains__(self, key: str) -> bool:
         return key in self.rows
@@ -191,14 +197,16 @@ class RowStore:
         import time
 
         now = time.monotonic() if now is None else now
-        if not self.rows or not (force or (self._dirty
-                                           and now - self._last_flush >= FLUSH_SECONDS)):
+        wait = max(FLUSH_SECONDS, FLUSH_COST_FACTOR * self._flush_cost)
+        if not self.rows or not (force or (self._dirty and now - self._last_flush >= wait)):
             return
+        t0 = time.perf_counter()
         write_parquet(self.dir / RESULTS, list(self.rows.values()), self.metadata)
         self._journal.truncate(0)
         self._journal.seek(0)
         self._dirty = False
         self._last_flush = now
+        self._flush_cost = time.perf_counter() - t0
 
     def close(self) -> None:
         self._journal.close()

@@ -10,7 +10,9 @@ and the reason in ``error``. CasADi functions and compiled kernels are cached pe
 
 from __future__ import annotations
 
+import functools
 import math
+import pickle
 import threading
 import time
 from typing import Any
@@ -18,7 +20,8 @@ from typing import Any
 from ..errors import ParameterError
 from ..status import INCONCLUSIVE
 
-__all__ = ["RESULT_COLUMNS", "evaluate_point", "evaluate_batch", "parameter_columns"]
+__all__ = ["RESULT_COLUMNS", "evaluate_point", "evaluate_batch", "evaluate_packed",
+           "pack_batch", "parameter_columns"]
 
 #: The main numbers of each analysis (CONTRACT.md s. 5), read from ``check``'s sections:
 #: column -> (analysis, section key, field, type).
@@ -33,11 +36,16 @@ RESULT_COLUMNS: dict[str, tuple[str, str, str, type]] = {
 }
 
 
-def parameter_columns() -> dict[str, type]:
-    """Every swept-able parameter field: each row carries the whole parameter set."""
+@functools.cache
+def _parameter_columns() -> dict[str, type]:
     from .spec import sweepable_fields
 
     return sweepable_fields()
+
+
+def parameter_columns() -> dict[str, type]:
+    """Every swept-able parameter field: each row carries the whole parameter set."""
+    return dict(_parameter_columns())
 
 
 #: The order a point runs its analyses in: quick ones first, so a slow one that times out
@@ -128,11 +136,159 @@ def _number(value, typ):
 def _base_row(point_index: int, key: str, params_dict: dict, version: str) -> dict:
     row: dict[str, Any] = {"point_index": point_index, "point_key": key,
                            "code_version": version}
-    for field, typ in parameter_columns().items():
+    for field, typ in _parameter_columns().items():
         section, name = field.split(".", 1)
         value = params_dict.get(section, {}).get(name)
         row[field] = _number(value, typ)
     return row
+
+
+def _empty_row(point_index: int, key: str, params_dict: dict, analyses, version: str) -> dict:
+    row = _base_row(point_index, key, params_dict, version)
+    for column in RESULT_COLUMNS:
+        row[column] = None
+    for analysis in analyses:
+        row[f"seconds.{analysis}"] = None
+    return row
+
+
+class _BatchRun:
+    """The analyses of a batch of points, one after another in one thread.
+
+    The task's thread only watches the clock of the analysis running now (it wakes every
+    :data:`POLL_S` at most), instead of handing each analysis to a fresh thread: a thread
+    start and a GIL hand-over per analysis cost more than pair + theorem1 themselves (about
+    1.5 ms a point). After a time-out it is cancelled: it stops before its next analysis.
+    """
+
+    def __init__(self, jobs):
+        self.jobs = jobs            # [(Params or None, providers)] in the batch's order
+        self.results: dict[tuple[int, int], tuple] = {}   # (point, step) -> (result, exc, s)
+        self.current: tuple[int, int, float] | None = None
+        self.cancelled = False
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        from ..check import run_check
+
+        try:
+            for i, (params, providers) in enumerate(self.jobs):
+                for j, provider in enumerate(providers if params is not None else ()):
+                    if self.cancelled:
+                        return
+                    t0 = time.perf_counter()
+                    self.current = (i, j, t0)
+                    result, error = None, None
+                    try:
+                        result = run_check(params, providers=[provider])
+                    except BaseException as exc:  # noqa: BLE001 - run_check records the rest
+                        error = exc
+                    self.results[(i, j)] = (result, error, time.perf_counter() - t0)
+                    self.current = None
+        finally:
+            self.done.set()
+
+    def watch(self, timeout: float) -> tuple[int, int] | None:
+        """Wait until every analysis ran, or one ran longer than ``timeout``: its (point,
+        step), and the run is cancelled."""
+        poll = min(POLL_S, max(timeout / 4, 1e-3))
+        while not self.done.wait(poll):
+            cur = self.current
+            if cur is not None and time.perf_counter() - cur[2] > timeout:
+                self.cancelled = True
+                return cur[0], cur[1]
+        return None
+
+
+#: Seconds between two looks at the clock of the running analysis (a time-out is noticed at
+#: most this late).
+POLL_S = 0.05
+
+
+def _evaluate(items, analyses, timeout: float) -> list[dict]:
+    from .. import params as params_mod
+    from .points import code_version
+
+    version = code_version()
+    providers = _providers(analyses)
+    rows, jobs, parse_s = [], [], []
+    for index, key, params_dict in items:
+        row = _empty_row(index, key, params_dict, analyses, version)
+        t0 = time.perf_counter()
+        try:
+            params = params_mod.from_dict(params_dict)
+        except ParameterError as exc:   # a combination of axis values breaks a cross-field rule
+            row.update(verdict=INCONCLUSIVE, error=f"invalid parameter set: {exc}",
+                       timed_out=None, seconds=time.perf_counter() - t0)
+            params = None
+        rows.append(row)
+        jobs.append((params, providers))
+        parse_s.append(time.perf_counter() - t0)
+    run = _BatchRun(jobs)
+    thread = threading.Thread(target=run.run, name="sweep-batch", daemon=True)
+    thread.start()
+    stuck = run.watch(timeout)
+    last = len(items) if stuck is None else stuck[0] + 1
+    for i in range(last):
+        params = jobs[i][0]
+        if params is None:
+            continue
+        _fill(rows[i], params, providers, run.results, i, stuck, timeout, parse_s[i])
+    # after a time-out the rest of the batch is not run here: its thread is still busy, so
+    # the driver ends this worker and submits the remaining points again
+    return rows[:last]
+
+
+def _fill(row, params, providers, results, i, stuck, timeout, parse_s) -> None:
+    """Complete ``row`` from the analyses of point ``i``: as run_check combines them."""
+    from ..check import _unfinished_section
+    from ..status import Check, combine
+
+    checks, sections, timed_out = [], {}, []
+    seconds = parse_s
+    for j, provider in enumerate(providers):
+        name = provider[0]
+        if stuck is not None and (i, j) == stuck:
+            result, error, secs = None, None, None
+        elif stuck is not None and i == stuck[0] and j > stuck[1]:
+            # the batch thread is stuck: this point's later analyses get threads of their own
+            try:
+                result, secs = _run_one(params, provider, timeout)
+                error = None
+            except BaseException as exc:  # noqa: BLE001
+                result, error, secs = None, exc, 0.0
+        else:
+            result, error, secs = results[(i, j)]
+        if error is not None:   # only an interrupt or SystemExit gets past run_check
+            row.update(verdict=INCONCLUSIVE, seconds=seconds + secs, timed_out=None,
+                       error=f"point did not finish: {type(error).__name__}: {error}")
+            return
+        if result is None:
+            # the convention of run_check for an analysis that did not finish
+            why = f"analysis did not finish: timed out after {timeout:g} s (sweep.timeout)"
+            timed_out.append(name)
+            checks.append(Check(name, INCONCLUSIVE, why))
+            for key in (provider[2] if len(provider) > 2 else ()):
+                sections[key] = _unfinished_section(key, params, why)
+            seconds += timeout if secs is None else secs
+            row[f"seconds.{name}"] = timeout if secs is None else secs
+            continue
+        row[f"seconds.{name}"] = secs
+        seconds += secs
+        checks.extend(result.checks)
+        sections.update(result.sections)
+    # run_check combines the checks of independent providers the same way
+    row["verdict"] = combine(c.status for c in checks)
+    for check in checks:
+        row[f"status.{check.name}"] = check.status
+    for column, (analysis, section, name, typ) in RESULT_COLUMNS.items():
+        if section in sections:
+            row[column] = _number(sections[section].get(name), typ)
+    errors = [f"{c.name}: {c.detail}" for c in checks
+              if c.status == INCONCLUSIVE and "analysis did not finish" in c.detail]
+    row["error"] = "; ".join(errors) if errors else None
+    row["timed_out"] = ",".join(timed_out) if timed_out else None
+    row["seconds"] = seconds
 
 
 def evaluate_point(point_index: int, key: str, params_dict: dict, analyses,
@@ -152,69 +308,27 @@ def evaluate_point(point_index: int, key: str, params_dict: dict, analyses,
         Seconds per analysis; one that takes longer is an ``inconclusive`` check named after
         the analysis (as ``run_check`` records an analysis that raised), the others still run.
     """
-    from .. import params as params_mod
-    from .points import code_version
-
-    version = code_version()
-    row = _base_row(point_index, key, params_dict, version)
-    for column in RESULT_COLUMNS:
-        row[column] = None
-    for analysis in analyses:
-        row[f"seconds.{analysis}"] = None
-    t0 = time.perf_counter()
-    try:
-        params = params_mod.from_dict(params_dict)
-    except ParameterError as exc:   # a combination of axis values breaks a cross-field rule
-        row.update(verdict=INCONCLUSIVE, error=f"invalid parameter set: {exc}",
-                   timed_out=None, seconds=time.perf_counter() - t0)
-        return row
-    from ..check import _unfinished_section
-    from ..status import Check, combine
-
-    checks, sections, timed_out = [], {}, []
-    for provider in _providers(analyses):
-        name = provider[0]
-        try:
-            result, row[f"seconds.{name}"] = _run_one(params, provider, timeout)
-        except BaseException as exc:  # noqa: BLE001 - only an interrupt gets here
-            row.update(verdict=INCONCLUSIVE, seconds=time.perf_counter() - t0, timed_out=None,
-                       error=f"point did not finish: {type(exc).__name__}: {exc}")
-            return row
-        if result is None:
-            # the convention of run_check for an analysis that did not finish
-            why = f"analysis did not finish: timed out after {timeout:g} s (sweep.timeout)"
-            timed_out.append(name)
-            checks.append(Check(name, INCONCLUSIVE, why))
-            for key in (provider[2] if len(provider) > 2 else ()):
-                sections[key] = _unfinished_section(key, params, why)
-            continue
-        checks.extend(result.checks)
-        sections.update(result.sections)
-    # run_check combines the checks of independent providers the same way
-    row["verdict"] = combine(c.status for c in checks)
-    for check in checks:
-        row[f"status.{check.name}"] = check.status
-    for column, (analysis, section, name, typ) in RESULT_COLUMNS.items():
-        if section in sections:
-            row[column] = _number(sections[section].get(name), typ)
-    errors = [f"{c.name}: {c.detail}" for c in checks
-              if c.status == INCONCLUSIVE and "analysis did not finish" in c.detail]
-    row["error"] = "; ".join(errors) if errors else None
-    row["timed_out"] = ",".join(timed_out) if timed_out else None
-    row["seconds"] = time.perf_counter() - t0
-    return row
+    return _evaluate([(point_index, key, params_dict)], analyses, timeout)[0]
 
 
 def evaluate_batch(items, analyses, timeout: float) -> list[dict]:
     """Rows of several points (one Dask task per batch, so the per-task overhead of the
-    scheduler is paid once per batch). ``items`` are ``(index, key, params_dict)``.
+    scheduler is paid once per batch). ``items`` are ``(index, key, params_dict)``; each row
+    is :func:`evaluate_point`'s.
 
     Stops after a point that timed out: its computation still runs in this process, so the
     driver restarts the worker and submits the rest of the batch again.
     """
-    rows = []
-    for i, key, pd in items:
-        rows.append(evaluate_point(i, key, pd, analyses, timeout))
-        if rows[-1].get("timed_out"):
-            break
-    return rows
+    return _evaluate(items, analyses, timeout)
+
+
+def pack_batch(items) -> bytes:
+    """``items`` as one opaque value for a Dask task (:func:`evaluate_packed`): Dask walks
+    the nested arguments of every task looking for keys, which cost the driver about 0.3 ms a
+    point for the parameter dicts. Data only (pickle of dicts, lists and numbers), no code."""
+    return pickle.dumps(list(items), protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def evaluate_packed(packed: bytes, analyses, timeout: float) -> list[dict]:
+    """:func:`evaluate_batch` of the items packed by :func:`pack_batch` (the driver's own)."""
+    return _evaluate(pickle.loads(packed), analyses, timeout)

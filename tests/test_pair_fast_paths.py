@@ -106,3 +106,36 @@ def test_compiled_pair_energy_has_the_virtual_machine_s_bits():
         d = np.vstack([[0.0, 0.0], rng.normal(size=(500, 2)) * 10 ** rng.uniform(-3, 1.5)])
         fast = num.pair_potential_batch(d, pot)
         assert np.array_equal(bits(fast), bits(num.pair_potential_batch_vm(d, pot)))
+
+
+def test_compiled_pair_force_and_jacobian_have_the_virtual_machine_s_bits():
+    if num._compiled_pair_terms() is None:
+        pytest.skip("no C compiler: pair_force_batch() is the VM itself")
+    rng = np.random.default_rng(5)
+    for pot in random_potentials(40, seed=6):
+        r = np.linspace(0.0, 10 * math.sqrt(max(pot.l_a, pot.l_r)), 501)   # the ray of
+        d = np.vstack([np.column_stack([r, np.zeros_like(r)]),           # coupled.py
+                       rng.normal(size=(500, 2)) * 10 ** rng.uniform(-3, 1.5)])
+        for fast, ref in zip(num.pair_force_batch(d, pot), num.pair_force_batch_vm(d, pot)):
+            assert fast.shape == ref.shape and np.array_equal(bits(fast), bits(ref))
+
+
+def test_jacobian_bound_selects_the_index_of_the_full_batch_of_svds():
+    from cno_analysis.tracking import coupled
+
+    rng = np.random.default_rng(7)
+    for pot in random_potentials(40, seed=8):
+        r = np.linspace(0.0, 10 * math.sqrt(max(pot.l_a, pot.l_r)), 2001)
+        _, jac = num.pair_force_batch(np.column_stack([r, np.zeros_like(r)]), pot)
+        full = np.linalg.norm(jac, ord=2, axis=(1, 2))
+        i = coupled._argmax_spectral_norm(jac)
+        assert i == int(np.argmax(full))
+        assert np.linalg.norm(jac[i], ord=2).hex() == full[i].hex()
+    for t in range(60):   # general (not diagonal) matrices, with ties by repetition
+        jac = rng.normal(size=(300, 2, 2)) * 10 ** rng.uniform(-3, 3)
+        if t % 3 == 0:    # nearly isotropic ones (as at r = 0), where F^4 - 4 det^2 cancels
+            jac = np.eye(2) * (1 + 1e-9 * rng.normal(size=(300, 1, 1))) \
+                + 1e-12 * rng.normal(size=(300, 2, 2))
+        jac = np.concatenate([jac, jac[::-1]])
+        assert coupled._argmax_spectral_norm(jac) == int(
+            np.argmax(np.linalg.norm(jac, ord=2, axis=(1, 2))))

@@ -254,3 +254,21 @@ def test_a_timed_out_point_ends_its_worker_and_the_sweep_goes_on(client, tmp_pat
         time.sleep(0.2)
     assert set(client.scheduler_info()["workers"]) != before
     client.wait_for_workers(2, timeout=120)
+
+
+def test_tracking_analytic_is_check_s_tracking_section_without_the_simulation():
+    from cno_analysis.status import combine
+    from cno_analysis.sweep.task import evaluate_point
+
+    d = params_mod.to_dict(params_mod.DEFAULT)
+    d["potential"]["c_r"] = 3.0
+    row = evaluate_point(0, "k", d, ("tracking.analytic",), 120.0)
+    direct = run_check(params_mod.from_dict(d),
+                       providers=[p for p in PROVIDERS if p[0] == "tracking"])
+    want = {c.name: c.status for c in direct.checks if c.name != "tracking.simulation"}
+    got = {k[len("status."):]: v for k, v in row.items()
+           if k.startswith("status.") and v is not None}
+    assert got == want and "tracking.simulation" in {c.name for c in direct.checks}
+    assert row["verdict"] == combine(want.values())
+    assert row["tracking.d"] == direct.sections["tracking"]["d"]          # bit for bit
+    assert row["tracking.delta"] == direct.sections["tracking"]["delta"]

@@ -127,6 +127,10 @@ BAD = [
      "sampling.log[0]"),
     ('[sampling]\nsamples = 50\nbounds = { "formation.n_robots" = [2, 5] }', "sampling.samples"),
     ('[sweeps]\nseed = 0', "sweeps"),
+    ('[sweep]\nanalyses = ["scalability", "scalability.verdict"]\n[axes]\n'
+     '"potential.c_r" = { values = [1.0] }', "sweep.analyses"),
+    ('[sweep]\nanalyses = ["tracking.analytic", "tracking"]\n[axes]\n'
+     '"potential.c_r" = { values = [1.0] }', "sweep.analyses"),
 ]
 
 

@@ -85,3 +85,15 @@ def test_static_target_bound_is_exact():
     assert by["tracking.certificate"].status == PASS
     assert by["tracking.analytic"].status == PASS, by["tracking.analytic"].detail
     assert sec.data["d"] == 0.0 and sec.data["delta"] == 0.0
+
+
+def test_closed_forms_kept_per_tracking_section_are_copies_of_a_fresh_computation():
+    from cno_analysis.params import DEFAULT
+    from cno_analysis.tracking import checks
+
+    tr = DEFAULT.tracking.__class__(k=3.0, gamma=4.0, sample_period=0.02)
+    first = checks._closed_forms(tr, 1.5, True)
+    first[1]["line"]["edited"] = True              # a caller's edit must not reach the cache
+    again = checks._closed_forms(tr, 1.5, True)
+    fresh = checks._compute_closed_forms(tr, 1.5, True)
+    assert again[:3] == fresh[:3] and "edited" not in again[1]["line"]

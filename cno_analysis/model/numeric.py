@@ -12,7 +12,7 @@ import numpy as np
 
 from . import symbolic as sym
 
-__all__ = ["theta", "pair_force_batch", "pair_potential_batch",
+__all__ = ["theta", "pair_force_batch", "pair_force_batch_vm", "pair_potential_batch",
            "pair_potential_batch_vm", "radial", "radial_vm",
            "n_robot_force", "n_robot_energy"]
 
@@ -51,6 +51,19 @@ def pair_force_batch(d, potential) -> tuple[np.ndarray, np.ndarray]:
     jacobian : ndarray, shape (M, 2, 2)
         df/dd for each row.
     """
+    a = _as_rows(d, 2, "d")
+    m = a.shape[0]
+    if m == 0:
+        return np.zeros((0, 2)), np.zeros((0, 2, 2))
+    lib = _compiled_pair_terms()
+    if lib is not None:   # the C build: the VM's bits (tests/test_pair_fast_paths.py), ~20x
+        _, f, jac = lib.pair_batch(a, theta(potential))
+        return f, jac
+    return pair_force_batch_vm(a, potential)
+
+
+def pair_force_batch_vm(d, potential) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`pair_force_batch` on CasADi's virtual machine, the reference."""
     a = _as_rows(d, 2, "d")
     m = a.shape[0]
     if m == 0:

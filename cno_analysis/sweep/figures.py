@@ -217,7 +217,7 @@ def phase_figures(path) -> dict[str, object]:
             label = ("smallest spacing at the N-robot equilibrium" if spacing.startswith("form")
                      else "pair spacing r*")
             figs[f"spacing_{tag}.png"] = _colour_map(cols, meta, x, y, spacing, label)
-    if ("tracking" in analyses and "tracking.k" in axes and "tracking.gamma" in axes
+    if (analyses & {"tracking", "tracking.analytic"} and "tracking.k" in axes and "tracking.gamma" in axes
             and "tracking.d" in cols):
         W = np.array(cols["reference.max_speed"], float)
         g = np.array(cols["tracking.gamma"], float)

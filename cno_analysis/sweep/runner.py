@@ -52,15 +52,24 @@ class SweepResult:
         return self.summary["done"] == self.summary["points"]
 
 
-#: Analyses that take milliseconds a point; any other takes seconds, and then each point is
+#: Analyses that take milliseconds a point (tracking.analytic: tens, and seconds for the
+#: interval proof of each new k / gamma); any other takes seconds, and then each point is
 #: its own task (rows arrive one by one, a killed worker loses one point's work).
-FAST_ANALYSES = frozenset({"audit", "pair", "theorem1"})
+FAST_ANALYSES = frozenset({"audit", "pair", "theorem1", "scalability.verdict",
+                           "tracking.analytic"})
 
 
-def batch_size(n_todo: int, n_workers: int, analyses=()) -> int:
-    """Points per task: 1 when an analysis takes seconds; else about four tasks per worker or
-    more, at most :data:`MAX_BATCH` points each (the scheduler's cost per task is ~1 ms)."""
+#: Axes that give tracking.analytic a new unit problem (k / gamma) a point, each proved anew.
+_NEW_PROOF_AXES = frozenset({"tracking.k", "tracking.gamma"})
+
+
+def batch_size(n_todo: int, n_workers: int, analyses=(), fields=()) -> int:
+    """Points per task: 1 when an analysis takes seconds (``tracking.analytic`` too when
+    ``fields``, the swept ones, change k / gamma); else about four tasks per worker or more,
+    at most :data:`MAX_BATCH` points each (the scheduler's cost per task is ~1 ms)."""
     if not set(analyses) <= FAST_ANALYSES:
+        return 1
+    if "tracking.analytic" in analyses and _NEW_PROOF_AXES & set(fields):
         return 1
     return max(1, min(MAX_BATCH, n_todo // max(1, 4 * n_workers)))
 
@@ -313,7 +322,7 @@ def _run_points(client, spec: SweepSpec, todo: list[Point], rows, n_workers: int
                 progress: ProgressLine, already: int) -> int:
     from dask.distributed import as_completed
 
-    size = batch_size(len(todo), n_workers, spec.analyses)
+    size = batch_size(len(todo), n_workers, spec.analyses, spec.fields)
     batches = []
     for i in range(0, len(todo), size):
         chunk = todo[i:i + size]

@@ -25,10 +25,13 @@ __all__ = ["ANALYSES", "DEFAULT_ANALYSES", "SAMPLING_METHODS", "MAX_POINTS", "Ax
            "Sampling", "SweepSpec", "sweepable_fields", "load", "loads", "from_dict"]
 
 #: ``check``'s analyses a sweep may run (the names of :data:`cno_analysis.check.PROVIDERS`),
-#: and ``scalability.verdict``: the H-stability verdict of check's scalability section
-#: without its spacing curve (:func:`cno_analysis.sweep.task.scalability_verdict_section`).
+#: and two sweep-only ones: ``scalability.verdict``, the H-stability verdict of check's
+#: scalability section without its spacing curve
+#: (:func:`cno_analysis.sweep.task.scalability_verdict_section`), and ``tracking.analytic``,
+#: check's tracking section without the adversary simulation
+#: (:func:`cno_analysis.sweep.task.tracking_analytic_section`).
 ANALYSES = ("audit", "pair", "theorem1", "tracking", "formation", "scalability", "scenario",
-            "scalability.verdict")
+            "scalability.verdict", "tracking.analytic")
 #: The default of ``sweep.analyses`` (CONTRACT.md s. 5).
 DEFAULT_ANALYSES = ("pair", "theorem1", "scalability", "tracking")
 SAMPLING_METHODS = ("sobol", "latin")
@@ -310,9 +313,11 @@ def from_dict(data: dict, *, source_dir: Path | None = None, source_text: str = 
                                     if isinstance(a, str) else ""))
     if len(set(analyses)) != len(analyses):
         raise ParameterError("sweep.analyses", analyses, "must not repeat an analysis")
-    if "scalability" in analyses and "scalability.verdict" in analyses:
-        raise ParameterError("sweep.analyses", analyses, 'must not hold both "scalability" '
-                             'and "scalability.verdict" (the first includes the second)')
+    for whole, part in (("scalability", "scalability.verdict"),
+                        ("tracking", "tracking.analytic")):
+        if whole in analyses and part in analyses:
+            raise ParameterError("sweep.analyses", analyses, f'must not hold both "{whole}" '
+                                 f'and "{part}" (the first includes the second)')
     seed = sweep.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ParameterError("sweep.seed", seed, "must be an integer >= 0")

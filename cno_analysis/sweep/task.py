@@ -30,7 +30,7 @@ RESULT_COLUMNS: dict[str, tuple[str, str, str, type]] = {
     "scalability.h_stable": ("scalability", "scalability", "h_stable", bool),
     "scalability.with_cutoff": ("scalability", "scalability", "with_cutoff", str),
     "formation.min_spacing": ("formation", "formation", "min_spacing", float),
-    "tracking.d": ("tracking", "tracking", "d", float),
+    "tracking.d": ("tracking", "tracking", "d", float),      # or tracking.analytic
     "tracking.delta": ("tracking", "tracking", "delta", float),
     "scenario.collisions": ("scenario", "scenario", "collisions", int),
 }
@@ -51,8 +51,8 @@ def parameter_columns() -> dict[str, type]:
 #: The order a point runs its analyses in: quick ones first, so a slow one that times out
 #: (and keeps its thread busy until the worker restarts) delays as few others as possible.
 #: The verdict does not depend on it: check's providers are independent and combined alike.
-RUN_ORDER = ("audit", "pair", "theorem1", "scalability.verdict", "scalability", "tracking",
-             "formation", "scenario")
+RUN_ORDER = ("audit", "pair", "theorem1", "scalability.verdict", "tracking.analytic",
+             "scalability", "tracking", "formation", "scenario")
 
 
 def scalability_verdict_section(params):
@@ -75,8 +75,21 @@ def scalability_verdict_section(params):
         f"{word} ({h.case}): {h.reason} (sweep analysis scalability.verdict: no spacing curve)")])
 
 
+def tracking_analytic_section(params):
+    """The sweep analysis ``tracking.analytic``: check's ``tracking`` section
+    (:func:`cno_analysis.tracking.checks.check_section`, the same call) without the adversary's
+    simulated worst case (3-8 s a point): the certified bound d, delta of (eq. 5) and its checks
+    ``tracking.certificate``, ``tracking.analytic`` and ``tracking.sampled_linear``, the closed
+    forms, the linearisation and the LMI; no ``tracking.simulation`` check.
+    """
+    from ..tracking.checks import check_section
+
+    return check_section(params, simulate=False)
+
+
 #: Sweep-only analyses: a documented part of one of check's providers, under its own name.
-SWEEP_PROVIDERS = [("scalability.verdict", scalability_verdict_section, ("scalability",))]
+SWEEP_PROVIDERS = [("scalability.verdict", scalability_verdict_section, ("scalability",)),
+                   ("tracking.analytic", tracking_analytic_section, ("tracking",))]
 
 
 def _providers(analyses):

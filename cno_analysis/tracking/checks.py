@@ -12,8 +12,12 @@ horizon bound (:mod:`~cno_analysis.tracking.coupled`).
 
 from __future__ import annotations
 
+import collections
+import copy
+import dataclasses
 import functools
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -312,6 +316,64 @@ class TrackingAnalysis:
         }
 
 
+#: The last results of :func:`_closed_forms`, keyed by the exact bits of (tracking, W).
+_CLOSED_FORMS: collections.OrderedDict = collections.OrderedDict()
+_CLOSED_FORMS_SIZE = 256
+_CLOSED_FORMS_LOCK = threading.Lock()
+
+
+def _closed_forms(tr, W: float, ff: bool):
+    """(analytic, linearisation, lmi, seconds of the linearisation, of the LMI): the parts of
+    the analysis that depend on the ``[tracking]`` section and W only (a sweep over the
+    potential meets the same ones at every point). Deterministic, so the last results are
+    kept per process and returned as deep copies; the seconds are those of the first run."""
+    key = (tuple(repr(getattr(tr, f.name)) for f in dataclasses.fields(tr)), repr(W), ff)
+    with _CLOSED_FORMS_LOCK:
+        hit = _CLOSED_FORMS.get(key)
+    if hit is None:
+        hit = _compute_closed_forms(tr, W, ff)
+        with _CLOSED_FORMS_LOCK:
+            _CLOSED_FORMS[key] = hit
+            while len(_CLOSED_FORMS) > _CLOSED_FORMS_SIZE:
+                _CLOSED_FORMS.popitem(last=False)
+    return copy.deepcopy(hit)
+
+
+def _compute_closed_forms(tr, W: float, ff: bool):
+    d_ff, delta_ff = bounds.exact_feedforward_bound(W, tr.gamma)
+    worst_circle = bounds.worst_circle(W, tr.k, tr.gamma, ff)
+    analytic = {"feedforward": tr.feedforward, "W": W,
+                "exact_feedforward_d": d_ff, "exact_feedforward_delta": delta_ff,
+                "exact_feedforward_assumption": "no target passes through the robot",
+                "passthrough_worst_d": (bounds.passthrough_worst_case(tr.k, tr.gamma, W)[0]
+                                        if ff else None),
+                "line_steady_rho": bounds.line_steady_error(W, tr.gamma),
+                "worst_circle_rho": worst_circle[0], "worst_circle_omega": worst_circle[1],
+                "circle_steady_state_exists_below_omega": None if ff else tr.k * math.pi}
+    t0 = time.perf_counter()
+    lin_info: dict = {}
+    try:
+        lin_line = linear.linearise(tr, W)
+        lin_info["line"] = lin_line.to_dict()
+        lin_info["max_stable_sample_period"] = linear.max_stable_sample_period(lin_line)
+        if tr.sample_period > 0:
+            rad = float(np.max(np.abs(np.linalg.eigvals(
+                linear.sampled_closed_loop(lin_line, tr.sample_period)))))
+            lin_info["sampled_spectral_radius"] = rad
+        om = worst_circle[1] if worst_circle[1] > 0 else 1.0
+        lin_info["circle"] = linear.linearise(tr, W, om).to_dict()
+    except ValueError as exc:
+        lin_info["error"] = str(exc)
+    t_lin = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    try:
+        lmi = lmi_bounds(tr, W)
+    except ValueError as exc:
+        lmi = {"status": INCONCLUSIVE, "message": str(exc), "d": None, "delta": None}
+    t_lmi = time.perf_counter() - t0
+    return analytic, lin_info, lmi, t_lin, t_lmi
+
+
 def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
     """Run every tracking analysis on ``params`` (a whole ``Params``; see module docstring).
 
@@ -342,37 +404,9 @@ def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
     timings["certificate"] = time.perf_counter() - t0
     d = cert.d if cert.status == PASS and not notes else None
     delta = cert.delta if cert.status == PASS and not notes else None
-    d_ff, delta_ff = bounds.exact_feedforward_bound(W, tr.gamma)
-    worst_circle = bounds.worst_circle(W, tr.k, tr.gamma, ff)
-    analytic = {"feedforward": tr.feedforward, "W": W,
-                "exact_feedforward_d": d_ff, "exact_feedforward_delta": delta_ff,
-                "exact_feedforward_assumption": "no target passes through the robot",
-                "passthrough_worst_d": (bounds.passthrough_worst_case(tr.k, tr.gamma, W)[0]
-                                        if ff else None),
-                "line_steady_rho": bounds.line_steady_error(W, tr.gamma),
-                "worst_circle_rho": worst_circle[0], "worst_circle_omega": worst_circle[1],
-                "circle_steady_state_exists_below_omega": None if ff else tr.k * math.pi}
-    t0 = time.perf_counter()
-    lin_info: dict = {}
-    try:
-        lin_line = linear.linearise(tr, W)
-        lin_info["line"] = lin_line.to_dict()
-        lin_info["max_stable_sample_period"] = linear.max_stable_sample_period(lin_line)
-        if tr.sample_period > 0:
-            rad = float(np.max(np.abs(np.linalg.eigvals(
-                linear.sampled_closed_loop(lin_line, tr.sample_period)))))
-            lin_info["sampled_spectral_radius"] = rad
-        om = worst_circle[1] if worst_circle[1] > 0 else 1.0
-        lin_info["circle"] = linear.linearise(tr, W, om).to_dict()
-    except ValueError as exc:
-        lin_info["error"] = str(exc)
-    timings["linear"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    try:
-        lmi = lmi_bounds(tr, W)
-    except ValueError as exc:
-        lmi = {"status": INCONCLUSIVE, "message": str(exc), "d": None, "delta": None}
-    timings["lmi"] = time.perf_counter() - t0
+    analytic, lin_info, lmi, t_lin, t_lmi = _closed_forms(tr, W, ff)
+    timings["linear"] = t_lin
+    timings["lmi"] = t_lmi
     t0 = time.perf_counter()
     skip = adversary.simulation_out_of_budget(tr) if simulate else None
     if skip:
@@ -393,9 +427,14 @@ def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
                             notes, timings, notes_sim)
 
 
-def check_section(params) -> CheckSection:
-    """The ``tracking`` section and its checks (CONTRACT.md s. 2)."""
-    a = analyse_tracking(params)
+def check_section(params, *, simulate: bool = True) -> CheckSection:
+    """The ``tracking`` section and its checks (CONTRACT.md s. 2).
+
+    ``simulate=False`` (the sweep analysis ``tracking.analytic``) leaves out the adversary's
+    simulated worst case and so the ``tracking.simulation`` check; every other number and
+    check is the same computation.
+    """
+    a = analyse_tracking(params, simulate=simulate)
     cert = a.certificate
     W = params.reference.max_speed
     checks = []

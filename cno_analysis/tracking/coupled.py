@@ -51,9 +51,37 @@ def pair_jacobian_bound(potential, n_grid: int = 20001) -> tuple[float, float]:
     r = np.linspace(0.0, r_max, n_grid)
     d = np.column_stack([r, np.zeros_like(r)])
     _, jac = num.pair_force_batch(d, potential)
-    norms = np.linalg.norm(jac, ord=2, axis=(1, 2))
-    i = int(np.argmax(norms))
-    return float(norms[i]), float(r[i])
+    i = _argmax_spectral_norm(jac)
+    return float(np.linalg.norm(jac[i], ord=2)), float(r[i])
+
+
+#: Relative margin of the pre-selection below: its closed-form estimate of each spectral norm
+#: is within ~2e-8 of it (rounding of the discriminant), so no matrix it discards can hold
+#: the largest computed spectral norm.
+_ESTIMATE_MARGIN = 1e-6
+
+
+def _argmax_spectral_norm(jac: np.ndarray) -> int:
+    """First index of the largest spectral norm of the 2 x 2 matrices ``jac``, the index of
+    ``np.argmax(np.linalg.norm(jac, ord=2, axis=(1, 2)))``, with SVDs only where it can lie.
+
+    The closed form |A|_2^2 = (F^2 + sqrt(F^4 - 4 det^2)) / 2 (F the Frobenius norm), on the
+    matrices scaled to entries <= 1, estimates each norm to ~2e-8 relative (or from below,
+    where the scaled entries underflow, which only happens far below the largest norm). Only
+    the matrices whose estimate is within :data:`_ESTIMATE_MARGIN` of the largest are passed to
+    the SVD, one LAPACK call per matrix as the whole batch would make, so the index and the
+    norm are the full computation's, bit for bit.
+    """
+    scale = float(np.max(np.abs(jac))) if jac.size else 0.0
+    if not (math.isfinite(scale) and scale > 0):   # NaN / inf / all zero: numpy decides
+        return int(np.argmax(np.linalg.norm(jac, ord=2, axis=(1, 2))))
+    a = jac / scale
+    f2 = np.einsum("kij,kij->k", a, a)
+    det = a[:, 0, 0] * a[:, 1, 1] - a[:, 0, 1] * a[:, 1, 0]
+    est = np.sqrt(0.5 * (f2 + np.sqrt(np.maximum(f2 * f2 - 4.0 * det * det, 0.0))))
+    keep = np.nonzero(est >= np.max(est) * (1.0 - _ESTIMATE_MARGIN))[0]
+    norms = np.linalg.norm(jac[keep], ord=2, axis=(1, 2))
+    return int(keep[int(np.argmax(norms))])
 
 
 @dataclass(frozen=True)

@@ -272,3 +272,14 @@ def test_tracking_analytic_is_check_s_tracking_section_without_the_simulation():
     assert row["verdict"] == combine(want.values())
     assert row["tracking.d"] == direct.sections["tracking"]["d"]          # bit for bit
     assert row["tracking.delta"] == direct.sections["tracking"]["delta"]
+
+
+def test_worker_allocator_tuning_is_accepted_on_glibc():
+    import platform
+    import sys as _sys
+
+    from cno_analysis.sweep.task import _tune_allocator
+
+    if not _sys.platform.startswith("linux") or platform.libc_ver()[0] != "glibc":
+        pytest.skip("mallopt tuning applies to glibc only")
+    assert _tune_allocator() is True     # both thresholds accepted by glibc's mallopt

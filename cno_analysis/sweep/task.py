@@ -10,9 +10,11 @@ and the reason in ``error``. CasADi functions and compiled kernels are cached pe
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import math
 import pickle
+import sys
 import threading
 import time
 from typing import Any
@@ -218,10 +220,39 @@ class _BatchRun:
 POLL_S = 0.05
 
 
+#: glibc mallopt parameters (malloc.h) and the values a sweep worker runs with.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_THRESHOLD_BYTES = 32 * 2 ** 20      # glibc's largest dynamic threshold (64-bit)
+_TRIM_THRESHOLD_BYTES = 128 * 2 ** 20
+
+
+@functools.cache
+def _tune_allocator() -> bool:
+    """Let glibc reuse freed memory for numpy's large temporaries in this worker process.
+
+    Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which freezes glibc's
+    mmap threshold at 128 kB: every array above it (the 4000- and 20001-point grids of the
+    pair and tracking analyses) is then a fresh mmap, zeroed page by page, and the analyses
+    take about twice the CPU time they take in ``check``. Raising both thresholds (once, per
+    process) restores the reuse; the numbers computed do not depend on it. Returns whether
+    glibc accepted them (False on other C libraries: nothing to do there).
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        mallopt = ctypes.CDLL("libc.so.6").mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)) and bool(
+        mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES))
+
+
 def _evaluate(items, analyses, timeout: float) -> list[dict]:
     from .. import params as params_mod
     from .points import code_version
 
+    _tune_allocator()
     version = code_version()
     providers = _providers(analyses)
     rows, jobs, parse_s = [], [], []

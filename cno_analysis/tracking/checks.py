@@ -13,7 +13,6 @@ horizon bound (:mod:`~cno_analysis.tracking.coupled`).
 from __future__ import annotations
 
 import collections
-import copy
 import dataclasses
 import functools
 import math
@@ -336,7 +335,18 @@ def _closed_forms(tr, W: float, ff: bool):
             _CLOSED_FORMS[key] = hit
             while len(_CLOSED_FORMS) > _CLOSED_FORMS_SIZE:
                 _CLOSED_FORMS.popitem(last=False)
-    return copy.deepcopy(hit)
+    return _copy_plain(hit)
+
+
+def _copy_plain(x):
+    """Deep copy of plain data (dict, list, tuple, ndarray, scalars), ~10x copy.deepcopy."""
+    if isinstance(x, dict):
+        return {k: _copy_plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_copy_plain(v) for v in x)
+    if isinstance(x, np.ndarray):
+        return x.copy()
+    return x
 
 
 def _compute_closed_forms(tr, W: float, ff: bool):

@@ -12,8 +12,9 @@ import numpy as np
 
 from . import symbolic as sym
 
-__all__ = ["theta", "pair_force_batch", "pair_potential_batch", "radial", "n_robot_force",
-           "n_robot_energy"]
+__all__ = ["theta", "pair_force_batch", "pair_force_batch_vm", "pair_potential_batch",
+           "pair_potential_batch_vm", "radial", "radial_vm",
+           "n_robot_force", "n_robot_energy"]
 
 
 def theta(potential) -> np.ndarray:
@@ -54,6 +55,19 @@ def pair_force_batch(d, potential) -> tuple[np.ndarray, np.ndarray]:
     m = a.shape[0]
     if m == 0:
         return np.zeros((0, 2)), np.zeros((0, 2, 2))
+    lib = _compiled_pair_terms()
+    if lib is not None:   # the C build: the VM's bits (tests/test_pair_fast_paths.py), ~20x
+        _, f, jac = lib.pair_batch(a, theta(potential))
+        return f, jac
+    return pair_force_batch_vm(a, potential)
+
+
+def pair_force_batch_vm(d, potential) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`pair_force_batch` on CasADi's virtual machine, the reference."""
+    a = _as_rows(d, 2, "d")
+    m = a.shape[0]
+    if m == 0:
+        return np.zeros((0, 2)), np.zeros((0, 2, 2))
     th = np.tile(theta(potential)[:, None], (1, m))
     f, jac = _mapped("pair_force", m)(a.T, th)
     f = np.asarray(f).T
@@ -61,8 +75,36 @@ def pair_force_batch(d, potential) -> tuple[np.ndarray, np.ndarray]:
     return f, jac
 
 
+@functools.cache
+def _compiled_pair_terms():
+    """The C build of the pair terms (:mod:`.compiled`), or ``None`` without a C compiler."""
+    from .compiled import CompilerUnavailable, load
+
+    try:
+        return load()
+    except CompilerUnavailable:
+        return None
+
+
 def pair_potential_batch(d, potential) -> np.ndarray:
-    """Pair energy u(|d|) for M relative positions; shape (M,)."""
+    """Pair energy u(|d|) for M relative positions; shape (M,).
+
+    Evaluated by the C build of the pair terms (:func:`.compiled.load`; its u has the mapped
+    Function's bits, tested in ``tests/test_pair_fast_paths.py``), or the mapped CasADi Function
+    without a C compiler.
+    """
+    a = _as_rows(d, 2, "d")
+    m = a.shape[0]
+    if m == 0:
+        return np.zeros(0)
+    lib = _compiled_pair_terms()
+    if lib is not None:
+        return lib.pair_batch(a, theta(potential))[0]
+    return pair_potential_batch_vm(a, potential)
+
+
+def pair_potential_batch_vm(d, potential) -> np.ndarray:
+    """:func:`pair_potential_batch` on CasADi's virtual machine, the reference."""
     a = _as_rows(d, 2, "d")
     m = a.shape[0]
     if m == 0:
@@ -71,8 +113,37 @@ def pair_potential_batch(d, potential) -> np.ndarray:
     return np.asarray(_mapped("pair_potential", m)(a.T, th)).ravel()
 
 
+@functools.cache
+def _compiled_radial():
+    """The C build of :func:`~.symbolic.radial_profile`, or ``None`` without a C compiler."""
+    from .compiled import CompilerUnavailable
+    from .compiled_radial import load
+
+    try:
+        return load()
+    except CompilerUnavailable:
+        return None
+
+
 def radial(r, potential) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """u(r), u'(r), u''(r) at the distances ``r`` (any shape), by automatic differentiation."""
+    """u(r), u'(r), u''(r) at the distances ``r`` (any shape), by automatic differentiation.
+
+    Evaluated by the C build of :func:`~.symbolic.radial_profile`
+    (:mod:`.compiled_radial`, the same bits, ~20x faster), or by :func:`radial_vm` when no C
+    compiler is available.
+    """
+    lib = _compiled_radial()
+    if lib is None:
+        return radial_vm(r, potential)
+    rr = np.asarray(r, dtype=float)
+    if rr.size == 0:
+        z = np.zeros_like(rr)
+        return z, z, z
+    return lib.radial(rr, theta(potential))
+
+
+def radial_vm(r, potential) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`radial` on CasADi's virtual machine (the mapped Function), the reference."""
     rr = np.asarray(r, dtype=float)
     flat = rr.ravel()
     m = flat.size

@@ -1,7 +1,7 @@
 """Running a sweep on Dask: an embedded ``LocalCluster`` by default, or a scheduler address.
 
-The driver submits one task per batch of points (:func:`.task.evaluate_batch`, imported by the
-workers by name), stores each batch as it finishes (:class:`.store.RowStore`), and writes
+The driver submits one task per batch of points (:func:`.task.evaluate_packed`, imported by
+the workers by name; the batch's parameter dicts travel as one packed value), stores each batch as it finishes (:class:`.store.RowStore`), and writes
 ``summary.json`` and the figures at the end. Dask reruns the tasks of a worker that dies; the
 store keeps one row per point key whatever Dask does, and a batch that Dask gives up on (its
 workers died too often, ``KilledWorker``) becomes ``inconclusive`` rows naming the reason, so
@@ -25,7 +25,7 @@ from ..status import FAIL, INCONCLUSIVE, PASS
 from . import store as store_mod
 from .points import Point, code_version, generate_points, point_params_dict
 from .spec import SweepSpec
-from .task import evaluate_batch, evaluate_point
+from .task import evaluate_batch, evaluate_packed, evaluate_point, pack_batch
 
 __all__ = ["SCHEMA", "SweepResult", "run_sweep", "batch_size", "ProgressLine"]
 
@@ -52,15 +52,24 @@ class SweepResult:
         return self.summary["done"] == self.summary["points"]
 
 
-#: Analyses that take milliseconds a point; any other takes seconds, and then each point is
+#: Analyses that take milliseconds a point (tracking.analytic: tens, and seconds for the
+#: interval proof of each new k / gamma); any other takes seconds, and then each point is
 #: its own task (rows arrive one by one, a killed worker loses one point's work).
-FAST_ANALYSES = frozenset({"audit", "pair", "theorem1"})
+FAST_ANALYSES = frozenset({"audit", "pair", "theorem1", "scalability.verdict",
+                           "tracking.analytic"})
 
 
-def batch_size(n_todo: int, n_workers: int, analyses=()) -> int:
-    """Points per task: 1 when an analysis takes seconds; else about four tasks per worker or
-    more, at most :data:`MAX_BATCH` points each (the scheduler's cost per task is ~1 ms)."""
+#: Axes that give tracking.analytic a new unit problem (k / gamma) a point, each proved anew.
+_NEW_PROOF_AXES = frozenset({"tracking.k", "tracking.gamma"})
+
+
+def batch_size(n_todo: int, n_workers: int, analyses=(), fields=()) -> int:
+    """Points per task: 1 when an analysis takes seconds (``tracking.analytic`` too when
+    ``fields``, the swept ones, change k / gamma); else about four tasks per worker or more,
+    at most :data:`MAX_BATCH` points each (the scheduler's cost per task is ~1 ms)."""
     if not set(analyses) <= FAST_ANALYSES:
+        return 1
+    if "tracking.analytic" in analyses and _NEW_PROOF_AXES & set(fields):
         return 1
     return max(1, min(MAX_BATCH, n_todo // max(1, 4 * n_workers)))
 
@@ -313,7 +322,7 @@ def _run_points(client, spec: SweepSpec, todo: list[Point], rows, n_workers: int
                 progress: ProgressLine, already: int) -> int:
     from dask.distributed import as_completed
 
-    size = batch_size(len(todo), n_workers, spec.analyses)
+    size = batch_size(len(todo), n_workers, spec.analyses, spec.fields)
     batches = []
     for i in range(0, len(todo), size):
         chunk = todo[i:i + size]
@@ -326,7 +335,8 @@ def _run_points(client, spec: SweepSpec, todo: list[Point], rows, n_workers: int
     def submit(items):
         first = items[0][1]
         attempts[first] = attempts.get(first, 0) + 1
-        return client.submit(evaluate_batch, items, analyses, spec.timeout, pure=False,
+        return client.submit(evaluate_packed, pack_batch(items), analyses, spec.timeout,
+                             pure=False,
                              key=f"cno-sweep-{first[:16]}-{len(items)}-{attempts[first]}")
 
     futures = {submit(items): items for items in batches}

@@ -11,16 +11,14 @@ Public index (the work lives in the submodules):
 - :mod:`cno_analysis.repair` -- ``repair(params, free=...)``: the nearest set that passes ``check``
 - :mod:`cno_analysis.schemas` -- JSON Schemas of the commands' JSON output (docs/interface.md)
 
-Heavy submodules are imported on first attribute access, so ``import cno_analysis`` stays cheap.
+Every submodule, and the names below, are imported on first attribute access, so
+``import cno_analysis`` costs nothing: the command line's Ctrl-C handler
+(:mod:`cno_analysis._entry`) is in place before any real import runs.
 """
 
 from __future__ import annotations
 
 import importlib
-
-from . import errors, params, status
-from .errors import CnoError, InputError, ParameterError, SimulationError, SolverError
-from .params import DEFAULT, Params, load
 
 __version__ = "0.1.0"
 
@@ -28,16 +26,23 @@ __all__ = ["errors", "params", "status", "CnoError", "InputError", "ParameterErr
            "SimulationError", "SolverError", "DEFAULT", "Params", "load", "__version__"]
 
 #: Submodules imported on first access (``cno_analysis.pair``), listed by ``dir(cno_analysis)``.
-_LAZY = {"model", "audit", "pair", "check", "formation", "tracking", "certify", "simulate",
-         "report", "testing", "prove", "cli", "closed_loop", "scenario_check", "schemas",
-         "resources", "interrupt", "outdir", "repair", "sweep"}
+_LAZY = {"errors", "params", "status", "progress", "model", "audit", "pair", "check",
+         "formation", "tracking", "certify", "simulate", "report", "testing", "prove", "cli",
+         "closed_loop", "scenario_check", "schemas", "resources", "interrupt", "outdir",
+         "repair", "sweep", "step_stability"}
+#: Names re-exported from a submodule, also imported on first access.
+_FROM = {"CnoError": "errors", "InputError": "errors", "ParameterError": "errors",
+         "SimulationError": "errors", "SolverError": "errors", "DEFAULT": "params",
+         "Params": "params", "load": "params"}
 
 
-def __getattr__(name):
+def __getattr__(name: str):
     if name in _LAZY:
         return importlib.import_module(f".{name}", __name__)
+    if name in _FROM:
+        return getattr(importlib.import_module(f".{_FROM[name]}", __name__), name)
     raise AttributeError(f"module 'cno_analysis' has no attribute {name!r}")
 
 
-def __dir__():
-    return sorted(set(globals()) | _LAZY)
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | _LAZY | set(_FROM))

@@ -1,7 +1,7 @@
-"""``python -m cno_analysis`` runs the command line."""
+"""``python -m cno_analysis`` runs the command line (Ctrl-C handled from here on: ``_entry``)."""
 
 import sys
 
-from .cli import main
+from ._entry import run
 
-sys.exit(main())
+sys.exit(run())

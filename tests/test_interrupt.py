@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
@@ -97,3 +98,64 @@ def test_ctrl_c_stops_report_with_one_line_and_writes_nothing(tmp_path, delay):
     assert p.returncode == 130, err
     assert err.strip() == "cno-analysis report: interrupted; nothing more was written"
     assert not out.exists()
+
+
+# Ctrl-C before cli.main has installed its handler: while the entry imports the interrupt
+# module, while it imports the CLI (numpy, CasADi come later, on first use), while argparse
+# runs. The SIGINT is sent by the child to itself at that point, so the test is deterministic.
+_EARLY = textwrap.dedent("""
+    import builtins, os, signal, sys
+
+    where = sys.argv[1]
+    real_import = builtins.__import__
+
+    def interrupting_import(name, globals=None, locals=None, fromlist=(), level=0):
+        # `from . import interrupt` / `from .cli import main` inside _entry.run
+        if level == 1 and (where in (fromlist or ()) or name == where):
+            builtins.__import__ = real_import
+            os.kill(os.getpid(), signal.SIGINT)
+        return real_import(name, globals, locals, fromlist, level)
+
+    from cno_analysis import _entry
+    if where == "parse":   # cli.main parses the arguments before it installs its handler
+        from cno_analysis import cli
+        real_parser = cli.build_parser
+
+        def interrupted_parser():
+            os.kill(os.getpid(), signal.SIGINT)
+            return real_parser()
+        cli.build_parser = interrupted_parser
+    else:
+        builtins.__import__ = interrupting_import
+    sys.exit(_entry.run(["check", "--json"]))
+""")
+
+
+@pytest.mark.parametrize("where", ["interrupt", "cli", "parse"])
+def test_ctrl_c_before_the_cli_handler_is_one_line_and_exit_130(where, tmp_path):
+    script = tmp_path / "early.py"
+    script.write_text(_EARLY)
+    r = subprocess.run([sys.executable, str(script), where], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 130, (r.returncode, r.stderr)
+    assert r.stderr.splitlines() == [LINE], r.stderr
+    assert r.stdout == ""
+
+
+def test_the_console_script_and_python_m_use_the_guarded_entry():
+    from importlib import metadata
+
+    (script,) = [e for e in metadata.entry_points(group="console_scripts")
+                 if e.name == "cno-analysis"]
+    assert script.value == "cno_analysis._entry:run"
+    main = (Path(__file__).resolve().parents[1] / "cno_analysis" / "__main__.py").read_text()
+    assert "from ._entry import run" in main
+
+
+def test_importing_the_package_imports_nothing_else():
+    # the entry's handler must come before any real work: `import cno_analysis` is free
+    code = ("import sys; before = set(sys.modules); import cno_analysis; "
+            "print(sorted(m for m in set(sys.modules) - before if m.startswith('cno_analysis')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "['cno_analysis']"

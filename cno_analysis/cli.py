@@ -9,12 +9,10 @@ output that could not be written (full disk, file-size limit: one line, no trace
 from __future__ import annotations
 
 import argparse
-import contextlib
 import errno
 import json
 import os
 import sys
-import warnings
 from typing import Sequence
 
 from .errors import CnoError, InputError
@@ -329,8 +327,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if main_thread:
         interrupt.install()
     try:
-        with _quiet_float_warnings():
-            code = _COMMANDS[args.command](args)
+        code = _COMMANDS[args.command](args)
         if interrupt.requested():   # a library swallowed the KeyboardInterrupt and went on
             interrupt.announce(f"cno-analysis {args.command}: interrupted after its outputs "
                                "were written whole")
@@ -367,19 +364,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         if main_thread:
             signal.signal(signal.SIGINT, previous)
             interrupt.restore_output()
-
-
-@contextlib.contextmanager
-def _quiet_float_warnings():
-    """numpy's floating-point RuntimeWarnings (overflow, underflow, invalid value, divide by
-    zero) stay out of the command's output: extreme but valid parameters (alpha1 = 1e-300,
-    c_a = 1e300) overflow intermediates, and each analysis turns a non-finite result into
-    ``fail`` or ``inconclusive`` with its reason; the library API still warns."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", category=RuntimeWarning,
-                                message=r"(overflow|underflow|invalid value|divide by zero) "
-                                        r"encountered")
-        yield
 
 
 #: Write failures that are the environment's, not a bug: one line and exit 1.

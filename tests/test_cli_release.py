@@ -53,8 +53,25 @@ def test_extreme_valid_values_print_no_runtime_warning(tmp_path, text):
     assert r.returncode == (0 if out["verdict"] == "pass" else 1)
 
 
-def test_the_library_still_warns():
-    # the filter is the command line's: code calling numpy directly sees its warnings
+@pytest.mark.parametrize("text", ["[formation]\nalpha1 = 1e-300\n", "[potential]\nc_a = 1e300\n",
+                                  "[potential]\nl_r = 5e-324\n", "[potential]\nc_r = 1e300\n"],
+                         ids=["alpha1-tiny", "c_a-huge", "l_r-subnormal", "c_r-huge"])
+def test_extreme_valid_values_warn_nowhere_in_the_library(text):
+    # silenced at the source (np.errstate around the computations that may overflow, whose
+    # non-finite results the analyses judge), not by a filter of the command line's
+    import warnings
+
+    from cno_analysis import check, params
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = check.run_check(params.loads(text))
+    assert [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)] == []
+    assert result.verdict in ("pass", "fail", "inconclusive")
+
+
+def test_numpy_still_warns_outside_those_computations():
+    # nothing switches the warnings off globally (no filter, no np.seterr)
     import numpy as np
 
     with pytest.warns(RuntimeWarning, match="overflow"):

@@ -47,7 +47,10 @@ def A(s, potential):
     """A(s) = (c_r/l_r) e^{-s^2/l_r} - (c_a/l_a) e^{-s^2/l_a}; f(d) = 2 A(|d|) d (eq. 7)."""
     s = np.asarray(s, dtype=float)
     p = potential
-    return p.c_r / p.l_r * np.exp(-s * s / p.l_r) - p.c_a / p.l_a * np.exp(-s * s / p.l_a)
+    # a subnormal l_r (5e-324): c_r/l_r = inf times e^{-s^2/l_r} = 0 is NaN, which the root
+    # search (_roots) reads as "no sign change"; the closed form is then simply not available
+    with np.errstate(over="ignore", invalid="ignore"):
+        return p.c_r / p.l_r * np.exp(-s * s / p.l_r) - p.c_a / p.l_a * np.exp(-s * s / p.l_a)
 
 
 def dA(s, potential):

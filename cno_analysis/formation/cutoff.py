@@ -129,7 +129,7 @@ def cutoff_pairs(P, potential, band: float = CUTOFF_BAND, *,
     near = np.abs(r - s_d) <= band * s_d
     pairs, d, r = pairs[near], d[near], r[near]
     u, f, _ = phm._eval_pairs(d, num.theta(potential), backend)
-    fj = np.linalg.norm(f, axis=1)
+    fj = np.hypot(f[:, 0], f[:, 1])   # no overflow of |f|^2 for forces near 1e300 (c_a = 1e300)
     return [CutoffPair(int(a), int(b), float(rr), bool(rr < s_d), float(ff), float(abs(uu)))
             for (a, b), rr, ff, uu in zip(pairs, r, fj, u)]
 
@@ -245,7 +245,8 @@ def reduced_spectrum(P, potential, alpha1, reference, sensed, contacts, nu, *,
     L = H - _constraint_hessian(n, nu, e, r, ci, cj)
     Q = symmetry_modes(P, alpha1, reference) if n >= 2 else np.zeros((2 * n, 0))
     k = Q.shape[1]
-    sym_res = float(np.max(np.linalg.norm(L @ Q, axis=0))) if k else 0.0
+    with np.errstate(over="ignore"):   # c_r = 1e300: the residual is inf, judged as not zero
+        sym_res = float(np.max(np.linalg.norm(L @ Q, axis=0))) if k else 0.0
     Z = sla.null_space(np.vstack([Jh, Q.T])) if (len(ci) or k) else np.eye(2 * n)
     proj = 2 * n - Z.shape[1]
     if Z.shape[1] == 0:

@@ -557,7 +557,8 @@ def _newton(x, evaluate, rtol, max_iter, step_cap, bail_tau=None, budget=None):
         tau = max(tau if failed_first else tau / 10.0, NEWTON_TAU_FLOOR * h)
         failed_first = False
         moved = False
-        gnorm2 = float(g @ g)
+        with np.errstate(over="ignore"):   # alpha1 = 1e-300: |g|^2 = inf still compares right
+            gnorm2 = float(g @ g)
         trials = 0
         for _shift in range(NEWTON_MAX_SHIFTS):
             if trials >= NEWTON_MAX_TRIALS:
@@ -579,7 +580,9 @@ def _newton(x, evaluate, rtol, max_iter, step_cap, bail_tau=None, budget=None):
                 trials += 1
                 armijo = tn.continuous_value <= t.continuous_value + NEWTON_ARMIJO * a * slope
                 noise = t.value_noise + tn.value_noise
-                flat = (tn.continuous_value <= t.continuous_value + noise and float(tn.gradient @ tn.gradient) < gnorm2)
+                with np.errstate(over="ignore"):   # as gnorm2: an inf square compares right
+                    flat = (tn.continuous_value <= t.continuous_value + noise
+                            and float(tn.gradient @ tn.gradient) < gnorm2)
                 if math.isfinite(tn.continuous_value) and (armijo or flat):
                     moved = True
                     break

@@ -61,8 +61,10 @@ def fourier_transform(k, potential):
     """
     k = np.asarray(k, dtype=float)
     p = potential
-    return math.pi * (p.c_r * p.l_r * np.exp(-p.l_r * k * k / 4)
-                      - p.c_a * p.l_a * np.exp(-p.l_a * k * k / 4))
+    # k^2 overflows beyond k ~ 1e154 (the k grid of a subnormal l_r); e^{-l k^2/4} is then 0
+    with np.errstate(over="ignore"):
+        return math.pi * (p.c_r * p.l_r * np.exp(-p.l_r * k * k / 4)
+                          - p.c_a * p.l_a * np.exp(-p.l_a * k * k / 4))
 
 
 def lattice_sum(potential, a: float, *, cutoff: bool = False) -> float:

@@ -167,7 +167,8 @@ def hessian_spectrum(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0
     Q = symmetry_modes(P, alpha1, reference) if n >= 2 else np.zeros((2 * n, 0))
     k = Q.shape[1]
     HQ = H @ Q if k else np.zeros((2 * n, 0))
-    sym_res = float(np.max(np.linalg.norm(HQ, axis=0))) if k else 0.0
+    with np.errstate(over="ignore"):   # c_a = 1e300: the residual is inf, judged as not zero
+        sym_res = float(np.max(np.linalg.norm(HQ, axis=0))) if k else 0.0
     if 2 * n <= DENSE_SPECTRUM_MAX:
         Hd = H.toarray() if sp.issparse(H) else np.asarray(H)
         if k:

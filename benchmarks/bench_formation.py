@@ -51,8 +51,9 @@ def main(argv=None) -> int:
                       f"res={p.residual:.2g}/{p.tolerance:.2g} t={p.wall_time_s:.2f}s "
                       f"(x{ratio:.3g} of N=20)", flush=True)
 
-            c = S.spacing_curve(pot, DEFAULT.formation.alpha1, ns, pull=pull, cutoff=cut,
-                                progress=show)
+            c = S.spacing_curve(pot, DEFAULT.formation.alpha1, ns, pull=pull, cutoff=cut)
+            for p in c.points:
+                show(p)
             print(f"{name} {var}: log-log slope of median spacing vs N = {c.exponent}; "
                   f"first N below 0.1: {c.first_unsafe(0.1)}", flush=True)
             out[f"{name}/{var}"] = c.to_dict()

@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from .model import symbolic as sym
+from .params import Params, PotentialParams, require_params, require_section
 from .status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 
 __all__ = ["AuditResult", "audit_equations", "check_section", "MATCH_RTOL"]
@@ -107,7 +108,8 @@ def _max_rel_error(a_fn: ca.Function, b_fn: ca.Function, points, thetas) -> floa
         return float(np.max(np.linalg.norm(a - b, axis=0) / scale))
 
 
-def audit_equations(potential=None, n_points: int = 24, seed: int = 0) -> AuditResult:
+def audit_equations(potential: PotentialParams | None = None, n_points: int = 24,
+                    seed: int = 0) -> AuditResult:
     """Compare -grad(eq. 6) and -grad(u) with eq. 7 at sample points.
 
     Parameters
@@ -116,7 +118,29 @@ def audit_equations(potential=None, n_points: int = 24, seed: int = 0) -> AuditR
         Included among the sampled parameter sets (with four fixed others).
     n_points : int
         Relative positions sampled uniformly in the square [-1.5, 1.5]^2 (away from 0).
+    seed : int
+        Seed of the sample points.
+
+    Returns
+    -------
+    AuditResult
+        ``eq6_matches_eq7`` (False: eq. 6 as printed has the repulsive term's sign flipped),
+        ``corrected_matches_eq7`` (the potential the toolkit uses), the sign of each term and
+        the largest relative errors.
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is neither ``None`` nor a :class:`~cno_analysis.params.PotentialParams`.
+
+    Examples
+    --------
+    >>> r = audit_equations()
+    >>> r.eq6_matches_eq7, r.corrected_matches_eq7, r.repulsive_term_sign
+    (False, True, 'opposite')
     """
+    if potential is not None:
+        require_section(potential, "potential")
     rng = np.random.default_rng(seed)
     points = rng.uniform(-1.5, 1.5, size=(n_points, 2))
     points = points[np.linalg.norm(points, axis=1) > 0.05]
@@ -154,8 +178,32 @@ def audit_equations(potential=None, n_points: int = 24, seed: int = 0) -> AuditR
     )
 
 
-def check_section(params) -> CheckSection:
-    """The ``audit`` section of ``check`` (CONTRACT.md s. 2)."""
+def check_section(params: Params) -> CheckSection:
+    """The ``audit`` section of ``check`` (CONTRACT.md s. 2): :func:`audit_equations`.
+
+    Parameters
+    ----------
+    params : Params
+        A whole parameter set; the audit samples ``params.potential`` among its sets.
+
+    Returns
+    -------
+    CheckSection
+        Key ``"audit"``; its one check ``audit.eq6_vs_eq7`` passes when the corrected potential
+        reproduces eq. 7 (inconclusive when the comparison overflows).
+
+    Raises
+    ------
+    ParameterError
+        ``params`` is not a whole :class:`~cno_analysis.params.Params`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> [(c.name, c.status) for c in check_section(DEFAULT).checks]
+    [('audit.eq6_vs_eq7', 'pass')]
+    """
+    params = require_params(params)
     result = audit_equations(params.potential)
     ok = result.corrected_matches_eq7
     if not (math.isfinite(result.eq6_max_rel_error)

@@ -11,13 +11,15 @@ from __future__ import annotations
 import math
 import traceback
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any, Callable
 
 from . import audit, pair
 from . import closed_loop, scenario_check, tracking
 from .formation.checks import scalability_section
 from .interrupt import reraise_if_interrupted
-from .params import Params
+from .params import Params, require_params
+from .progress import Progress, checked
 from .status import INCONCLUSIVE, Check, CheckSection, combine
 
 __all__ = ["SCHEMA", "PROVIDERS", "CONTRACT_KEYS", "CheckResult", "run_check"]
@@ -76,13 +78,50 @@ def _json_safe(obj):
     return obj
 
 
-def run_check(params: Params, providers=None, progress=None) -> CheckResult:
+def run_check(params: Params, providers: Sequence[tuple] | None = None,
+              progress: Progress | None = None) -> CheckResult:
     """Run every provider on ``params`` and combine the checks into one verdict.
 
     A provider that raises contributes an ``inconclusive`` check named after it, with the error
-    in its detail, so an internal failure can never turn into ``pass``. ``progress``, when
-    given, is called with one line before each analysis.
+    in its detail, so an internal failure can never turn into ``pass``. The verdict is ``pass``
+    only when every check passes, ``fail`` when one fails, else ``inconclusive``
+    (:func:`cno_analysis.status.combine`).
+
+    Parameters
+    ----------
+    params : Params
+        A whole parameter set (:func:`cno_analysis.params.load`).
+    providers : sequence of (name, function) or (name, function, keys), optional
+        The analyses to run, in order; default :data:`PROVIDERS` (all of them: audit, pair,
+        theorem1, tracking, formation, scalability, scenario). ``keys`` names the JSON
+        sections a provider fills, written as nulls with the error if it raises.
+    progress : callable, optional
+        Called with one line (``[2/7] pair ...``) before each analysis; ``None`` is silent.
+
+    Returns
+    -------
+    CheckResult
+        ``verdict``, ``checks`` (name, status, detail), ``sections``; ``to_dict()`` is the
+        ``check --json`` document (``cno_analysis/schemas/check.json``).
+
+    Raises
+    ------
+    ParameterError
+        ``params`` is not a whole :class:`~cno_analysis.params.Params`.
+    TypeError
+        ``progress`` is neither callable nor ``None``.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> quick = [p for p in PROVIDERS if p[0] in ("audit", "theorem1")]
+    >>> lines = []
+    >>> r = run_check(DEFAULT, providers=quick, progress=lines.append)
+    >>> r.verdict, lines
+    ('pass', ['[1/2] audit ...', '[2/2] theorem1 ...'])
     """
+    params = require_params(params)
+    progress = checked(progress)
     checks: list[Check] = []
     sections: dict[str, dict] = {}
     todo = PROVIDERS if providers is None else providers

@@ -165,13 +165,12 @@ def _cmd_sweep(args) -> int:
     spec = load_spec(args.spec)   # refuse a bad SPEC before Dask starts
     if args.scheduler is not None and not args.scheduler.strip():
         raise InputError("--scheduler: must be an address such as tcp://127.0.0.1:8786, got ''")
-    from .sweep.runner import ProgressLine, prepare_output, run_sweep
+    from .sweep.runner import prepare_output, run_sweep
 
     prepare_output(args.out, args.resume)   # ... and an unusable --out
     result = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers,
                        resume=args.resume,
-                       progress=ProgressLine(spec.n_points,
-                                             enabled=False if args.quiet else None))
+                       progress=_progress_printer(args))
     s = result.summary
     v = s["verdicts"]
     print(f"{s['done']}/{s['points']} points stored ({s['computed']} computed, {s['resumed']} "
@@ -222,7 +221,7 @@ def _cmd_simulate(args) -> int:
 
     # locked before the run, so that a concurrent run into the same folder is refused at once
     with OutputLock(args.out) as lock:
-        result = simulate(params, progress=False if args.quiet else None)
+        result = simulate(params, progress=_progress_printer(args))
         step_stability.attach(result)  # the step-size diagnostic runs the analyses' code
         write_outputs(result, args.out, animate=args.animate, lock=lock)
     s = result.summary
@@ -244,14 +243,11 @@ def _cmd_simulate(args) -> int:
 
 
 def _progress_printer(args=None):
-    """A progress callback writing to stderr when it is a terminal and ``--quiet`` is not given,
-    else ``None`` (silent)."""
-    if getattr(args, "quiet", False) or not sys.stderr.isatty():
-        return None
+    """The commands' ``progress``: lines on stderr when it is a terminal and ``--quiet`` is not
+    given, else ``None`` (silent); see :func:`cno_analysis.progress.to_stderr`."""
+    from .progress import to_stderr
 
-    def show(line: str) -> None:
-        print(line, file=sys.stderr, flush=True)
-    return show
+    return to_stderr(quiet=getattr(args, "quiet", False))
 
 
 def _cmd_report(args) -> int:

@@ -26,6 +26,7 @@ import numpy as np
 
 from .model import numeric as num
 from .model import symbolic as sym
+from .params import Params, PotentialParams, require_params, require_section
 from .status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 
 __all__ = [
@@ -47,8 +48,37 @@ SPACING_RTOL = 1e-9
 ROOT_ABSTOL = 1e-14
 
 
-def closed_form_spacing(potential) -> float | None:
-    """r* from the closed form, or ``None`` when u'(r) = 0 has no root r > 0."""
+def closed_form_spacing(potential: PotentialParams) -> float | None:
+    """r* from the closed form, or ``None`` when u'(r) = 0 has no root r > 0.
+
+    r*^2 = l_a l_r ln(c_r l_a / (c_a l_r)) / (l_a - l_r), the stationary distance of the pair
+    energy u(r) = c_r e^{-r^2/l_r} - c_a e^{-r^2/l_a} whose negative gradient is (eq. 7)
+    (derivation in ``proofs/theorem1.md``).
+
+    Parameters
+    ----------
+    potential : PotentialParams
+        The ``[potential]`` section (``params.potential``).
+
+    Returns
+    -------
+    float or None
+        r* > 0, or ``None`` when r*^2 <= 0 (no equilibrium distance).
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> round(closed_form_spacing(DEFAULT.potential), 6)
+    0.505809
+    >>> closed_form_spacing(DEFAULT.replace(potential={"c_r": 0.05}).potential) is None
+    True
+    """
+    require_section(potential, "potential")
     c_a, l_a, c_r, l_r = sym.potential_vector(potential)
     r2 = l_a * l_r * math.log(c_r * l_a / (c_a * l_r)) / (l_a - l_r)
     return math.sqrt(r2) if r2 > 0 else None
@@ -78,12 +108,37 @@ def _bracket(potential, r_max: float, n_grid: int = 4000) -> tuple[float, float]
     return float(r[i]), float(r[i + 1])
 
 
-def rootfinder_spacing(potential) -> RootResult:
-    """r* by CasADi's Newton rootfinder on the symbolic radial gradient u'(r)/r.
+def rootfinder_spacing(potential: PotentialParams) -> RootResult:
+    """r* by CasADi's Newton rootfinder on the symbolic radial gradient u'(r)/r (eq. 7).
 
     The search range is r^2 <= 700 max(l_a, l_r): beyond it both Gaussians are below e^{-700}, at
-    the edge of double-precision underflow, and u' has no sign left to change.
+    the edge of double-precision underflow, and u' has no sign left to change. Newton starts
+    in a sign-change bracket found on a grid, never from the closed form.
+
+    Parameters
+    ----------
+    potential : PotentialParams
+        The ``[potential]`` section.
+
+    Returns
+    -------
+    RootResult
+        ``status`` ``"found"`` (with ``spacing`` and the ``residual``), ``"none"`` (no sign
+        change: no equilibrium) or ``"failed"`` (Newton did not converge in the bracket).
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> r = rootfinder_spacing(DEFAULT.potential)
+    >>> r.status, round(r.spacing, 6)
+    ('found', 0.505809)
     """
+    require_section(potential, "potential")
     theta = num.theta(potential)
     r_max = math.sqrt(700.0 * max(potential.l_a, potential.l_r))
     bracket = _bracket(potential, r_max)
@@ -113,8 +168,34 @@ def rootfinder_spacing(potential) -> RootResult:
     return RootResult("found", r_star, res, "converged")
 
 
-def pair_hessian(r: float, potential) -> np.ndarray:
-    """Hessian of the pair energy u(|p|) at p = (r, 0): minus the pair-force Jacobian (eq. 7)."""
+def pair_hessian(r: float, potential: PotentialParams) -> np.ndarray:
+    """Hessian of the pair energy u(|p|) at p = (r, 0): minus the pair-force Jacobian (eq. 7).
+
+    Parameters
+    ----------
+    r : float
+        Distance of the pair, > 0.
+    potential : PotentialParams
+        The ``[potential]`` section.
+
+    Returns
+    -------
+    ndarray, shape (2, 2)
+        diag(u''(r), u'(r)/r): radial and tangential curvature.
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> H = pair_hessian(closed_form_spacing(DEFAULT.potential), DEFAULT.potential)
+    >>> H.shape, bool(H[0, 0] > 0), bool(abs(H[1, 1]) < 1e-12)  # stable radially, neutral across
+    ((2, 2), True, True)
+    """
+    require_section(potential, "potential")
     _, jac = num.pair_force_batch([[r, 0.0]], potential)
     return -jac[0]
 
@@ -182,15 +263,35 @@ def _max_force(potential) -> float:
     return float(np.max(np.abs(du)))
 
 
-def analyse_pair(potential) -> PairAnalysis:
+def analyse_pair(potential: PotentialParams) -> PairAnalysis:
     """Equilibrium spacing, Hessian and sensing of two robots (eq. 6-7, Theorem 1).
+
+    Parameters
+    ----------
+    potential : PotentialParams
+        The ``[potential]`` section (``params.potential``), ``sensing_distance`` included.
+
+    Returns
+    -------
+    PairAnalysis
+        ``exists`` / ``spacing`` from :func:`rootfinder_spacing`, checked against
+        :func:`closed_form_spacing` (``spacing_rel_error``); ``stable`` from
+        :func:`pair_hessian`; ``sensed_at_equilibrium`` is r* < s_d.
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (a whole
+        ``Params`` included: pass ``params.potential``).
 
     Examples
     --------
     >>> from cno_analysis.params import DEFAULT
-    >>> round(analyse_pair(DEFAULT.potential).spacing, 6)     # Fig. 5 parameters
-    0.505809
+    >>> a = analyse_pair(DEFAULT.potential)                   # Fig. 5 parameters
+    >>> round(a.spacing, 6), a.stable, a.sensed_at_equilibrium
+    (0.505809, True, True)
     """
+    require_section(potential, "potential")
     closed = closed_form_spacing(potential)
     root = rootfinder_spacing(potential)
     s_d = potential.sensing_distance
@@ -258,8 +359,38 @@ class Theorem1Result:
         }
 
 
-def theorem1(potential, pair: PairAnalysis | None = None) -> Theorem1Result:
-    """Evaluate Theorem 1's printed condition and the exact condition derived from u."""
+def theorem1(potential: PotentialParams, pair: PairAnalysis | None = None) -> Theorem1Result:
+    """Evaluate Theorem 1's printed condition and the exact condition derived from u.
+
+    Printed: l_a > l_r and (c_r l_a / (c_a l_r))^(l_a/l_r) > 1; derived: the pair equilibrium
+    of :func:`analyse_pair` exists and is stable (l_a > l_r and c_r l_a > c_a l_r).
+
+    Parameters
+    ----------
+    potential : PotentialParams
+        The ``[potential]`` section.
+    pair : PairAnalysis, optional
+        :func:`analyse_pair` of the same section, when the caller has it already.
+
+    Returns
+    -------
+    Theorem1Result
+        ``printed``, ``derived``, ``sensed`` (r* < s_d: the theorem ignores the cut-off).
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> theorem1(DEFAULT.potential)
+    Theorem1Result(printed=True, derived=True, sensed=True)
+    >>> theorem1(DEFAULT.replace(potential={"l_r": 2.0, "l_a": 1.0}).potential).derived
+    False
+    """
+    require_section(potential, "potential")
     c_a, l_a, c_r, l_r = sym.potential_vector(potential)
     printed = l_a > l_r and (l_a / l_r) * math.log(c_r * l_a / (c_a * l_r)) > 0
     pair = pair or analyse_pair(potential)
@@ -267,8 +398,32 @@ def theorem1(potential, pair: PairAnalysis | None = None) -> Theorem1Result:
                           sensed=pair.sensed_at_equilibrium)
 
 
-def check_section(params) -> CheckSection:
-    """The ``pair`` section of ``check`` (CONTRACT.md s. 2)."""
+def check_section(params: Params) -> CheckSection:
+    """The ``pair`` section of ``check`` (CONTRACT.md s. 2): r* two ways, its stability, its
+    sensing (eq. 6-7).
+
+    Parameters
+    ----------
+    params : Params
+        A whole parameter set; the analysis reads ``params.potential``.
+
+    Returns
+    -------
+    CheckSection
+        Key ````"pair"````: the section's JSON data and its checks (docs/interface.md s. 2).
+
+    Raises
+    ------
+    ParameterError
+        ``params`` is not a whole :class:`~cno_analysis.params.Params`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> [(c.name, c.status) for c in check_section(DEFAULT).checks]
+    [('pair.rootfinder', 'pass'), ('pair.equilibrium', 'pass'), ('pair.sensed', 'pass')]
+    """
+    params = require_params(params)
     p = analyse_pair(params.potential)
     checks = []
     if p.rootfinder_status == "failed":
@@ -306,8 +461,31 @@ def check_section(params) -> CheckSection:
     return CheckSection("pair", p.to_dict(), checks)
 
 
-def theorem1_check_section(params) -> CheckSection:
-    """The ``theorem1`` section of ``check`` (CONTRACT.md s. 2)."""
+def theorem1_check_section(params: Params) -> CheckSection:
+    """The ``theorem1`` section of ``check`` (CONTRACT.md s. 2): :func:`theorem1`.
+
+    Parameters
+    ----------
+    params : Params
+        A whole parameter set; the analysis reads ``params.potential``.
+
+    Returns
+    -------
+    CheckSection
+        Key ````"theorem1"````: the section's JSON data and its checks (docs/interface.md s. 2).
+
+    Raises
+    ------
+    ParameterError
+        ``params`` is not a whole :class:`~cno_analysis.params.Params`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> [(c.name, c.status) for c in theorem1_check_section(DEFAULT).checks]
+    [('theorem1.condition', 'pass')]
+    """
+    params = require_params(params)
     t = theorem1(params.potential)
     if t.printed != t.derived:  # proved impossible; reaching it means a numerical fault
         status, detail = INCONCLUSIVE, "printed and derived conditions disagree (numerical fault)"

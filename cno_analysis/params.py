@@ -38,6 +38,8 @@ __all__ = [
     "from_dict",
     "to_dict",
     "to_toml",
+    "require_params",
+    "require_section",
 ]
 
 INF = math.inf
@@ -443,12 +445,34 @@ _BUILDERS = {
 def from_dict(data: dict) -> Params:
     """Validate a nested mapping (as parsed from TOML) and build :class:`Params`.
 
+    Parameters
+    ----------
+    data : dict
+        ``{section: {field: value}}``; sections and fields left out keep their defaults,
+        ``obstacles`` is a list of tables.
+
+    Returns
+    -------
+    Params
+        Frozen and validated; ``from_dict(to_dict(p)) == p``.
+
     Raises
     ------
     ParameterError
         On the first field that breaks its rule (docs/interface.md s. 1): unknown section or key,
         wrong type, NaN, a value outside its range, ``l_r == l_a``, or an ``initial_state``
         whose length contradicts an explicit ``formation.n_robots``.
+    InputError
+        ``data`` is not a mapping.
+
+    Examples
+    --------
+    >>> from_dict({"potential": {"l_r": 0.2}}).potential.l_r
+    0.2
+    >>> from_dict({"potential": {"l_r": 1.0}})
+    Traceback (most recent call last):
+        ...
+    cno_analysis.errors.ParameterError: potential.l_r: must differ from potential.l_a = 1.0 (the potential degenerates), got 1.0
     """
     if not isinstance(data, dict):
         raise InputError(f"a parameter set must be a table, got {type(data).__name__}")
@@ -493,12 +517,33 @@ def parse_toml(text: str, source: str) -> dict:
 def loads(text: str, source: str = "<string>") -> Params:
     """Parse TOML text into validated :class:`Params`.
 
+    Parameters
+    ----------
+    text : str
+        A parameter file's contents; sections and fields left out keep their defaults
+        (:data:`DEFAULT`, the paper's Fig. 5 set).
+    source : str
+        Name quoted in the messages of malformed TOML.
+
+    Returns
+    -------
+    Params
+
     Raises
     ------
     InputError
         Malformed TOML (the message quotes ``source`` and the parser's location).
     ParameterError
         A field breaks its rule.
+
+    Examples
+    --------
+    >>> loads("[potential]\\nc_r = 2.0\\n").potential.c_r
+    2.0
+    >>> loads("[potential\\n", source="x.toml")          # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+        ...
+    cno_analysis.errors.InputError: x.toml: malformed TOML: ...
     """
     data = parse_toml(text, source)
     try:
@@ -511,12 +556,30 @@ def loads(text: str, source: str = "<string>") -> Params:
 def load(path: str | Path | None) -> Params:
     """Read a parameter or scenario file; ``None`` gives the embedded default (Fig. 5).
 
+    Parameters
+    ----------
+    path : str, Path or None
+        A TOML file (docs/interface.md s. 1), read as UTF-8 (a leading BOM is ignored).
+
+    Returns
+    -------
+    Params
+
     Raises
     ------
     InputError
         The file is missing, unreadable, not UTF-8 or not TOML.
     ParameterError
         A field breaks its rule.
+
+    Examples
+    --------
+    >>> load(None) is DEFAULT
+    True
+    >>> load("no/such/file.toml")
+    Traceback (most recent call last):
+        ...
+    cno_analysis.errors.InputError: no/such/file.toml: no such file
     """
     if path is None:
         return DEFAULT
@@ -545,7 +608,29 @@ def to_dict_section(obj: Any) -> Any:
 
 
 def to_dict(params: Params) -> dict:
-    """The parameter set as a nested dict; ``from_dict(to_dict(p)) == p``."""
+    """The parameter set as a nested dict; ``from_dict(to_dict(p)) == p``.
+
+    Parameters
+    ----------
+    params : Params
+
+    Returns
+    -------
+    dict
+        ``{section: {field: value}}`` with tuples as lists, ``obstacles`` a list of tables.
+
+    Raises
+    ------
+    ParameterError
+        ``params`` is not a :class:`Params`.
+
+    Examples
+    --------
+    >>> d = to_dict(DEFAULT)
+    >>> d["potential"]["l_r"], from_dict(d) == DEFAULT
+    (0.1, True)
+    """
+    params = require_params(params)
     out = {name: to_dict_section(getattr(params, name)) for name in _SECTIONS}
     if out["scenario"]["initial_state"] is None:
         del out["scenario"]["initial_state"]
@@ -574,7 +659,30 @@ def _toml_value(v: Any) -> str:
 
 
 def to_toml(params: Params) -> str:
-    """The parameter set as TOML text that :func:`loads` reads back unchanged."""
+    """The parameter set as TOML text that :func:`loads` reads back unchanged.
+
+    Parameters
+    ----------
+    params : Params
+
+    Returns
+    -------
+    str
+        Every section with every field (infinities as ``inf``).
+
+    Raises
+    ------
+    ParameterError
+        ``params`` is not a :class:`Params`.
+
+    Examples
+    --------
+    >>> text = to_toml(DEFAULT)
+    >>> text.splitlines()[:3]
+    ['[potential]', 'c_a = 1.0', 'l_a = 1.0']
+    >>> loads(text) == DEFAULT
+    True
+    """
     data = to_dict(params)
     lines: list[str] = []
     for name in _SECTIONS:
@@ -586,3 +694,87 @@ def to_toml(params: Params) -> str:
         lines.extend(f"{k} = {_toml_value(v)}" for k, v in obstacle.items())
         lines.append("")
     return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- arguments
+#
+# The argument convention of the Python API (docs/api.md, "Conventions"): a function that
+# analyses the whole controller takes the whole set as ``params``; a function that needs one
+# section takes that section under the section's name (``potential``, ``tracking``, ...).
+# Passing the other one is refused with the argument named, rather than failing later with an
+# AttributeError deep inside.
+
+
+def require_params(value: Any, name: str = "params") -> Params:
+    """``value`` if it is a whole :class:`Params`, else a :class:`ParameterError` naming ``name``.
+
+    Parameters
+    ----------
+    value : Params
+        What the caller passed.
+    name : str
+        The argument's name, quoted in the message.
+
+    Returns
+    -------
+    Params
+        ``value`` itself.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is a section or anything else but a :class:`Params`.
+
+    Examples
+    --------
+    >>> require_params(DEFAULT) is DEFAULT
+    True
+    >>> require_params(DEFAULT.potential)
+    Traceback (most recent call last):
+        ...
+    cno_analysis.errors.ParameterError: params: must be a whole parameter set (a Params: cno_analysis.params.load(path) or DEFAULT), not a section, got 'PotentialParams'
+    """
+    if isinstance(value, Params):
+        return value
+    what = "not a section" if type(value) in _SECTIONS.values() else "not a parameter section"
+    raise ParameterError(name, type(value).__name__, "must be a whole parameter set (a Params: "
+                         f"cno_analysis.params.load(path) or DEFAULT), {what}")
+
+
+def require_section(value: Any, section: str) -> Any:
+    """``value`` if it is the ``[section]`` dataclass, else a :class:`ParameterError` naming it.
+
+    Parameters
+    ----------
+    value : PotentialParams, TrackingParams, ...
+        What the caller passed as the argument named ``section``.
+    section : str
+        A section name: ``potential``, ``tracking``, ``formation``, ``reference``,
+        ``scenario``, ``leader`` or ``obstacle_avoidance``.
+
+    Returns
+    -------
+    the section dataclass
+        ``value`` itself.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is a whole :class:`Params` (the message says which attribute to pass) or
+        anything else.
+
+    Examples
+    --------
+    >>> require_section(DEFAULT.potential, "potential").l_r
+    0.1
+    >>> require_section(DEFAULT, "potential")
+    Traceback (most recent call last):
+        ...
+    cno_analysis.errors.ParameterError: potential: must be the [potential] section (a PotentialParams), e.g. params.potential, not a whole Params, got 'Params'
+    """
+    cls = _SECTIONS[section]
+    if isinstance(value, cls):
+        return value
+    whole = ", not a whole Params" if isinstance(value, Params) else ""
+    raise ParameterError(section, type(value).__name__, f"must be the [{section}] section "
+                         f"(a {cls.__name__}), e.g. params.{section}{whole}")

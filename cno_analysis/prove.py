@@ -37,6 +37,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from .progress import Progress, checked
+
 __all__ = [
     "SCHEMA",
     "HOLDS",
@@ -72,7 +74,32 @@ SCRIPT_TIMEOUT_S = 300.0
 
 
 def json_safe(obj: Any) -> Any:
-    """Plain JSON form: numpy scalars/arrays to Python, non-finite floats to strings."""
+    """Plain JSON form: numpy scalars/arrays to Python, non-finite floats to strings.
+
+    Parameters
+    ----------
+    obj : any
+        Nested dicts, lists, tuples, numbers, numpy scalars and arrays.
+
+    Returns
+    -------
+    any
+        The same structure with lists for arrays, Python numbers, ``"inf"`` / ``"-inf"`` /
+        ``"nan"`` for non-finite floats and string keys (``json.dumps(allow_nan=False)``
+        accepts it).
+
+    Raises
+    ------
+    RecursionError
+        ``obj`` nests deeper than the interpreter's recursion limit (other objects are
+        returned unchanged, for ``json.dumps`` to refuse).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> json_safe({"x": np.array([1.0, np.inf]), 2: np.float64(0.5)})
+    {'x': [1.0, 'inf'], '2': 0.5}
+    """
     try:
         import numpy as np
     except ImportError:  # pragma: no cover - numpy is a dependency
@@ -158,14 +185,61 @@ class ClaimVerdict:
                    d.get("summary", ""))
 
 
-def unavailable(claim_id: str, statement: str, reason: str, **evidence) -> ClaimVerdict:
-    """An ``inconclusive`` verdict for a claim whose analysis is missing or did not finish."""
+def unavailable(claim_id: str, statement: str, reason: str, **evidence: Any) -> ClaimVerdict:
+    """An ``inconclusive`` verdict for a claim whose analysis is missing or did not finish.
+
+    Parameters
+    ----------
+    claim_id, statement : str
+        As in :class:`ClaimVerdict`.
+    reason : str
+        Why nothing was decided (``evidence["reason"]``).
+    **evidence
+        Further numbers to keep.
+
+    Returns
+    -------
+    ClaimVerdict
+        ``verdict == "inconclusive"``.
+
+    Raises
+    ------
+    Nothing of its own (an inconclusive verdict with a reason is always valid).
+
+    Examples
+    --------
+    >>> unavailable("fig3_final_point", "(Fig. 3)", "no solver").summary
+    'inconclusive: no solver'
+    """
     return ClaimVerdict(claim_id, statement, INCONCLUSIVE, None, {"reason": reason, **evidence},
                         summary=f"inconclusive: {reason}")
 
 
 def emit(verdict: ClaimVerdict) -> None:
-    """Print ``verdict`` as the one JSON object a claim script writes on stdout."""
+    """Print ``verdict`` as the one JSON object a claim script writes on stdout.
+
+    Parameters
+    ----------
+    verdict : ClaimVerdict
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    TypeError
+        The evidence holds an object JSON cannot carry (after :func:`json_safe`).
+
+    Examples
+    --------
+    >>> emit(unavailable("x", "s", "why"))                    # doctest: +ELLIPSIS
+    {
+      "id": "x",
+      "statement": "s",
+      "verdict": "inconclusive",
+    ...
+    """
     print(json.dumps(verdict.to_dict(), indent=2, allow_nan=False))
 
 
@@ -174,7 +248,27 @@ def emit(verdict: ClaimVerdict) -> None:
 
 def proofs_dir() -> Path:
     """The ``proofs/`` directory: the source tree's in a checkout, else the copy a wheel
-    ships (:func:`cno_analysis.resources.proofs_dir`)."""
+    ships (:func:`cno_analysis.resources.proofs_dir`).
+
+    Parameters
+    ----------
+    None
+
+    Returns
+    -------
+    Path
+        A directory holding ``claims.md`` and the ``claim_<id>.py`` scripts.
+
+    Raises
+    ------
+    InputError
+        Neither exists (an install without its package data).
+
+    Examples
+    --------
+    >>> (proofs_dir() / "claims.md").is_file()
+    True
+    """
     from .resources import proofs_dir as located
 
     return located()
@@ -186,10 +280,24 @@ _ID_LINE = re.compile(r"^##+\s+`([a-z0-9_]+)`", re.MULTILINE)
 def claim_ids(directory: Path | None = None) -> list[str]:
     """Claim ids in the order ``claims.md`` lists them (headings ``## `id` ...``).
 
+    Parameters
+    ----------
+    directory : Path, optional
+        Default :func:`proofs_dir`.
+
+    Returns
+    -------
+    list of str
+
     Raises
     ------
     InputError
         There is no ``claims.md`` (a checkout or an install without ``proofs/``).
+
+    Examples
+    --------
+    >>> "theorem1" in claim_ids()
+    True
     """
     from .errors import InputError
 
@@ -203,7 +311,27 @@ def claim_ids(directory: Path | None = None) -> list[str]:
 
 
 def claim_scripts(directory: Path | None = None) -> dict[str, Path]:
-    """``{id: path}`` of every ``claim_<id>.py``, in ``claims.md`` order, then any others."""
+    """``{id: path}`` of every ``claim_<id>.py``, in ``claims.md`` order, then any others.
+
+    Parameters
+    ----------
+    directory : Path, optional
+        Default :func:`proofs_dir`.
+
+    Returns
+    -------
+    dict of str to Path
+
+    Raises
+    ------
+    InputError
+        There is no ``claims.md``.
+
+    Examples
+    --------
+    >>> claim_scripts()["theorem1"].name
+    'claim_theorem1.py'
+    """
     d = directory or proofs_dir()
     found = {p.stem[len("claim_"):]: p for p in sorted(d.glob("claim_*.py"))}
     order = [i for i in claim_ids(d) if i in found] + sorted(set(found) - set(claim_ids(d)))
@@ -228,6 +356,32 @@ def run_claim_script(path: Path, timeout: float = SCRIPT_TIMEOUT_S) -> ScriptRun
     """Run one claim script in a fresh interpreter and parse its verdict.
 
     A failure of any kind gives ``ran=False`` and an ``inconclusive`` verdict naming it.
+
+    Parameters
+    ----------
+    path : Path
+        A ``claim_<id>.py`` that prints one :class:`ClaimVerdict` as JSON (:func:`emit`).
+    timeout : float
+        Seconds before the script is stopped (then inconclusive).
+
+    Returns
+    -------
+    ScriptRun
+        ``id``, ``ran``, ``verdict``, ``wall_time_s``, ``message``.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        Only an interrupt propagates; every failure of the script is a result.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> script = Path(tempfile.mkdtemp()) / "claim_broken.py"
+    >>> _ = script.write_text("raise SystemExit(3)\\n")
+    >>> run = run_claim_script(script)
+    >>> run.ran, run.verdict.verdict, run.message                     # doctest: +ELLIPSIS
+    (False, 'inconclusive', ...)
     """
     path = Path(path)
     cid = path.stem[len("claim_"):]
@@ -279,7 +433,7 @@ class ProveResult:
 
 
 def run_all(directory: Path | None = None, *, jobs: int = 2,
-            progress: Callable[[str], None] | None = None,
+            progress: Progress | None = None,
             timeout: float = SCRIPT_TIMEOUT_S) -> ProveResult:
     """Run every claim script (``jobs`` at a time) and return the verdicts in claims.md order.
 
@@ -290,8 +444,40 @@ def run_all(directory: Path | None = None, *, jobs: int = 2,
     jobs : int
         Scripts run concurrently (each is its own process).
     progress : callable, optional
-        Called with one line per finished script.
+        Called with one line per finished script (``[3/14] theorem1: holds-under (1.2 s)``);
+        ``None`` is silent.
+    timeout : float
+        Per script, see :func:`run_claim_script`.
+
+    Returns
+    -------
+    ProveResult
+        ``runs``, ``claims``, ``all_ran``; ``to_dict()`` is the ``prove --json`` document.
+        A claim listed in ``claims.md`` without its script is ``inconclusive``.
+
+    Raises
+    ------
+    InputError
+        There is no ``claims.md``.
+    TypeError
+        ``progress`` is neither callable nor ``None``.
+
+    Examples
+    --------
+    A directory with one claim (the real one, ``proofs_dir()``, takes about a minute):
+
+    >>> import tempfile
+    >>> d = Path(tempfile.mkdtemp())
+    >>> _ = (d / "claims.md").write_text("## `demo` a claim\\n")
+    >>> _ = (d / "claim_demo.py").write_text(
+    ...     "from cno_analysis.prove import ClaimVerdict, emit\\n"
+    ...     "emit(ClaimVerdict('demo', 'a claim', 'holds', None, {'n': 1}))\\n")
+    >>> lines = []
+    >>> r = run_all(d, progress=lines.append)
+    >>> r.all_ran, [c.verdict for c in r.claims], lines[0]          # doctest: +ELLIPSIS
+    (True, ['holds'], '[1/1] demo: holds (... s)')
     """
+    progress = checked(progress)
     scripts = claim_scripts(directory)
     # a claim listed in claims.md without its script still gets a verdict: inconclusive
     listed = claim_ids(directory or proofs_dir())
@@ -318,7 +504,32 @@ def run_all(directory: Path | None = None, *, jobs: int = 2,
 
 
 def format_table(result: ProveResult) -> str:
-    """Human-readable list of verdicts: id, verdict, and the condition or summary."""
+    """Human-readable list of verdicts: id, verdict, and the condition or summary.
+
+    Parameters
+    ----------
+    result : ProveResult
+        From :func:`run_all`.
+
+    Returns
+    -------
+    str
+        What ``cno-analysis prove`` prints.
+
+    Raises
+    ------
+    Nothing of its own.
+
+    Examples
+    --------
+    >>> run = ScriptRun("x", True, unavailable("x", "s", "why"), 0.1, "")
+    >>> print(format_table(ProveResult([run])))
+    claim  verdict       why
+    -------------------------------------------------------------
+    x      inconclusive  inconclusive: why
+    <BLANKLINE>
+    0 holds, 0 holds-under, 0 refuted, 1 inconclusive
+    """
     width = max([len(r.id) for r in result.runs] + [5])
     vw = max(len(v) for v in VERDICTS)
     lines = [f"{'claim'.ljust(width)}  {'verdict'.ljust(vw)}  why", "-" * (width + vw + 44)]

@@ -38,7 +38,7 @@ def check_section(params) -> CheckSection:
     from . import step_stability
     from .simulate import simulate
 
-    r = simulate(params, progress=False)
+    r = simulate(params)
     step_stability.attach(r)
     s = r.summary
     data = {"simulated": True, "status": r.status, "message": r.message,

@@ -173,7 +173,7 @@ def test_simulation_settles_where_the_cutoff_solver_says(n):
     p = ITEM1.replace(formation={"n_robots": n},
                       scenario={"dt": 0.002, "duration": 20.0, "seed": 1,
                                 "initial_region": [-0.6, 0.6, -0.6, 0.6]})
-    sim = simulate(p, progress=False, record_every=100)
+    sim = simulate(p, record_every=100)
     P = sim.state[-1, :, :2]
     r = local.minimize_phi(P, p.potential, p.formation.alpha1)
     assert r.success and r.kind == "on-cutoff", r.message

@@ -73,7 +73,7 @@ def test_catastrophic_n50_equilibria_are_a_degenerate_family():
     from cno_analysis.formation import equilibrium as E
     from cno_analysis.simulate import simulate
     p = CATASTROPHIC.replace(formation={"n_robots": 50})
-    sim = simulate(p, progress=False)
+    sim = simulate(p)
     P = sim.state[-1, :, :2]
     phi_sim = E.phi_terms(P, p.potential, 0.5, hessian=False).value
     medians, radii, phis = [], [], []
@@ -107,7 +107,7 @@ def test_simulation_rest_point_is_a_stationary_point_of_phi():
     from cno_analysis.formation import equilibrium as E
     from cno_analysis.simulate import simulate
     p = SCALABLE.replace(formation={"n_robots": 20})
-    sim = simulate(p, progress=False)
+    sim = simulate(p)
     P = sim.state[-1, :, :2]
     t = E.phi_terms(P, p.potential, p.formation.alpha1, hessian=False)
     assert np.max(np.abs(t.gradient)) <= 1e-6 * t.force_scale

@@ -288,7 +288,7 @@ def test_write_report_restores_the_earlier_report_when_the_swap_fails(tmp_path, 
 
 @pytest.fixture(scope="module")
 def tiny_run():
-    return simulate(TINY, progress=False)
+    return simulate(TINY)
 
 
 def test_write_outputs_modes_follow_the_umask(tmp_path, tiny_run, umask027):
@@ -405,7 +405,7 @@ def test_a_new_run_replaces_an_earlier_one_whole(tmp_path, earlier_run):
     new files only (the earlier animation gone with a run that has none)."""
     out, before = earlier_run
     inode = out.stat().st_ino
-    other = simulate(TINY.replace(scenario={"seed": 7}), progress=False)
+    other = simulate(TINY.replace(scenario={"seed": 7}))
     write_outputs(other, out, animate=False)
     assert out.stat().st_ino != inode
     after = _snapshot(out)
@@ -427,8 +427,7 @@ _KILLED_WRITER = textwrap.dedent("""
         print("writing", flush=True)
         time.sleep(60)
     sim_figures.save_animation = save
-    r = simulate(params.DEFAULT.replace(formation={"n_robots": 3}, scenario={"duration": 0.05}),
-                 progress=False)
+    r = simulate(params.DEFAULT.replace(formation={"n_robots": 3}, scenario={"duration": 0.05}))
     write_outputs(r, sys.argv[1], animate=True)
 """)
 

@@ -211,7 +211,7 @@ def test_intrusions_re_measured_on_the_trajectory(claims, cid):
     cx = claims[cid].evidence["counterexample"]
     p = params.load(cx["scenario"])
     p = p.replace(scenario={"seed": cx["seed"]})
-    r = simulate(p, progress=False)
+    r = simulate(p)
     assert _inside(r.state[:, :, :2], p.obstacles).any()
 
 

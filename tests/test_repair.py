@@ -107,7 +107,7 @@ def test_fig5_with_default_free_fields_is_refused_with_the_reason():
 def test_initial_min_distance_is_the_simulators_first_sample():
     from cno_analysis.simulate import simulate
 
-    run = simulate(DEFAULT.replace(scenario={"duration": 0.02}), progress=False)
+    run = simulate(DEFAULT.replace(scenario={"duration": 0.02}))
     assert initial_min_distance(DEFAULT) == pytest.approx(float(run.min_distance_t[0]),
                                                           rel=1e-12)
 

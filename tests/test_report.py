@@ -210,7 +210,7 @@ def test_committed_h_stable_report_regenerates():
         _close(a, b, 1e-6)
     from cno_analysis import step_stability
 
-    run = simulate(p, progress=False)
+    run = simulate(p)
     step_stability.attach(run)  # as the report does
     a = _numbers(run.summary)
     b = _numbers(committed["report"]["sections"]["scenario"]["data"]["summary"])

@@ -29,7 +29,7 @@ def test_fig5_transient_collisions_fail_the_gate_and_match_the_trajectory():
     assert [c.status for c in sec.checks] == [FAIL]
     # every step is recorded at N = 20, so brute force over the frames sees what the
     # simulator's metrics saw
-    r = simulate(params.DEFAULT, progress=False)
+    r = simulate(params.DEFAULT)
     assert r.state.shape[0] == r.summary["steps"] + 1
     pairs = _colliding_pairs(r.state, 2 * params.DEFAULT.formation.robot_radius)
     assert sec.data["collisions"] == len(pairs) == 8

@@ -15,6 +15,7 @@ import pytest
 
 from cno_analysis.errors import InputError, ParameterError, SimulationError
 from cno_analysis.params import DEFAULT, load
+from cno_analysis.progress import TerminalLines, Update
 from cno_analysis.simulate import metrics, simulate, write_outputs
 from cno_analysis.simulate import compiled
 from cno_analysis.simulate import tolerances as tol
@@ -27,9 +28,9 @@ SHORT = DEFAULT.replace(scenario={"duration": 1.0, "dt": 0.01})
 
 
 def test_same_seed_same_run_other_seed_other_run():
-    a = simulate(SHORT, progress=False)
-    b = simulate(SHORT, progress=False)
-    c = simulate(SHORT.replace(scenario={"seed": 1}), progress=False)
+    a = simulate(SHORT)
+    b = simulate(SHORT)
+    c = simulate(SHORT.replace(scenario={"seed": 1}))
     assert np.array_equal(a.state, b.state) and np.array_equal(a.desired, b.desired)
     assert not np.allclose(a.state[0], c.state[0])
 
@@ -37,7 +38,7 @@ def test_same_seed_same_run_other_seed_other_run():
 def test_initial_state_follows_the_region_and_heading_rule():
     p = DEFAULT.replace(formation={"n_robots": 500},
                         scenario={"duration": 0.01, "initial_region": [1.0, 2.0, -3.0, -2.5]})
-    q0 = simulate(p, progress=False).state[0]
+    q0 = simulate(p).state[0]
     assert np.all((q0[:, 0] >= 1.0) & (q0[:, 0] <= 2.0))
     assert np.all((q0[:, 1] >= -3.0) & (q0[:, 1] <= -2.5))
     assert np.all((q0[:, 2] > -math.pi) & (q0[:, 2] <= math.pi))
@@ -47,7 +48,7 @@ def test_divergence_stops_with_step_and_robot_and_keeps_the_run():
     def ref(t):
         bad = math.nan if t > 0.305 else 0.0
         return np.array([bad, 0.0]), np.zeros(2)
-    r = simulate(SHORT, reference=ref, progress=False)
+    r = simulate(SHORT, reference=ref)
     assert r.status == "diverged" and not r.success
     assert r.failed_step == 31 and r.failed_robot == 0
     assert "step 31" in r.message and "robot 0" in r.message
@@ -58,7 +59,7 @@ def test_divergence_stops_with_step_and_robot_and_keeps_the_run():
 
 def test_reference_callable_with_wrong_shape_is_an_input_error():
     with pytest.raises(InputError, match="reference"):
-        simulate(SHORT, reference=lambda t: (np.zeros(3), np.zeros(2)), progress=False)
+        simulate(SHORT, reference=lambda t: (np.zeros(3), np.zeros(2)))
 
 
 @pytest.mark.parametrize("kwargs,match", [({"backend": "gpu"}, "backend"),
@@ -67,7 +68,7 @@ def test_reference_callable_with_wrong_shape_is_an_input_error():
                                           ({"threads": 0}, "threads")])
 def test_bad_options_are_input_errors(kwargs, match):
     with pytest.raises(InputError, match=match):
-        simulate(SHORT, progress=False, **kwargs)
+        simulate(SHORT, **kwargs)
 
 
 def test_missing_compiler_is_a_clear_error(monkeypatch):
@@ -80,19 +81,19 @@ def test_all_pairs_for_too_many_robots_is_refused():
     p = DEFAULT.replace(potential={"sensing_distance": math.inf}, formation={"n_robots": 4000},
                         scenario={"duration": 0.01})
     with pytest.raises(ParameterError, match="sensing_distance"):
-        simulate(p, progress=False)
+        simulate(p)
 
 
 def test_sample_period_must_be_a_multiple_of_dt():
     with pytest.raises(ParameterError, match="sample_period"):
-        simulate(SHORT.replace(tracking={"sample_period": 0.015}), progress=False)
+        simulate(SHORT.replace(tracking={"sample_period": 0.015}))
 
 
 def test_zero_order_hold_keeps_commands_constant_between_samples():
     """Under ZOH with period 5 dt, each robot turns by the same angle in every step of a hold
     interval (w constant) and moves the same arc length (v constant)."""
     p = SHORT.replace(tracking={"sample_period": 0.05})
-    r = simulate(p, progress=False, record_every=1)
+    r = simulate(p, record_every=1)
     dphi = np.diff(r.state[:, :, 2], axis=0)
     ds = np.hypot(*np.diff(r.state[:, :, :2], axis=0).transpose(2, 0, 1))
     for start in range(0, 100, 5):
@@ -105,7 +106,7 @@ def test_zero_order_hold_keeps_commands_constant_between_samples():
 
 def test_speed_and_turn_rate_saturation():
     p = SHORT.replace(tracking={"v_max": 0.3, "w_max": 1.0})
-    r = simulate(p, progress=False)
+    r = simulate(p)
     step = np.hypot(*np.diff(r.state[:, :, :2], axis=0).transpose(2, 0, 1))
     turn = np.abs(np.diff(r.state[:, :, 2], axis=0))
     dt = p.scenario.dt
@@ -115,8 +116,8 @@ def test_speed_and_turn_rate_saturation():
 
 
 def test_record_every_subsamples_frames_but_not_metrics():
-    a = simulate(SHORT, progress=False)
-    b = simulate(SHORT, progress=False, record_every=7)
+    a = simulate(SHORT)
+    b = simulate(SHORT, record_every=7)
     assert np.array_equal(b.state, a.state[list(range(0, 100, 7)) + [100]])
     assert a.summary["min_distance"] == b.summary["min_distance"]
     assert len(b.sample_t) == len(a.sample_t) == 101
@@ -124,7 +125,7 @@ def test_record_every_subsamples_frames_but_not_metrics():
 
 def test_metrics_against_recorded_frames():
     """summary.json numbers recomputed from the trajectory with all pairs."""
-    r = simulate(SHORT, progress=False)
+    r = simulate(SHORT)
     P = r.state[..., :2]
     i, j = np.triu_indices(P.shape[1], k=1)
     dist = np.linalg.norm(P[:, i] - P[:, j], axis=-1)
@@ -150,7 +151,7 @@ OBSTACLE_RUN = DEFAULT.replace(
 
 
 def test_intrusions_are_counted_sample_by_sample():
-    r = simulate(OBSTACLE_RUN, progress=False)  # alpha2 = 0: the robots ignore the obstacles
+    r = simulate(OBSTACLE_RUN)  # alpha2 = 0: the robots ignore the obstacles
     P = r.state[..., :2]
     inside_circle = np.linalg.norm(P - np.array([1.0, 0.0]), axis=-1) < 0.4
     inside_rect = (P[..., 0] > 2.5) & (P[..., 0] < 3.0) & (P[..., 1] > -1.0) & (P[..., 1] < 1.0)
@@ -162,15 +163,15 @@ def test_obstacle_term_switches_only_near_obstacles():
     far = OBSTACLE_RUN.replace(formation={"alpha2": 2.0},
                                obstacles=[{"type": "circle", "center": [1.0, 30.0],
                                            "radius": 0.4}])
-    a = simulate(far, progress=False)
-    b = simulate(far.replace(obstacles=[]), progress=False)
+    a = simulate(far)
+    b = simulate(far.replace(obstacles=[]))
     assert a.encounters == 0 and np.array_equal(a.state, b.state)
     near = OBSTACLE_RUN.replace(formation={"alpha2": 2.0})
-    c = simulate(near, progress=False)
-    d = simulate(near.replace(obstacle_avoidance={"mode": "literal"}), progress=False)
+    c = simulate(near)
+    d = simulate(near.replace(obstacle_avoidance={"mode": "literal"}))
     assert c.encounters > 0 and not np.allclose(c.state, b.state)
     assert not np.allclose(c.state[-1], d.state[-1])
-    again = simulate(near, progress=False)
+    again = simulate(near)
     assert np.array_equal(c.state, again.state)  # the angles come from the seeded generator
 
 
@@ -183,7 +184,7 @@ def test_obstacle_distance_geometry():
 
 def test_write_outputs(tmp_path):
     # 0.2 s = 21 frames: the GIF costs ~0.1 s per frame to render
-    r = simulate(OBSTACLE_RUN.replace(scenario={"duration": 0.2}), progress=False)
+    r = simulate(OBSTACLE_RUN.replace(scenario={"duration": 0.2}))
     files = write_outputs(r, tmp_path / "out", animate=True)
     names = sorted(f.name for f in files)
     assert names == sorted(["trajectory.npz", "summary.json", "trajectories.png", "spacing.png",
@@ -206,7 +207,7 @@ def test_write_outputs_refuses_a_file_as_directory(tmp_path):
     f = tmp_path / "x"
     f.write_text("")
     with pytest.raises(InputError, match="not a directory"):
-        write_outputs(simulate(SHORT, progress=False), f)
+        write_outputs(simulate(SHORT), f)
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
@@ -215,13 +216,13 @@ def test_example_scenarios_run(path):
     text = path.read_text()
     header = text.split("\n\n")[0]
     assert header.startswith("#") and "why" in header  # says what it reproduces and why
-    r = simulate(p, progress=False)
+    r = simulate(p)
     assert r.status == "ok"
     assert r.summary["steps"] == round(p.scenario.duration / p.scenario.dt)
 
 
 def test_fig5_flocks_at_the_origin():
-    r = simulate(load(ROOT / "examples" / "fig5_flocking.toml"), progress=False)
+    r = simulate(load(ROOT / "examples" / "fig5_flocking.toml"))
     centroid = r.state[-1, :, :2].mean(axis=0)
     spread0 = np.linalg.norm(r.state[0, :, :2] - r.state[0, :, :2].mean(axis=0), axis=1).max()
     spread = np.linalg.norm(r.state[-1, :, :2] - centroid, axis=1).max()
@@ -232,7 +233,8 @@ def test_fig5_flocks_at_the_origin():
 def test_simulate_package_imports_only_the_model_of_the_toolkit():
     """The witness must not run the code it tests: no import of the analyses (certify,
     formation, closed_loop, tracking, the step-size diagnostic) from cno_analysis/simulate/."""
-    allowed = {"errors", "params", "model", "outdir", "interrupt", "report"}
+    # progress: the one-kind-of-argument convention (cno_analysis/progress.py), no numerics
+    allowed = {"errors", "params", "model", "outdir", "interrupt", "report", "progress"}
     for f in (ROOT / "cno_analysis" / "simulate").glob("*.py"):
         tree = ast.parse(f.read_text())
         for node in ast.walk(tree):
@@ -251,13 +253,27 @@ def test_simulate_package_imports_only_the_model_of_the_toolkit():
 
 
 def test_progress_bar_goes_to_stderr_only_when_asked(capsys):
-    simulate(SHORT, progress=True)
+    simulate(SHORT, progress=TerminalLines())
     err = capsys.readouterr().err
     assert "simulate [" in err and "100.0%" in err and "(100/100 steps)" in err
-    simulate(SHORT, progress=False)
+    simulate(SHORT)   # None (the default) is silent
     assert capsys.readouterr().err == ""
-    simulate(SHORT)  # None: stderr is not a terminal under pytest, so no bar
+    lines = []
+    simulate(SHORT, progress=lines.append)   # any callable taking a string
+    assert all(isinstance(u, Update) for u in lines) and "(0/100 steps)" in lines[0]
+    assert [u.final for u in lines].count(True) == 1 and lines[-1].final
+    assert "(100/100 steps)" in lines[-1] and "done" in lines[-1]
+
+
+def test_the_old_progress_flag_still_works_with_a_deprecation_warning(capsys):
+    with pytest.warns(DeprecationWarning, match="progress=True"):
+        simulate(SHORT, progress=True)
+    assert "(100/100 steps)" in capsys.readouterr().err
+    with pytest.warns(DeprecationWarning, match="progress=False"):
+        simulate(SHORT, progress=False)
     assert capsys.readouterr().err == ""
+    with pytest.raises(TypeError, match="`progress` must be a callable"):
+        simulate(SHORT, progress="yes")
 
 
 @pytest.mark.parametrize("mode", ["direction", "literal"])
@@ -265,8 +281,8 @@ def test_whole_run_compiled_matches_casadi_backend_through_encounters(mode):
     p = OBSTACLE_RUN.replace(formation={"alpha2": 2.0}, leader={"enabled": True},
                              obstacle_avoidance={"mode": mode},
                              scenario={"duration": 3.5})
-    a = simulate(p, progress=False)
-    b = simulate(p, backend="casadi", progress=False)
+    a = simulate(p)
+    b = simulate(p, backend="casadi")
     assert a.encounters > 0 and a.encounters == b.encounters
     assert np.max(np.abs(a.state - b.state)) < tol.WHOLE_RUN_BACKENDS
     assert a.summary["obstacle_intrusions"] == b.summary["obstacle_intrusions"]
@@ -286,9 +302,9 @@ def test_spatial_reordering_of_large_swarms_is_invisible(monkeypatch, leader):
     q0 = engine.initial_state(p, np.random.default_rng(np.random.SeedSequence(0).spawn(2)[0]))
     order = engine.spatial_order(q0[:, :2], 2.0, leader)
     assert sorted(order) == list(range(n)) and (not leader or order[0] == 0)
-    a = simulate(p, progress=False)
+    a = simulate(p)
     monkeypatch.setattr(tol, "REORDER_MIN_N", 10 ** 9)
-    b = simulate(p, progress=False)
+    b = simulate(p)
     assert np.array_equal(a.state[0], q0) and np.array_equal(b.state[0], q0)
     assert np.max(np.abs(a.state - b.state)) < tol.WHOLE_RUN_BACKENDS
     assert a.summary["collisions"] == b.summary["collisions"]
@@ -316,16 +332,16 @@ def test_a_run_loads_none_of_the_analyses():
     code = ("import sys\n"
             "from cno_analysis.params import DEFAULT\n"
             "from cno_analysis.simulate import simulate\n"
-            "simulate(DEFAULT.replace(scenario={'duration': 0.05}), progress=False)\n"
+            "simulate(DEFAULT.replace(scenario={'duration': 0.05}))\n"
             "print(' '.join(sorted(m for m in sys.modules if m.startswith('cno_analysis'))))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
     loaded = {m.split(".")[1] for m in out if "." in m}
-    assert loaded <= {"simulate", "model", "errors", "params", "outdir", "status"}, loaded
+    assert loaded <= {"simulate", "model", "errors", "params", "outdir", "status", "progress"}, loaded
 
 
 def test_progress_line_starts_before_the_first_step_and_shows_rate_and_eta(capsys):
-    simulate(SHORT, progress=True)
+    simulate(SHORT, progress=TerminalLines())
     err = capsys.readouterr().err
     first = err.split("\r")[1]
     assert "  0.0% (0/100 steps)" in first  # drawn before any step is taken
@@ -339,8 +355,7 @@ def test_progress_line_shows_an_eta_while_running():
     import io
 
     from cno_analysis.simulate.progress import ProgressBar, format_duration
-    buf = io.StringIO()
-    bar = ProgressBar(100, 10, enabled=True, stream=buf)
+    bar = ProgressBar(100, 10, progress=io.StringIO().write)
     line = bar.line(25, bar.t0 + 5.0)  # 25 steps in 5 s: 75 left at 5 steps/s
     assert "ETA 0:15" in line and "5 steps/s (50 robot-steps/s)" in line and "0:05 elapsed" in line
     assert format_duration(3725) == "1:02:05" and format_duration(float("nan")) == "?"
@@ -361,7 +376,7 @@ def test_progress_line_is_closed_before_an_error_propagates(capsys, monkeypatch)
         return real(self, *a)
     monkeypatch.setattr(backends.CompiledBackend, "rk4", failing)
     with pytest.raises(KeyboardInterrupt):
-        simulate(SHORT, progress=True)
+        simulate(SHORT, progress=TerminalLines())
     err = capsys.readouterr().err
     assert err.startswith("\rsimulate [") and err.endswith("\n") and err.count("\n") == 1
 

@@ -26,7 +26,7 @@ MOVING = params.DEFAULT.replace(
 
 
 def _run(p, dt, duration):
-    r = simulate(p.replace(scenario={"dt": dt, "duration": duration}), progress=False)
+    r = simulate(p.replace(scenario={"dt": dt, "duration": duration}))
     ss.attach(r)
     return r
 
@@ -149,7 +149,7 @@ def test_large_swarm_bound_shortcut_is_safe_and_exact_when_it_matters(monkeypatc
 def test_the_simulator_alone_leaves_the_diagnostic_to_attach():
     """simulate() reports no step_stability (it does not run the analyses' code); attach() adds
     it once, its warnings first, and charges its time to output_time_s and wall_time_s."""
-    r = simulate(params.DEFAULT.replace(scenario={"dt": 0.03, "duration": 0.31}), progress=False)
+    r = simulate(params.DEFAULT.replace(scenario={"dt": 0.03, "duration": 0.31}))
     assert r.summary["step_stability"] is None
     assert len(r.warnings) == 1 and "whole number of steps" in r.warnings[0]
     before = dict(r.summary)

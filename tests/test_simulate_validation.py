@@ -37,7 +37,7 @@ def one_robot(**sections):
 @pytest.mark.parametrize("velocity", [(1.0, 0.0), (0.6, -0.8), (2.0, 1.5)])
 def test_line_steady_rho_is_v_over_gamma(velocity):
     p = one_robot(reference={"type": "line", "position": [0.0, 0.0], "velocity": list(velocity)})
-    r = simulate(p, progress=False)
+    r = simulate(p)
     assert r.status == "ok"
     V = math.hypot(*velocity)
     want = V / p.tracking.gamma
@@ -49,7 +49,7 @@ def test_line_steady_rho_is_v_over_gamma(velocity):
 def test_circle_steady_rho(radius, omega):
     p = one_robot(reference={"type": "circle", "center": [0.0, 0.0], "radius": radius,
                              "omega": omega})
-    r = simulate(p, progress=False)
+    r = simulate(p)
     want = radius * abs(omega) / math.hypot(p.tracking.gamma, omega)
     assert abs(rho_of(r)[-1, 0] - want) / want < tol.STEADY_RHO_REL
 
@@ -57,7 +57,7 @@ def test_circle_steady_rho(radius, omega):
 def test_exact_feedforward_heading_error_decays_exponentially():
     p = one_robot(reference={"type": "line", "position": [1.0, 1.0], "velocity": [0.4, 0.1]},
                   scenario={"initial_state": [[-1.0, 0.0, -1.0]], "duration": 2.0, "dt": 1e-3})
-    r = simulate(p, progress=False)
+    r = simulate(p)
     gains = [p.tracking.k, p.tracking.gamma]
     dphi = np.array([float(sym.tracking_law()(r.state[i, 0], r.desired[i, 0], [0, 0], gains,
                                               1)[3]) for i in range(len(r.t))])
@@ -71,7 +71,7 @@ def test_without_feedforward_the_decay_is_not_exponential():
     p = one_robot(reference={"type": "line", "position": [1.0, 1.0], "velocity": [0.4, 0.1]},
                   scenario={"initial_state": [[-1.0, 0.0, -1.0]], "duration": 2.0, "dt": 1e-3},
                   tracking={"feedforward": "none"})
-    r = simulate(p, progress=False)
+    r = simulate(p)
     gains = [p.tracking.k, p.tracking.gamma]
     dphi = np.array([float(sym.tracking_law()(r.state[i, 0], r.desired[i, 0], [0, 0], gains,
                                               1)[3]) for i in range(len(r.t))])
@@ -96,7 +96,7 @@ def test_rk4_is_fourth_order():
     # The run passes within rho ~ 0.04 of a desired point, where d(phi_d)/dt ~ V/rho is fast;
     # the asymptotic regime starts below dt ~ 1e-3 (measured ratios 23, 19, 17.7, ... -> 16).
     dts = (0.001, 0.0005, 0.00025)
-    final = [simulate(formation_run(dt=dt), progress=False).state[-1] for dt in dts]
+    final = [simulate(formation_run(dt=dt)).state[-1] for dt in dts]
     e1 = np.max(np.abs(final[0] - final[1]))
     e2 = np.max(np.abs(final[1] - final[2]))
     lo, hi = tol.RK4_ORDER_RATIO_RANGE
@@ -105,8 +105,8 @@ def test_rk4_is_fourth_order():
 
 def test_rk4_agrees_with_solve_ivp():
     p = formation_run(dt=0.00025)
-    a = simulate(p, progress=False)
-    b = simulate(p, integrator="solve_ivp", progress=False)
+    a = simulate(p)
+    b = simulate(p, integrator="solve_ivp")
     assert a.state.shape == b.state.shape
     assert np.max(np.abs(a.state - b.state)) < tol.RK4_VS_SOLVE_IVP
     assert np.max(np.abs(a.desired - b.desired)) < tol.RK4_VS_SOLVE_IVP
@@ -130,10 +130,10 @@ def test_translation_invariance():
     shift = np.array([3.0, -7.0])
     line = lambda t: (np.array([0.3 * t, 0.1 * t]), np.array([0.3, 0.1]))  # noqa: E731
     moved_line = lambda t: (line(t)[0] + shift, line(t)[1])  # noqa: E731
-    a = simulate(_static_formation(q.tolist()), reference=line, progress=False)
+    a = simulate(_static_formation(q.tolist()), reference=line)
     moved = q.copy()
     moved[:, :2] += shift
-    b = simulate(_static_formation(moved.tolist()), reference=moved_line, progress=False)
+    b = simulate(_static_formation(moved.tolist()), reference=moved_line)
     assert np.max(np.abs(b.state[..., :2] - shift - a.state[..., :2])) < tol.INVARIANCE_ABS
     assert np.max(np.abs(b.state[..., 2] - a.state[..., 2])) < tol.INVARIANCE_ABS
 
@@ -144,11 +144,11 @@ def test_rotation_invariance():
     R = np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
     line = lambda t: (np.array([0.3 * t, 0.1 * t]), np.array([0.3, 0.1]))  # noqa: E731
     line_rot = lambda t: (R @ line(t)[0], R @ line(t)[1])  # noqa: E731
-    a = simulate(_static_formation(q.tolist()), reference=line, progress=False)
+    a = simulate(_static_formation(q.tolist()), reference=line)
     rq = q.copy()
     rq[:, :2] = q[:, :2] @ R.T
     rq[:, 2] += ang
-    b = simulate(_static_formation(rq.tolist()), reference=line_rot, progress=False)
+    b = simulate(_static_formation(rq.tolist()), reference=line_rot)
     assert np.max(np.abs(b.state[..., :2] - a.state[..., :2] @ R.T)) < tol.INVARIANCE_ABS
     assert np.max(np.abs(b.state[..., 2] - ang - a.state[..., 2])) < tol.INVARIANCE_ABS
 
@@ -157,8 +157,8 @@ def test_permutation_permutes_the_result():
     q = _init(12, seed=12)
     perm = np.random.default_rng(13).permutation(12)
     line = lambda t: (np.array([0.3 * t, 0.1 * t]), np.array([0.3, 0.1]))  # noqa: E731
-    a = simulate(_static_formation(q.tolist()), reference=line, progress=False)
-    b = simulate(_static_formation(q[perm].tolist()), reference=line, progress=False)
+    a = simulate(_static_formation(q.tolist()), reference=line)
+    b = simulate(_static_formation(q[perm].tolist()), reference=line)
     assert np.max(np.abs(b.state - a.state[:, perm])) < tol.INVARIANCE_ABS
     assert a.summary["min_distance"] == pytest.approx(b.summary["min_distance"], abs=1e-12)
 
@@ -175,7 +175,7 @@ def test_two_robots_settle_at_the_eq10_spacing(alpha1):
     p = DEFAULT.replace(formation={"alpha1": alpha1},
                         scenario={"initial_state": [[-0.6, 0.1, 0.5], [0.7, -0.2, 2.5]],
                                   "duration": 20.0, "dt": 0.01})
-    r = simulate(p, progress=False)
+    r = simulate(p)
     s = float(np.hypot(*(r.state[-1, 0, :2] - r.state[-1, 1, :2])))
     assert abs(s - pair_spacing_root(p.potential, alpha1)) < tol.PAIR_SPACING_ABS
     # the pair's midpoint is the reference point (forces are equal and opposite)

@@ -194,25 +194,29 @@ def test_cli_runs_a_sweep_and_refuses_to_overwrite_without_resume(tmp_path, caps
 def test_progress_line_shows_rate_and_eta_on_a_terminal_only():
     import io
 
+    from cno_analysis.progress import TerminalLines, Update
     from cno_analysis.sweep.runner import ProgressLine
 
     class Tty(io.StringIO):
         def isatty(self):
             return True
 
-    quiet = io.StringIO()   # not a terminal: nothing at all
-    line = ProgressLine(10, stream=quiet)
+    line = ProgressLine(10, None)   # no progress callable: nothing at all, no error
     line.update(5, force=True)
     line.close()
-    assert quiet.getvalue() == ""
     tty = Tty()
-    line = ProgressLine(10, stream=tty)
+    sent = []
+    show = TerminalLines(tty)
+    line = ProgressLine(10, lambda m: (sent.append(m), show(m)))
     line.start -= 2.0   # as if two seconds had passed: 5 points in 2 s
     line.update(5, force=True)
     text = tty.getvalue()
     assert "5/10 points" in text and "points/s" in text and "ETA" in text
     rate = float(text.split("points, ")[1].split(" points/s")[0])
     assert 2.0 <= rate <= 2.5   # 5 / (2 s + the time since start), start moved by 2 s
+    line.close()   # the last update again, final: the terminal line ends
+    assert [type(m) for m in sent] == [Update, Update] and sent[1].final and sent[0] == sent[1]
+    assert tty.getvalue().endswith("\n") and tty.getvalue().count("\n") == 1
     eta = float(text.split("ETA ")[1].split(" s")[0])
     assert eta == pytest.approx(5 / rate, abs=1.0)
 

@@ -41,7 +41,7 @@ def test_small_gain_holds_and_bounds_the_simulated_formation():
     params = line_scenario(n_robots=2, alpha1=0.02)
     sg = coupled.small_gain(params, 1 / params.tracking.gamma)
     assert sg.holds and sg.loop_gain == pytest.approx(2 * 0.02 * 18.0 * 1, rel=1e-9)
-    res = simulate(params, progress=False)
+    res = simulate(params)
     assert res.status == "ok"
     assert tail_rho(res, 14.0).max() <= sg.d * (1 + TRACKING_BOUND_RTOL)
 
@@ -52,11 +52,11 @@ def test_violating_the_small_gain_condition():
     # W/gamma; alpha1 = 10 really misbehaves, the errors grow far past the single-robot bound.
     default = line_scenario(n_robots=20)
     assert not coupled.small_gain(default, 0.2).holds
-    ok = tail_rho(simulate(default, progress=False), 14.0)
+    ok = tail_rho(simulate(default), 14.0)
     assert ok.max() == pytest.approx(1.0 / 5.0, rel=1e-3)
     wild = line_scenario(n_robots=5, alpha1=10.0)
     assert not coupled.small_gain(wild, 0.2).holds
-    bad = tail_rho(simulate(wild, progress=False), 14.0)
+    bad = tail_rho(simulate(wild), 14.0)
     assert bad.max() > 10 * (1.0 / 5.0)
 
 
@@ -64,7 +64,7 @@ def test_horizon_bound_for_the_fig4_chirp():
     T = 8.0
     params = DEFAULT.replace(formation={"n_robots": 1}, reference={"type": "chirp"},
                              scenario={"duration": T, "initial_state": [[-0.5, 0.4, 1.0]]})
-    res = simulate(params, progress=False)
+    res = simulate(params)
     assert res.status == "ok"
     rho = np.linalg.norm(res.desired[:, 0] - res.state[:, 0, :2], axis=1)
     t = res.t

@@ -27,7 +27,7 @@ def rho_of(res):
 
 @pytest.mark.parametrize("ff", ["exact", "none"])
 def test_simulator_line_matches_V_over_gamma(ff):
-    res = simulate(single(ff, {"type": "line", "velocity": [0.6, -0.8]}), progress=False)
+    res = simulate(single(ff, {"type": "line", "velocity": [0.6, -0.8]}))
     assert res.status == "ok"
     assert rho_of(res)[-1] == pytest.approx(bounds.line_steady_error(1.0, 5.0),
                                             rel=SIMULATOR_RTOL)
@@ -37,7 +37,7 @@ def test_simulator_line_matches_V_over_gamma(ff):
 def test_simulator_circle_matches_closed_form(ff, omega):
     R = 1.0 / omega   # speed 1
     res = simulate(single(ff, {"type": "circle", "radius": R, "omega": omega},
-                          duration=15.0, q0=(R, -0.3, 1.5)), progress=False)
+                          duration=15.0, q0=(R, -0.3, 1.5)))
     cf = bounds.circle_steady_state(1.0, omega, 5.0, 5.0, ff == "exact")
     assert rho_of(res)[-1] == pytest.approx(cf.rho, rel=SIMULATOR_RTOL)
 
@@ -54,7 +54,7 @@ def test_adversary_replayed_in_the_simulator_stays_below_the_certificate():
 
     params = single("none", {"type": "static"}, duration=10.0, q0=(0.0, 0.0, 0.0))
     params = params.replace(scenario={"dt": 0.005})
-    res = simulate(params, reference=ref, progress=False)
+    res = simulate(params, reference=ref)
     assert res.status == "ok"
     sim = rho_of(res)
     mine = np.interp(res.t, run.t, run.rho)
@@ -94,7 +94,7 @@ def test_helper_refuses_a_formation_without_small_gain():
 
 def test_fig4_chirp_error_against_d_of_T():
     T = 10.0
-    res = simulate(single("exact", {"type": "chirp"}, duration=T), progress=False)
+    res = simulate(single("exact", {"type": "chirp"}, duration=T))
     rho = rho_of(res)
     from cno_analysis.tracking.coupled import horizon_bound
     dT = horizon_bound(T, 5.0)
@@ -117,7 +117,7 @@ def test_simulator_sampled_data_confirms_the_largest_stable_period(ff, h_star):
     for h in (round(0.9 * h_star, 2), round(1.1 * h_star, 2)):
         p = single(ff, {"type": "line", "velocity": [1.0, 0.0]}, duration=20.0,
                    q0=(-0.21, 0.01, 0.02)).replace(tracking={"sample_period": h})
-        res = simulate(p, progress=False)
+        res = simulate(p)
         # the simulator records the held P_d in sampled mode; use the true P_r (= P_d, N = 1)
         rho = np.linalg.norm(res.reference - res.state[:, 0, :2], axis=1)[res.t > 15]
         out.append(np.ptp(rho) + abs(rho.mean() - 0.2))

@@ -14,6 +14,9 @@ A solve that does not reach its residual tolerance makes its check ``inconclusiv
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
+from ..params import Params, require_params
 from ..status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 from . import equilibrium as eqm
 from . import scalability as scl
@@ -91,8 +94,38 @@ def _reference(params):
     return tuple(params.reference.position)
 
 
-def formation_section(params, eq: eqm.Equilibrium | None = None) -> CheckSection:
-    """The ``formation`` section: spacing, stability and safe separation at ``n_robots``."""
+def formation_section(params: Params, eq: eqm.Equilibrium | None = None) -> CheckSection:
+    """The ``formation`` section: spacing, stability and safe separation at ``n_robots``.
+
+    The rest formation of (eq. 10) with the fixed reference ``reference.position``
+    (:func:`~.equilibrium.solve_equilibrium` within a 2.5 s budget), classified by its Hessian.
+
+    Parameters
+    ----------
+    params : Params
+        A whole parameter set (``potential``, ``formation``, ``reference``, ``scenario.seed``).
+    eq : Equilibrium, optional
+        The equilibrium when the caller has solved it already.
+
+    Returns
+    -------
+    CheckSection
+        Key ``"formation"``; checks ``formation.equilibrium`` and ``formation.safe_separation``
+        (min spacing >= 2 robot_radius).
+
+    Raises
+    ------
+    ParameterError
+        ``params`` is not a whole :class:`~cno_analysis.params.Params`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> s = formation_section(DEFAULT.replace(formation={"n_robots": 3}))
+    >>> [(c.name, c.status) for c in s.checks]
+    [('formation.equilibrium', 'pass'), ('formation.safe_separation', 'pass')]
+    """
+    params = require_params(params)
     f = params.formation
     pot = params.potential
     n = f.n_robots
@@ -195,8 +228,35 @@ def formation_section(params, eq: eqm.Equilibrium | None = None) -> CheckSection
     return CheckSection("formation", data, checks)
 
 
-def scalability_section(params, ns=CHECK_NS) -> CheckSection:
-    """The ``scalability`` section: H-stability verdict and a spacing-vs-N curve."""
+def scalability_section(params: Params, ns: Sequence[int] = CHECK_NS) -> CheckSection:
+    """The ``scalability`` section: H-stability verdict and a spacing-vs-N curve.
+
+    Parameters
+    ----------
+    params : Params
+        A whole parameter set.
+    ns : sequence of int
+        Robot counts of the curve (``formation.n_robots`` is added when <= 200).
+
+    Returns
+    -------
+    CheckSection
+        Key ``"scalability"``; ``scalability.h_stability`` (:func:`~.scalability.h_stability`)
+        and, if an N did not converge, ``scalability.curve`` (inconclusive).
+
+    Raises
+    ------
+    ParameterError
+        ``params`` is not a whole :class:`~cno_analysis.params.Params`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> s = scalability_section(DEFAULT.replace(formation={"n_robots": 3}), ns=(2, 3))
+    >>> s.data["verdict"], [(c.name, c.status) for c in s.checks]  # Fig. 5: c_r l_r < c_a l_a
+    ('catastrophic', [('scalability.h_stability', 'fail')])
+    """
+    params = require_params(params)
     f = params.formation
     h = scl.h_stability(params.potential)
     n_list = sorted(set(ns) | {f.n_robots}) if f.n_robots <= 200 else list(ns)
@@ -239,6 +299,29 @@ def scalability_section(params, ns=CHECK_NS) -> CheckSection:
     return CheckSection("scalability", data, checks)
 
 
-def check_section(params) -> list[CheckSection]:
-    """Both sections (``check`` runs them as two providers, see cno_analysis/check.py)."""
+def check_section(params: Params) -> list[CheckSection]:
+    """Both sections (``check`` runs them as two providers, see cno_analysis/check.py).
+
+    Parameters
+    ----------
+    params : Params
+        A whole parameter set.
+
+    Returns
+    -------
+    list of CheckSection
+        :func:`formation_section` and :func:`scalability_section`.
+
+    Raises
+    ------
+    ParameterError
+        ``params`` is not a whole :class:`~cno_analysis.params.Params`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> [s.key for s in check_section(DEFAULT.replace(formation={"n_robots": 3}))]
+    ['formation', 'scalability']
+    """
+    params = require_params(params)
     return [formation_section(params), scalability_section(params)]

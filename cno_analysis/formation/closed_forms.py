@@ -38,6 +38,8 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
+from ..params import PotentialParams, require_section
+
 __all__ = ["A", "dA", "n2_spacing", "n3_spacing", "ring_spacing", "pair_spacing_limit",
            "square_stationarity", "n2_rest_spacings", "n2_cutoff_multiplier",
            "n3_cutoff_multiplier", "n4_diagonal_cutoff_multiplier", "cutoff_jump"]
@@ -82,8 +84,29 @@ def ring_spacing(potential, level: float) -> float | None:
     return stable[0] if stable else None
 
 
-def n2_spacing(potential, alpha1: float) -> float | None:
+def n2_spacing(potential: PotentialParams, alpha1: float) -> float | None:
     """Distance of two robots at rest under (eq. 10): the root of A(s) = 1/(4 alpha1).
+
+    At rest P_i = P_r + alpha1 F_i (eq. 10); for two robots symmetric about P_r at distance s
+    the pair force (eq. 7) is f(d) = 2 A(s) d, so s/2 = alpha1 * 2 A(s) s (module docstring).
+
+    Parameters
+    ----------
+    potential : PotentialParams
+        The ``[potential]`` section (its cut-off is ignored: see :func:`n2_rest_spacings`).
+    alpha1 : float
+        Formation gain of (eq. 10), > 0.
+
+    Returns
+    -------
+    float or None
+        The spacing, or ``None`` when A(s) = 1/(4 alpha1) has no root.
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
 
     Examples
     --------
@@ -91,17 +114,73 @@ def n2_spacing(potential, alpha1: float) -> float | None:
     >>> round(n2_spacing(DEFAULT.potential, 0.5), 6)   # Fig. 5 potential, alpha1 = 0.5
     0.450292
     """
+    require_section(potential, "potential")
     return ring_spacing(potential, 1.0 / (4.0 * alpha1))
 
 
-def n3_spacing(potential, alpha1: float) -> float | None:
-    """Side of the equilateral triangle of three robots at rest: the root of A(s) = 1/(6 alpha1)."""
+def n3_spacing(potential: PotentialParams, alpha1: float) -> float | None:
+    """Side of the equilateral triangle of three robots at rest: the root of A(s) = 1/(6 alpha1).
+
+    Centred on P_r, F_i = 2 A(s) * 3 (P_i - P_r) (eq. 7), and the rest condition of (eq. 10)
+    P_i - P_r = alpha1 F_i gives A(s) = 1/(6 alpha1) (module docstring).
+
+    Parameters
+    ----------
+    potential : PotentialParams
+        The ``[potential]`` section (cut-off ignored).
+    alpha1 : float
+        Formation gain of (eq. 10), > 0.
+
+    Returns
+    -------
+    float or None
+        The side, or ``None`` when there is no root.
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> s2, s3 = n2_spacing(DEFAULT.potential, 0.5), n3_spacing(DEFAULT.potential, 0.5)
+    >>> round(s3, 6), s3 > s2      # a triangle is pulled less tightly than a pair
+    (0.466188, True)
+    """
+    require_section(potential, "potential")
     return ring_spacing(potential, 1.0 / (6.0 * alpha1))
 
 
-def pair_spacing_limit(potential) -> float | None:
-    """alpha1 -> inf limit: A(s) = 0, the closed form r* (Theorem 1, ``proofs/theorem1.md``)."""
-    p = potential
+def pair_spacing_limit(potential: PotentialParams) -> float | None:
+    """alpha1 -> inf limit: A(s) = 0, the closed form r* (Theorem 1, ``proofs/theorem1.md``).
+
+    Parameters
+    ----------
+    potential : PotentialParams
+        The ``[potential]`` section.
+
+    Returns
+    -------
+    float or None
+        r*^2 = l_a l_r ln(c_r l_a/(c_a l_r))/(l_a - l_r) when positive, else ``None``.
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> round(pair_spacing_limit(DEFAULT.potential), 6)   # = cno_analysis.pair's r*
+    0.505809
+    >>> round(n2_spacing(DEFAULT.potential, 1e9), 6)       # alpha1 -> inf approaches it
+    0.505809
+    """
+    p = require_section(potential, "potential")
     r2 = p.l_a * p.l_r * math.log(p.c_r * p.l_a / (p.c_a * p.l_r)) / (p.l_a - p.l_r)
     return math.sqrt(r2) if r2 > 0 else None
 

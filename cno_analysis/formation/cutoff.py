@@ -30,9 +30,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 import scipy.linalg as sla
 
 from ..model import numeric as num
+from ..params import PotentialParams, require_section
 from . import phi as phm
 from .budget import Budget
 from .spectrum import ZERO_EIG_RTOL, Spectrum, symmetry_modes
@@ -109,13 +111,45 @@ class CutoffPair:
                 "force_jump": self.force_jump, "energy_jump": self.energy_jump}
 
 
-def cutoff_pairs(P, potential, band: float = CUTOFF_BAND, *,
+def cutoff_pairs(P: ArrayLike, potential: PotentialParams, band: float = CUTOFF_BAND, *,
                  backend: str | None = None) -> list[CutoffPair]:
     """Pairs whose distance is within ``band * s_d`` of the sensing distance s_d.
 
     There the cut-off makes Phi discontinuous: crossing s_d switches the pair's force
     |f(d)| (eq. 7) on or off. Empty when s_d is infinite.
+
+    Parameters
+    ----------
+    P : array_like, shape (N, 2)
+        Robot positions.
+    potential : PotentialParams
+        The ``[potential]`` section (its ``sensing_distance`` is s_d).
+    band : float
+        Relative width of the band about s_d.
+    backend : {"compiled", "casadi"} or None
+        Pair terms, see :func:`~.phi.phi_terms`.
+
+    Returns
+    -------
+    list of CutoffPair
+        ``i``, ``j``, ``distance``, ``sensed`` (distance < s_d), ``force_jump``,
+        ``energy_jump``.
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT                  # s_d = 2
+    >>> [(c.i, c.j, c.sensed) for c in cutoff_pairs([[0, 0], [1.999, 0]], DEFAULT.potential)]
+    [(0, 1, True)]
+    >>> cutoff_pairs([[0, 0], [1.0, 0]], DEFAULT.potential)
+    []
     """
+    require_section(potential, "potential")
     s_d = potential.sensing_distance
     P = np.asarray(P, dtype=float)
     if not math.isfinite(s_d) or P.shape[0] < 2:

@@ -18,9 +18,11 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 import scipy.linalg as sla
 from scipy.sparse.linalg import ArpackNoConvergence
 
+from ..params import PotentialParams, require_section
 from . import _blas
 from .budget import Budget
 from .cutoff import (CUTOFF_BAND, CutoffPair, CutoffSolution, contact_jump, cutoff_pairs,
@@ -180,8 +182,8 @@ def _escape_saddle(best: LocalMinimum, spec: Spectrum, potential, alpha1, refere
 
 
 @_blas.limited()
-def solve_equilibrium(potential, n_robots: int, alpha1: float = math.inf,
-                      reference=(0.0, 0.0), *, seed: int = 0, n_starts: int | None = None,
+def solve_equilibrium(potential: PotentialParams, n_robots: int, alpha1: float = math.inf,
+                      reference: ArrayLike = (0.0, 0.0), *, seed: int = 0, n_starts: int | None = None,
                       starts: list | None = None, spectrum: bool = True,
                       rtol: float = GRAD_RTOL, max_escapes: int = 3,
                       method: str | None = None, backend: str | None = None,
@@ -219,6 +221,14 @@ def solve_equilibrium(potential, n_robots: int, alpha1: float = math.inf,
     Returns
     -------
     Equilibrium
+        ``status`` (``converged`` / ``not_converged``), ``positions``, ``spacing``
+        (:func:`spacing_stats`), ``spectrum``, ``kind`` and the evidence of the search.
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
 
     Examples
     --------
@@ -227,6 +237,7 @@ def solve_equilibrium(potential, n_robots: int, alpha1: float = math.inf,
     >>> eq.status, round(eq.spacing.min_spacing, 6)  # root of A(s) = 1/(4 alpha1)
     ('converged', 0.450292)
     """
+    require_section(potential, "potential")
     t0 = time.perf_counter()
     if not isinstance(budget, Budget):
         budget = Budget(math.inf if budget is None else float(budget), "formation solve")

@@ -19,9 +19,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 
 from ..model import numeric as num
+from ..params import PotentialParams, require_section
 from .phi import _eval_pairs
 
 __all__ = ["NEIGHBOURS", "PAPER_POINT", "START_REGION", "Endpoint", "BasinMap", "basin_map",
@@ -139,8 +141,10 @@ class BasinMap:
                 "status": self.status, "message": self.message}
 
 
-def basin_map(potential, nx: int = 17, ny: int = 17, neighbours=NEIGHBOURS,
-              region=START_REGION, t_final: float = 200.0) -> BasinMap:
+def basin_map(potential: PotentialParams, nx: int = 17, ny: int = 17,
+              neighbours: ArrayLike = NEIGHBOURS,
+              region: tuple[float, float, float, float] = START_REGION,
+              t_final: float = 200.0) -> BasinMap:
     """Where the Fig. 3 robot settles from an ``nx`` x ``ny`` grid of starts inside ``region``.
 
     Parameters
@@ -150,6 +154,24 @@ def basin_map(potential, nx: int = 17, ny: int = 17, neighbours=NEIGHBOURS,
         text says; s_d is taken from ``potential``.
     nx, ny : int
         Grid of starts, open interval: x_k = xmin + (k + 1/2) (xmax - xmin)/nx.
+    neighbours : array_like, shape (M, 2)
+        The fixed neighbours (default the figure's three, Sec. 3.1).
+    region : (xmin, xmax, ymin, ymax)
+        Where the starts lie (default the figure's 0 < x < 1.7, -1.7 < y < 0).
+    t_final : float
+        Integration time of the gradient flow P' = F(P) (eq. 7 summed over the neighbours).
+
+    Returns
+    -------
+    BasinMap
+        Starts, end points, their labels, the distinct ``endpoints`` (most frequent first), the
+        ``stuck`` starts beyond s_d, and whether the paper's (0.5, 0.5) is reached.
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
 
     Examples
     --------
@@ -158,6 +180,7 @@ def basin_map(potential, nx: int = 17, ny: int = 17, neighbours=NEIGHBOURS,
     >>> bm.paper_point_reached
     False
     """
+    require_section(potential, "potential")
     xmin, xmax, ymin, ymax = region
     xs = xmin + (np.arange(nx) + 0.5) * (xmax - xmin) / nx
     ys = ymin + (np.arange(ny) + 0.5) * (ymax - ymin) / ny

@@ -18,10 +18,12 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 import scipy.linalg as sla
 import scipy.optimize as so
 import scipy.sparse as sp
 
+from ..params import PotentialParams, require_section
 from . import _blas
 from .phi import (CONVERGED, GRAD_RTOL, NOT_CONVERGED, PhiTerms, _backend, _candidate_pairs,
                   phi_terms, sensed_pairs)
@@ -144,7 +146,8 @@ class LocalMinimum:
 
 
 @_blas.limited()
-def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
+def minimize_phi(P0: ArrayLike, potential: PotentialParams, alpha1: float = math.inf,
+                 reference: ArrayLike = (0.0, 0.0), *,
                  rtol: float = GRAD_RTOL, max_iter: int = 500,
                  method: str | None = None, backend: str | None = None,
                  budget: Budget | None = None) -> LocalMinimum:
@@ -175,7 +178,25 @@ def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), 
     Returns
     -------
     LocalMinimum
+        ``status``, ``positions``, ``phi``, the ``residual`` ||grad Phi||_inf and its
+        ``tolerance``, ``kind`` (interior or on the cut-off).
+
+    Raises
+    ------
+    ValueError
+        ``P0`` is not of shape (N, 2), or ``method`` is unknown.
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> m = minimize_phi([[-0.3, 0.0], [0.3, 0.0]], DEFAULT.potential, alpha1=0.5)
+    >>> m.status, round(float(np.linalg.norm(m.positions[0] - m.positions[1])), 6)   # = n2_spacing(.., 0.5)
+    ('converged', 0.450292)
     """
+    require_section(potential, "potential")
     t0 = time.perf_counter()
     P0 = np.asarray(P0, dtype=float)
     n = P0.shape[0]

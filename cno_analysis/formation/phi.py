@@ -28,11 +28,13 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from ..model import compiled as cmp
 from ..model import numeric as num
+from ..params import PotentialParams, require_section
 
 __all__ = ["GRAD_RTOL", "GRAD_ATOL", "CONVERGED", "NOT_CONVERGED", "BACKENDS", "pair_terms",
            "candidate_pairs", "sensed_pairs", "cutoff_shift", "PhiTerms", "phi_terms"]
@@ -258,9 +260,11 @@ class PhiTerms:
         return max((GRAD_RTOL if rtol is None else rtol) * self.force_scale, GRAD_ATOL)
 
 
-def phi_terms(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
-              hessian: bool = True, sparse: bool | None = None, pairs=None,
-              backend: str | None = None, candidates=None) -> PhiTerms:
+def phi_terms(P: ArrayLike, potential: PotentialParams, alpha1: float = math.inf,
+              reference: ArrayLike = (0.0, 0.0), *, hessian: bool = True,
+              sparse: bool | None = None,
+              pairs: tuple[np.ndarray, np.ndarray] | None = None, backend: str | None = None,
+              candidates: tuple[np.ndarray, np.ndarray] | None = None) -> PhiTerms:
     """Evaluate Phi, grad Phi and (optionally) the Hessian of Phi at positions ``P``.
 
     Parameters
@@ -290,6 +294,16 @@ def phi_terms(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
     Returns
     -------
     PhiTerms
+        ``value`` (Phi), ``gradient`` (2N,), ``hessian`` ((2N, 2N) dense or csr, or None),
+        ``interaction`` and ``n_pairs`` (the sensed pairs).
+
+    Raises
+    ------
+    ValueError
+        ``P`` is not of shape (N, 2).
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
 
     Notes
     -----
@@ -303,6 +317,7 @@ def phi_terms(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
     >>> round(t.value, 6)  # u(0.5) = e^{-2.5} - e^{-0.25}
     -0.696716
     """
+    require_section(potential, "potential")
     P = np.asarray(P, dtype=float)
     if P.ndim != 2 or P.shape[1] != 2:
         raise ValueError(f"`P` must have shape (N, 2), got {P.shape}")

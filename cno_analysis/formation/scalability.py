@@ -24,11 +24,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..model import numeric as num
+from ..params import PotentialParams, require_section
+from ..progress import Progress, checked
 from . import equilibrium as eqm
 from .budget import Budget
 
@@ -145,8 +149,30 @@ def _catastrophic_witness(potential, cutoff: bool) -> dict | None:
     return None
 
 
-def h_stability(potential) -> HStability:
+def h_stability(potential: PotentialParams) -> HStability:
     """Classify the pair potential as H-stable (``"scalable"``) or ``"catastrophic"``.
+
+    The pair energy u of (eq. 6-7) (repulsive sign of eq. 7) is H-stable, E >= -B N for every
+    N-robot configuration, iff (l_r < l_a) c_r l_r >= c_a l_a (u positive definite: its
+    Fourier transform u_hat >= 0), or (l_r > l_a) c_r >= c_a (u >= 0); otherwise the energy
+    per robot of a collapsing family goes to -inf (the ``witness``). The truncated potential
+    (cut-off at s_d) is classified separately in ``with_cutoff``.
+
+    Parameters
+    ----------
+    potential : PotentialParams
+        The ``[potential]`` section.
+
+    Returns
+    -------
+    HStability
+        ``h_stable``, ``verdict``, ``case``, ``reason`` and the numbers behind them.
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
 
     Examples
     --------
@@ -154,7 +180,7 @@ def h_stability(potential) -> HStability:
     >>> h_stability(DEFAULT.potential).verdict        # Fig. 5: c_r l_r = 0.1 < c_a l_a = 1
     'catastrophic'
     """
-    p = potential
+    p = require_section(potential, "potential")
     integral = float(fourier_transform(0.0, p))
     u0 = float(num.pair_potential_batch([[0.0, 0.0]], p)[0])
     k = np.linspace(0.0, 40.0 / math.sqrt(min(p.l_a, p.l_r)), 4001)
@@ -271,9 +297,11 @@ class SpacingCurve:
                 "points": [p.to_dict() for p in self.points]}
 
 
-def spacing_curve(potential, alpha1: float, ns=DEFAULT_NS, *, pull: bool = True,
-                  cutoff: bool = True, reference=(0.0, 0.0), seed: int = 0,
-                  n_starts: int | None = 1, progress=None, budget=None) -> SpacingCurve:
+def spacing_curve(potential: PotentialParams, alpha1: float, ns: Sequence[int] = DEFAULT_NS,
+                  *, pull: bool = True, cutoff: bool = True,
+                  reference: ArrayLike = (0.0, 0.0), seed: int = 0,
+                  n_starts: int | None = 1, progress: Progress | None = None,
+                  budget: Budget | None = None) -> SpacingCurve:
     """Equilibrium spacing for each N in ``ns``.
 
     Parameters
@@ -287,11 +315,38 @@ def spacing_curve(potential, alpha1: float, ns=DEFAULT_NS, *, pull: bool = True,
     seed, n_starts
         Multi-start settings of :func:`~.equilibrium.solve_equilibrium`.
     progress : callable, optional
-        Called with each finished :class:`CurvePoint`.
+        Called with one line per finished N (``[2/5] N = 20: converged, min spacing ...``);
+        the numbers are in the returned curve's ``points``.
     budget : Budget, optional
         Wall-clock limit for the whole curve, shared out evenly over the N still to do; a point
         cut short is ``not_converged`` with the reason.
+
+    Returns
+    -------
+    SpacingCurve
+        One :class:`CurvePoint` per N (status, min / mean / median nearest spacing, radius);
+        ``exponent`` is the log-log slope of the median spacing against N.
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
+    TypeError
+        ``progress`` is neither callable nor ``None``.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> lines = []
+    >>> c = spacing_curve(DEFAULT.potential, 0.5, [2, 3], progress=lines.append)
+    >>> [(p.n_robots, round(p.min_spacing, 6)) for p in c.points]   # = n2_spacing, n3_spacing
+    [(2, 0.450292), (3, 0.466188)]
+    >>> lines[0]                                                      # doctest: +ELLIPSIS
+    '[1/2] N = 2: converged, min spacing 0.45029 in ... s'
     """
+    require_section(potential, "potential")
+    progress = checked(progress)
     pot = potential if cutoff else dataclasses.replace(potential, sensing_distance=math.inf)
     a1 = alpha1 if pull else math.inf
     curve = SpacingCurve(pull, cutoff, a1, pot.sensing_distance)
@@ -315,5 +370,6 @@ def spacing_curve(potential, alpha1: float, ns=DEFAULT_NS, *, pull: bool = True,
                         eq.kind, reason[:400])
         curve.points.append(pt)
         if progress is not None:
-            progress(pt)
+            progress(f"[{k + 1}/{len(ns)}] N = {pt.n_robots}: {pt.status}, min spacing "
+                     f"{pt.min_spacing:.5g} in {pt.wall_time_s:.2f} s")
     return curve

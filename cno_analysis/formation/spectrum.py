@@ -10,9 +10,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from ..params import PotentialParams, require_section
 from . import _blas
 from .phi import phi_terms
 
@@ -148,7 +150,8 @@ def symmetry_modes(P, alpha1: float = math.inf, reference=(0.0, 0.0)) -> np.ndar
 
 
 @_blas.limited()
-def hessian_spectrum(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
+def hessian_spectrum(P: ArrayLike, potential: PotentialParams, alpha1: float = math.inf,
+                     reference: ArrayLike = (0.0, 0.0), *,
                      backend: str | None = None) -> Spectrum:
     """Negative / zero / positive eigenvalue counts of the Hessian of Phi at ``P``.
 
@@ -158,7 +161,44 @@ def hessian_spectrum(P, potential, alpha1: float = math.inf, reference=(0.0, 0.0
     with alpha1 finite one zero mode remains). They are projected out (H restricted to their
     orthogonal complement) before counting, and ``symmetry_residual`` reports how nearly they
     are zero modes. Any further zero eigenvalue counts as not stable.
+
+    Parameters
+    ----------
+    P : array_like, shape (N, 2)
+        A rest point of Phi (grad Phi = 0 is the rest condition of eq. 10).
+    potential : PotentialParams
+        The ``[potential]`` section.
+    alpha1 : float
+        Formation gain of (eq. 10); ``math.inf``: no pull.
+    reference : (2,)
+        The fixed reference point P_r.
+    backend : {"compiled", "casadi"} or None
+        Pair terms, see :func:`~.phi.phi_terms`.
+
+    Returns
+    -------
+    Spectrum
+        ``negative`` / ``zero`` / ``positive`` counts, ``min_eigenvalue``, ``method`` (dense
+        ``eigh`` up to :data:`DENSE_SPECTRUM_MAX` coordinates, else shift-invert Lanczos).
+
+    Raises
+    ------
+    SpectrumUndetermined
+        The sparse method could not prove the sign of the smallest eigenvalues.
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> from cno_analysis.formation import solve_equilibrium
+    >>> eq = solve_equilibrium(DEFAULT.potential, 3, alpha1=0.5)
+    >>> s = hessian_spectrum(eq.positions, DEFAULT.potential, 0.5)
+    >>> s.negative, s.zero, s.positive, s.projected     # a stable triangle; its rotation
+    (0, 0, 5, 1)
     """
+    require_section(potential, "potential")
     P = np.asarray(P, dtype=float)
     n = P.shape[0]
     t = phi_terms(P, potential, alpha1, reference, sparse=2 * n > DENSE_SPECTRUM_MAX,

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 __all__ = ["SpacingStats", "spacing_stats"]
@@ -41,9 +42,34 @@ class SpacingStats:
                 "radius": self.radius}
 
 
-def spacing_stats(P) -> SpacingStats:
-    """Minimum pair distance and nearest-neighbour statistics of positions ``P`` (N, 2)."""
+def spacing_stats(P: ArrayLike) -> SpacingStats:
+    """Minimum pair distance and nearest-neighbour statistics of positions ``P`` (N, 2).
+
+    Parameters
+    ----------
+    P : array_like, shape (N, 2)
+        Robot positions.
+
+    Returns
+    -------
+    SpacingStats
+        ``min_spacing``, each robot's nearest-neighbour distance and their mean, median and
+        maximum, and the radius about the centroid (inf spacings for N < 2).
+
+    Raises
+    ------
+    ValueError
+        ``P`` is not of shape (N, 2).
+
+    Examples
+    --------
+    >>> s = spacing_stats([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])
+    >>> s.min_spacing, s.nearest.tolist(), s.radius
+    (1.0, [1.0, 1.0, 2.0], 1.6666666666666667)
+    """
     P = np.asarray(P, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 2:
+        raise ValueError(f"`P` must have shape (N, 2), got {P.shape}")
     n = P.shape[0]
     radius = float(np.max(np.linalg.norm(P - P.mean(axis=0), axis=1))) if n else 0.0
     if n < 2:

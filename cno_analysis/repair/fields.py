@@ -199,7 +199,36 @@ def check_weights(weights, free: list[str]) -> dict[str, float]:
 
 
 def log_distance(original: Params, candidate: Params, weights: Mapping[str, float]) -> float:
-    """D = sum_f w_f ln(candidate_f / original_f)^2 over the fields of ``weights``."""
+    """D = sum_f w_f ln(candidate_f / original_f)^2 over the fields of ``weights``.
+
+    Parameters
+    ----------
+    original, candidate : Params
+        Whole parameter sets.
+    weights : mapping of str to float
+        Dotted field (``potential.c_r``) -> weight; ``scenario.initial_region`` counts its
+        width.
+
+    Returns
+    -------
+    float
+        >= 0; 0 when no weighted field changed. Scale-free: doubling or halving a field
+        costs the same, ln(2)^2.
+
+    Raises
+    ------
+    AttributeError
+        A field of ``weights`` that is not a field of a parameter set (the public entry,
+        :func:`~cno_analysis.repair.repair`, validates ``weights`` first with a field-named
+        :class:`~cno_analysis.errors.ParameterError`).
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> q = DEFAULT.replace(potential={"c_r": 2.0})
+    >>> round(log_distance(DEFAULT, q, {"potential.c_r": 1.0}), 6)   # ln(2)^2
+    0.480453
+    """
     total = 0.0
     for name, w in weights.items():
         if name == "scenario.initial_region":

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -27,6 +28,7 @@ import numpy as np
 from ..check import PROVIDERS, CheckResult, run_check
 from ..errors import ParameterError
 from ..params import Params, to_dict
+from ..progress import Progress, checked
 from ..status import FAIL, PASS
 from . import nlp
 from .fields import (SCALE_FIELDS, check_weights, field_value, log_distance, resolve_free,
@@ -266,8 +268,10 @@ def _tighten(margins: nlp.Margins, result: CheckResult, params: Params):
     return replace(margins, **changes) if changes else None
 
 
-def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
-           weights=None, max_rounds: int = MAX_ROUNDS, progress=None,
+def repair(params: Params, free: str | Sequence[str] | None = None,
+           fix: str | Sequence[str] | None = None, *, max_d: float | None = None,
+           weights: Mapping[str, float] | None = None, max_rounds: int = MAX_ROUNDS,
+           progress: Progress | None = None,
            original_check: CheckResult | None = None,
            time_budget_s: float | None = None) -> RepairResult:
     """The parameter set nearest ``params`` that passes ``check``, changing only ``free``.
@@ -282,8 +286,10 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
         Required certified tracking bound d of (eq. 5) (``tracking.d``), > 0.
     weights : dict, optional
         Weight of each free field in the distance (default 1).
+    max_rounds : int
+        Solve / verify / tighten rounds at most.
     progress : callable, optional
-        Called with one line per stage.
+        Called with one line per stage; ``None`` is silent.
     original_check : CheckResult, optional
         ``check`` of ``params`` when the caller has it already (``report``).
     time_budget_s : float, optional
@@ -298,10 +304,22 @@ def repair(params: Params, free=None, fix=None, *, max_d: float | None = None,
     Raises
     ------
     ParameterError
-        Bad ``free``/``fix``/``weights``/``max_d`` (naming the option, the value and the rule).
+        Bad ``free``/``fix``/``weights``/``max_d`` (naming the option, the value and the rule),
+        or ``params`` not a whole :class:`~cno_analysis.params.Params`.
+    TypeError
+        ``progress`` is neither callable nor ``None``.
+
+    Examples
+    --------
+    Not run here: a repair runs ``check`` several times (``tests/test_repair.py``).
+
+    >>> from cno_analysis.params import DEFAULT
+    >>> r = repair(DEFAULT, free="potential.c_r,potential.l_r")     # doctest: +SKIP
+    >>> r.found, sorted(r.changes)                                  # doctest: +SKIP
+    (True, ['potential.c_r', 'potential.l_r'])
     """
     t_start = time.perf_counter()
-    say = progress or (lambda line: None)
+    say = checked(progress) or (lambda line: None)
     if not isinstance(params, Params):
         raise ParameterError("params", type(params).__name__, "must be a Params")
     free_list = resolve_free(params, free, fix)

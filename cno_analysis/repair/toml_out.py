@@ -14,7 +14,37 @@ __all__ = ["repaired_toml"]
 def repaired_toml(params: Params, changes: dict, header: list[str] | None = None) -> str:
     """TOML of ``params``; each field of ``changes`` (``{"section.key": [old, new]}``) gets
     ``# repaired: old -> new`` at the end of its line; ``header`` lines open the file as
-    comments."""
+    comments.
+
+    Parameters
+    ----------
+    params : Params
+        The repaired set (:attr:`RepairResult.params`).
+    changes : dict
+        ``{"potential.c_r": [old, new], ...}`` (:attr:`RepairResult.changes`).
+    header : list of str, optional
+        Comment lines at the top.
+
+    Returns
+    -------
+    str
+        TOML that :func:`cno_analysis.params.loads` reads back to ``params``.
+
+    Raises
+    ------
+    ParameterError
+        ``params`` is not a :class:`~cno_analysis.params.Params`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT, loads
+    >>> q = DEFAULT.replace(potential={"c_r": 2.0})
+    >>> text = repaired_toml(q, {"potential.c_r": [1.0, 2.0]}, header=["repaired"])
+    >>> [l for l in text.splitlines() if "c_r" in l or l.startswith("#")]
+    ['# repaired', 'c_r = 2.0  # repaired: 1.0 -> 2.0']
+    >>> loads(text) == q
+    True
+    """
     lines = [f"# {h}" for h in (header or [])]
     section = None
     for line in to_toml(params).splitlines():

@@ -33,6 +33,8 @@ from .. import params as params_mod
 from ..check import CheckResult, run_check
 from ..errors import InputError
 from ..interrupt import reraise_if_interrupted
+from ..params import Params, require_params
+from ..progress import Progress, checked
 from ..status import PASS
 
 __all__ = ["REPORT_SCHEMA", "PAPER_SCENARIOS", "Section", "Report", "gather", "build_report",
@@ -565,7 +567,7 @@ def _run_scenario(ctx: _Context, p, name: str, label: str) -> tuple[dict, list[s
     from . import sim_figures
 
     ctx.say(f"simulating {label} ({p.formation.n_robots} robots, {p.scenario.duration:g} s)")
-    r = simulate(p, progress=ctx.progress is not None)
+    r = simulate(p, progress=ctx.progress)
     step_stability.attach(r)
     ctx.cache[f"{name}_run"] = r
     names = [ctx.figure(f"{name}_trajectories", sim_figures.trajectories(r),
@@ -701,16 +703,49 @@ SECTION_BUILDERS: list[tuple[str, Callable[[_Context], Section]]] = [
 ]
 
 
-def gather(params, *, source: str | None = None,
-           progress: Callable[[str], None] | None = None,
-           paper_scenarios: bool = True) -> Report:
+def gather(params: Params, *, source: str | None = None,
+           progress: Progress | None = None, paper_scenarios: bool = True) -> Report:
     """Run ``check`` and every section's analysis; return the :class:`Report` (nothing written).
 
     A section whose analysis raises is kept, marked not available, with the error as reason:
-    the report never shows numbers an analysis did not produce. ``paper_scenarios=False``
-    leaves out the runs of the paper's Fig. 4-6 scenarios with these gains (the section then
-    says so).
+    the report never shows numbers an analysis did not produce.
+
+    Parameters
+    ----------
+    params : Params
+        A whole parameter set.
+    source : str, optional
+        The parameter file's path, shown in the report.
+    progress : callable, optional
+        Called with one line per step (``[3/9] pair``), and with the simulator's progress line
+        (:class:`cno_analysis.progress.Update` messages) during the scenario's run; ``None`` is
+        silent.
+    paper_scenarios : bool
+        ``False`` leaves out the runs of the paper's Fig. 4-6 scenarios with these gains (the
+        section then says so).
+
+    Returns
+    -------
+    Report
+        ``check`` (the :class:`~cno_analysis.check.CheckResult`), ``sections``, ``figures``
+        (name -> PNG bytes); ``to_dict()`` is report.json.
+
+    Raises
+    ------
+    ParameterError
+        ``params`` is not a whole :class:`~cno_analysis.params.Params`.
+    TypeError
+        ``progress`` is neither callable nor ``None``.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> r = gather(DEFAULT, paper_scenarios=False)            # doctest: +SKIP
+    >>> r.check.verdict, len(r.figures)                       # doctest: +SKIP
+    ('fail', 12)
     """
+    params = require_params(params)
+    progress = checked(progress)
     t0 = time.perf_counter()
     if progress:
         progress("running check")
@@ -741,17 +776,36 @@ def gather(params, *, source: str | None = None,
                   time.perf_counter() - t0)
 
 
-def write_report(report: Report, out_dir) -> Path:
+def write_report(report: Report, out_dir: str | os.PathLike) -> Path:
     """Write ``report`` to ``out_dir`` atomically (temporary directory, then rename).
 
     ``out_dir`` is replaced whole, so it must be new, empty or an earlier report
     (:func:`cno_analysis.outdir.check_output_dir`, checked again here because the directory may
     have changed while the report was gathered).
 
+    Parameters
+    ----------
+    report : Report
+        From :func:`gather`.
+    out_dir : str or path
+        The report's directory.
+
+    Returns
+    -------
+    Path
+        ``out_dir``, holding report.html, report.md, report.json and figures/.
+
     Raises
     ------
     InputError
         ``out_dir`` is refused by ``check_output_dir`` or cannot be written.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> out = write_report(gather(DEFAULT), "/tmp/cno-report")   # doctest: +SKIP
+    >>> sorted(p.name for p in out.iterdir())                   # doctest: +SKIP
+    ['figures', 'report.html', 'report.json', 'report.md']
     """
     import json
 
@@ -804,8 +858,9 @@ def write_report(report: Report, out_dir) -> Path:
     return out
 
 
-def build_report(params, out_dir, *, progress: Callable[[str], None] | None = None,
-                 source: str | None = None, paper_scenarios: bool = True) -> Report:
+def build_report(params: Params, out_dir: str | os.PathLike, *,
+                 progress: Progress | None = None, source: str | None = None,
+                 paper_scenarios: bool = True) -> Report:
     """Gather the report of ``params`` and write it to ``out_dir`` (CONTRACT.md s. 4).
 
     Parameters
@@ -814,7 +869,7 @@ def build_report(params, out_dir, *, progress: Callable[[str], None] | None = No
     out_dir : path
         Replaced whole (atomically) by the new report.
     progress : callable, optional
-        Called with one line per step (the CLI passes one only when stderr is a terminal).
+        As in :func:`gather` (the CLI passes one only when stderr is a terminal).
     source : str, optional
         The parameter file's path, shown in the report.
     paper_scenarios : bool
@@ -823,9 +878,22 @@ def build_report(params, out_dir, *, progress: Callable[[str], None] | None = No
     Returns
     -------
     Report
+        What was written (:func:`gather`).
+
+    Raises
+    ------
+    ParameterError
+        ``params`` is not a whole :class:`~cno_analysis.params.Params`.
+    InputError
+        ``out_dir`` is refused (:func:`write_report`); checked only after the analyses, so a
+        caller should check it first (the CLI does).
+    TypeError
+        ``progress`` is neither callable nor ``None``.
 
     Examples
     --------
+    Not run here: a whole report takes about 15 s (``tests/test_report.py`` builds them).
+
     >>> from cno_analysis.params import DEFAULT
     >>> r = build_report(DEFAULT, "/tmp/cno-report")           # doctest: +SKIP
     >>> sorted(p.name for p in Path("/tmp/cno-report").iterdir())  # doctest: +SKIP

@@ -11,9 +11,11 @@ index ``reports/README.md`` is rewritten from the reports' ``report.json`` files
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 from .. import params as params_mod
+from ..progress import Progress, checked, to_stderr
 from .build import build_report
 
 __all__ = ["ROOT", "REPORTS", "regenerate", "write_index", "render_index", "main"]
@@ -64,15 +66,40 @@ def render_index(out_root: Path | None = None) -> str:
     return "\n".join(lines)
 
 
-def regenerate(names=None, *, out_root: Path | None = None, progress=None) -> dict:
+def regenerate(names: Sequence[str] | None = None, *, out_root: Path | None = None,
+               progress: Progress | None = None) -> dict:
     """Rebuild the reports ``names`` (default: all of :data:`REPORTS`).
+
+    Parameters
+    ----------
+    names : sequence of str, optional
+        Keys of :data:`REPORTS`.
+    out_root : Path, optional
+        Default the repository's ``reports/``.
+    progress : callable, optional
+        Passed to :func:`~cno_analysis.report.build.build_report`; ``None`` is silent.
 
     Returns
     -------
     dict
         name -> :class:`~cno_analysis.report.build.Report`, or the reason it was skipped
         (its parameter file does not exist yet).
+
+    Raises
+    ------
+    KeyError
+        A name that is not in :data:`REPORTS`.
+    TypeError
+        ``progress`` is neither callable nor ``None``.
+
+    Examples
+    --------
+    Not run here: each report takes about 15 s.
+
+    >>> regenerate(["h_stable"], out_root=Path("/tmp/reports"))      # doctest: +SKIP
+    {'h_stable': Report(...)}
     """
+    progress = checked(progress)
     out_root = out_root or ROOT / "reports"
     done = {}
     for name in names or REPORTS:
@@ -91,8 +118,7 @@ def regenerate(names=None, *, out_root: Path | None = None, progress=None) -> di
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    show = (lambda line: print(line, file=sys.stderr, flush=True)) if sys.stderr.isatty() else None
-    for name, rep in regenerate(argv or None, progress=show).items():
+    for name, rep in regenerate(argv or None, progress=to_stderr()).items():
         if isinstance(rep, str):
             print(f"{name}: {rep}")
         else:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 __all__ = ["NAMES", "path", "load", "validate"]
 
@@ -30,10 +31,25 @@ _DIR = Path(__file__).resolve().parent
 def path(name: str) -> Path:
     """The schema file of ``name`` (one of :data:`NAMES`).
 
+    Parameters
+    ----------
+    name : str
+        ``"check"``, ``"prove"``, ``"summary"`` or ``"report"``.
+
+    Returns
+    -------
+    Path
+        ``cno_analysis/schemas/<name>.json`` in the installed package.
+
     Raises
     ------
     ValueError
         ``name`` is not one of :data:`NAMES`.
+
+    Examples
+    --------
+    >>> path("check").name
+    'check.json'
     """
     if name not in NAMES:
         raise ValueError(f"`name` must be one of {', '.join(NAMES)}, got {name!r}")
@@ -46,12 +62,45 @@ def _loaded(name: str) -> dict:
 
 
 def load(name: str) -> dict:
-    """The schema of ``name`` as a dict (a fresh copy)."""
+    """The schema of ``name`` as a dict (a fresh copy).
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`NAMES`.
+
+    Returns
+    -------
+    dict
+        The JSON Schema (draft 2020-12); changing it does not change later calls.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not one of :data:`NAMES`.
+
+    Examples
+    --------
+    >>> load("check")["properties"]["verdict"]["enum"]
+    ['pass', 'fail', 'inconclusive']
+    """
     return json.loads(json.dumps(_loaded(name)))
 
 
-def validate(document, name: str) -> None:
+def validate(document: Any, name: str) -> None:
     """Validate ``document`` (parsed JSON) against the schema ``name``.
+
+    Parameters
+    ----------
+    document : dict
+        Parsed JSON (``json.load``), e.g. the output of ``check --json``.
+    name : str
+        One of :data:`NAMES`.
+
+    Returns
+    -------
+    None
+        Returns quietly when ``document`` is valid.
 
     Raises
     ------
@@ -59,6 +108,8 @@ def validate(document, name: str) -> None:
         The document does not follow the schema (the message names the path and the rule).
     ImportError
         ``jsonschema`` is not installed (``pip install 'cno-analysis[test]'``).
+    ValueError
+        ``name`` is not one of :data:`NAMES`.
 
     Examples
     --------

@@ -19,6 +19,8 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError, ParameterError, SimulationError
+from ..params import Params, require_params
+from ..progress import Progress, from_legacy_flag
 from . import tolerances as tol
 from .backends import CasadiBackend, CompiledBackend, make_par
 from .metrics import Metrics
@@ -196,7 +198,9 @@ def _bad_robot(q: np.ndarray) -> int:
     return int(idx[0]) if idx.size else -1
 
 
-def simulate(params, *, reference=None, progress=None, backend: str = "compiled",
+def simulate(params: Params, *,
+             reference: Callable[[float], tuple[np.ndarray, np.ndarray]] | None = None,
+             progress: Progress | None = None, backend: str = "compiled",
              integrator: str = "rk4", record_every: int | None = None,
              threads: int | None = None) -> SimulationResult:
     """Simulate the swarm of a scenario (CONTRACT.md s. 3).
@@ -214,9 +218,11 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
         A scenario (:func:`cno_analysis.params.load`).
     reference : callable, optional
         ``t -> (P_r (2,), P_r_dot (2,))``, overriding ``params.reference``.
-    progress : bool, optional
-        Progress line on stderr (:mod:`.progress`: elapsed time, rate, ETA); ``None`` shows it
-        only when stderr is a terminal.
+    progress : callable, optional
+        Receives the progress line (bar, steps, elapsed time, rate, ETA) as
+        :class:`cno_analysis.progress.Update` messages, a few per second; ``None`` (default) is
+        silent. :class:`cno_analysis.progress.TerminalLines` draws it on stderr. The ``bool``
+        flag of earlier versions still works, with a ``DeprecationWarning``.
     backend : {"compiled", "casadi"}
         ``"compiled"``: C code generated from the CasADi model (needs a C compiler);
         ``"casadi"``: the same Functions evaluated by CasADi (slow, no compiler).
@@ -247,18 +253,27 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
         Unknown ``backend`` or ``integrator``, an unusable ``reference`` callable, or a
         ``solve_ivp`` run with obstacles or sampled control.
     ParameterError
+        ``params`` not a whole :class:`~cno_analysis.params.Params`;
         ``tracking.sample_period`` not a multiple of ``scenario.dt``; all-pairs interaction
         (``sensing_distance = inf``) for too many robots.
     SimulationError
         No C compiler for the compiled backend, or a kernel error.
+    TypeError
+        ``progress`` is neither callable nor ``None``.
 
     Examples
     --------
     >>> from cno_analysis.params import DEFAULT
-    >>> r = simulate(DEFAULT.replace(scenario={"duration": 0.1}), progress=False)
+    >>> r = simulate(DEFAULT.replace(scenario={"duration": 0.1}))
     >>> r.status, r.state.shape
     ('ok', (11, 20, 3))
+    >>> lines = []
+    >>> r = simulate(DEFAULT.replace(scenario={"duration": 0.1}), progress=lines.append)
+    >>> lines[-1]                                    # doctest: +ELLIPSIS
+    'simulate [##############################] 100.0% (10/10 steps) ...done'
     """
+    params = require_params(params)
+    progress = from_legacy_flag(progress, "simulate")
     if backend not in BACKENDS:
         raise InputError(f"`backend` must be one of {tuple(BACKENDS)}, got {backend!r}")
     if integrator not in INTEGRATORS:
@@ -314,7 +329,7 @@ def simulate(params, *, reference=None, progress=None, backend: str = "compiled"
     metrics = Metrics(n, params.formation.robot_radius, params.obstacles,
                       0.9 * steps * dt, radius)
     rec = _Recorder(n, steps, record_every, inverse)
-    bar = ProgressBar(steps, n, enabled=progress)
+    bar = ProgressBar(steps, n, progress)
     status, message, failed_step, failed_robot = OK, "", -1, -1
 
     def sample(k, t, q, out, Pd, near2, ref4, final=False):

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..outdir import SIM_TMP_TAG, OutputLock, check_output_dir, exchange_directories
-from .engine import add_output_time
+from .engine import SimulationResult, add_output_time
 
 __all__ = ["write_outputs", "GIF_NAME", "OUTPUT_NAMES"]
 
@@ -147,8 +147,8 @@ def _umask() -> int:
     return current_umask()
 
 
-def write_outputs(result, out_dir, *, animate: bool = False, lock: OutputLock | None = None
-                  ) -> list[Path]:
+def write_outputs(result: SimulationResult, out_dir: str | os.PathLike, *,
+                  animate: bool = False, lock: OutputLock | None = None) -> list[Path]:
     """Write trajectory.npz, summary.json, trajectories.png, spacing.png (and a GIF) as one set.
 
     Parameters
@@ -180,6 +180,16 @@ def write_outputs(result, out_dir, *, animate: bool = False, lock: OutputLock | 
     OSError
         The disk is full or a file-size limit was hit (``ENOSPC``, ``EFBIG``, ...): nothing of
         this run is left in ``out_dir``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from cno_analysis.params import DEFAULT
+    >>> from cno_analysis.simulate import simulate
+    >>> out = Path(tempfile.mkdtemp()) / "run"
+    >>> files = write_outputs(simulate(DEFAULT.replace(scenario={"duration": 0.05})), out)
+    >>> sorted(p.name for p in files)
+    ['spacing.png', 'summary.json', 'trajectories.png', 'trajectory.npz']
     """
     t0 = time.perf_counter()
     check_output_dir(out_dir, kind="simulate", option="out_dir")

@@ -1,16 +1,18 @@
-"""The simulator's progress line on stderr: bar, steps, elapsed time, rate and ETA.
+"""The simulator's progress line: bar, steps, elapsed time, rate and ETA.
 
-Plain text (no dependency): one line redrawn with a carriage return at most every
-:data:`REDRAW_S` seconds. Shown only when asked (``enabled=True``) or, by default, when stderr is
-a terminal, so logs and pipes stay clean. Used as a context manager, the line is finished with a
-newline on the way out, whether the run completed, failed or was interrupted, so an error
-message or "interrupted" starts on a line of its own.
+Plain text (no dependency): the line is sent to the caller's ``progress`` callable as a
+:class:`cno_analysis.progress.Update` at most every :data:`REDRAW_S` seconds (and always at
+step 0 and at the end); :class:`cno_analysis.progress.TerminalLines` redraws it in place. Used
+as a context manager, the line is finished (its last text sent again as the final update) on
+the way out, whether the run completed, failed or was interrupted, so an error message or
+"interrupted" starts on a line of its own.
 """
 
 from __future__ import annotations
 
-import sys
 import time
+
+from ..progress import Progress, Update
 
 __all__ = ["ProgressBar", "format_duration"]
 
@@ -38,23 +40,18 @@ class ProgressBar:
         Steps of the run.
     robots : int
         Robots (the rate is also shown in robot-steps per second).
-    enabled : bool or None
-        None: only when stderr is a terminal.
-    stream : file, optional
-        Default ``sys.stderr``.
+    progress : callable or None
+        Receives each line as an :class:`~cno_analysis.progress.Update`; ``None`` is silence.
     """
 
-    def __init__(self, steps: int, robots: int = 1, enabled: bool | None = None, stream=None):
-        self.stream = stream if stream is not None else sys.stderr
-        if enabled is None:
-            isatty = getattr(self.stream, "isatty", None)
-            enabled = bool(isatty and isatty())
-        self.enabled = bool(enabled) and steps > 0
+    def __init__(self, steps: int, robots: int = 1, progress: Progress | None = None):
+        self.progress = progress
+        self.enabled = progress is not None and steps > 0
         self.steps = int(steps)
         self.robots = int(robots)
         self.t0 = time.monotonic()
         self.last = -1.0
-        self.open = False  # a line is on screen without its newline
+        self.pending: str | None = None   # last text sent, not yet as the final update
 
     def __enter__(self):
         self.t0 = time.monotonic()
@@ -77,7 +74,7 @@ class ProgressBar:
                 f"{format_duration(elapsed)} elapsed  {rate_txt}  {eta_txt}")
 
     def update(self, k: int) -> None:
-        """Show step ``k`` (redrawn at most every REDRAW_S seconds, and always at 0 and the
+        """Show step ``k`` (sent at most every REDRAW_S seconds, and always at 0 and the
         end)."""
         if not self.enabled:
             return
@@ -86,26 +83,12 @@ class ProgressBar:
             return
         self.last = now
         text = self.line(k, now)
-        try:
-            self.stream.write("\r" + text + "\x1b[K" if self._is_tty() else "\r" + text)
-            self.open = True
-            if k >= self.steps:
-                self.stream.write("\n")
-                self.open = False
-            self.stream.flush()
-        except (OSError, ValueError):  # a closed or full stderr must not stop the run
-            self.enabled = False
-
-    def _is_tty(self) -> bool:
-        isatty = getattr(self.stream, "isatty", None)
-        return bool(isatty and isatty())
+        final = k >= self.steps
+        self.pending = None if final else text
+        self.progress(Update(text, final=final))
 
     def close(self) -> None:
-        """End an unfinished line with a newline (idempotent)."""
-        if self.open:
-            try:
-                self.stream.write("\n")
-                self.stream.flush()
-            except (OSError, ValueError):
-                pass
-            self.open = False
+        """Finish an unfinished line: its last text again, as the final update (idempotent)."""
+        if self.pending is not None:
+            text, self.pending = self.pending, None
+            self.progress(Update(text, final=True))

@@ -107,7 +107,33 @@ def _samples(spec: SweepSpec) -> list[dict]:
 
 def generate_points(spec: SweepSpec) -> list[Point]:
     """Every point of ``spec`` in a fixed order (grid: the first axis varies slowest; samples:
-    the qmc sequence from ``sweep.seed``), each with its resume key."""
+    the qmc sequence from ``sweep.seed``), each with its resume key.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        From :func:`~cno_analysis.sweep.spec.load` / ``loads``.
+
+    Returns
+    -------
+    list of Point
+        ``index``, ``values`` (field -> value) and ``key`` (a hash of the point's parameter
+        set, its analyses and the code version: what ``--resume`` matches).
+
+    Raises
+    ------
+    ParameterError
+        Two sampled points coincide after rounding the integer fields.
+
+    Examples
+    --------
+    >>> from cno_analysis.sweep.spec import loads
+    >>> spec = loads('[axes]\\n"potential.c_r" = { values = [0.5, 2.0] }\\n'
+    ...              '"formation.n_robots" = { values = [10, 20] }\\n')
+    >>> [p.values for p in generate_points(spec)]   # doctest: +NORMALIZE_WHITESPACE
+    [{'potential.c_r': 0.5, 'formation.n_robots': 10}, {'potential.c_r': 0.5, 'formation.n_robots': 20},
+     {'potential.c_r': 2.0, 'formation.n_robots': 10}, {'potential.c_r': 2.0, 'formation.n_robots': 20}]
+    """
     raw = _grid(spec) if spec.sampling is None else _samples(spec)
     version = code_version()
     points = [Point(i, values, point_key(point_params_dict(spec.base, values), spec.analyses,

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError
+from ..progress import Progress, Update, checked
 from ..status import FAIL, INCONCLUSIVE, PASS
 from . import store as store_mod
 from .points import Point, code_version, generate_points, point_params_dict
@@ -66,14 +67,16 @@ def batch_size(n_todo: int, n_workers: int, analyses=()) -> int:
 
 
 class ProgressLine:
-    """One self-overwriting line on stderr (points done, rate, ETA); silent off a terminal."""
+    """The sweep's counter (points done, rate, ETA), sent to a ``progress`` callable as
+    :class:`cno_analysis.progress.Update` messages at most every 0.2 s; ``None`` is silence."""
 
-    def __init__(self, total: int, stream=None, enabled: bool | None = None):
-        self.stream = stream or sys.stderr
-        self.enabled = self.stream.isatty() if enabled is None else enabled
+    def __init__(self, total: int, progress: Progress | None = None):
+        self.progress = progress
+        self.enabled = progress is not None
         self.total = total
         self.start = time.monotonic()
         self._last = 0.0
+        self._text: str | None = None   # last update sent
 
     def update(self, done: int, force: bool = False) -> None:
         if not self.enabled:
@@ -86,14 +89,14 @@ class ProgressLine:
         rate = done / elapsed
         eta = (self.total - done) / rate if rate > 0 else float("inf")
         eta_txt = f"{eta:.0f} s" if eta != float("inf") else "?"
-        self.stream.write(f"\rsweep: {done}/{self.total} points, {rate:.1f} points/s, "
-                          f"ETA {eta_txt}   ")
-        self.stream.flush()
+        self._text = f"sweep: {done}/{self.total} points, {rate:.1f} points/s, ETA {eta_txt}   "
+        self.progress(Update(self._text))
 
     def close(self) -> None:
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
+        """Send the last update again as the final one (the terminal ends the line)."""
+        if self.enabled and self._text is not None:
+            text, self._text = self._text, None
+            self.progress(Update(text, final=True))
 
 
 def _metadata(spec: SweepSpec) -> dict:
@@ -208,7 +211,8 @@ def prepare_output(out_dir, resume: bool) -> Path:
 
 
 def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None,
-              workers: int | None = None, resume: bool = False, progress=None,
+              workers: int | None = None, resume: bool = False,
+              progress: Progress | None = None,
               figures: bool = True, client=None) -> SweepResult:
     """Run every point of ``spec`` not yet stored and write results.parquet, summary.json and
     the figures to ``out_dir``.
@@ -228,7 +232,9 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None,
         Keep the rows already stored whose key (point and code version) is one of this sweep's
         points and run only the others. Rows of other points or other code are moved to
         ``results.stale.parquet``.
-    progress : ProgressLine, optional
+    progress : callable, optional
+        Receives the counter line (points done, rate, ETA) as
+        :class:`cno_analysis.progress.Update` messages; ``None`` (default) is silent.
     client : dask.distributed.Client, optional
         Use this client (tests, notebooks) instead of starting one.
 
@@ -237,6 +243,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None,
     InputError
         Unusable output directory, scheduler or workers (before any point runs).
     """
+    progress = checked(progress)
     t_start = time.monotonic()
     out = prepare_output(out_dir, resume)
     points = generate_points(spec)
@@ -257,7 +264,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None,
     label = "local" if scheduler is None else scheduler
     n_workers = 0
     computed = 0
-    progress = progress or ProgressLine(len(points), enabled=False)
+    progress = ProgressLine(len(points), progress)
     stopped = None
     try:
         if todo:

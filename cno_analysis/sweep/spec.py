@@ -344,12 +344,38 @@ def from_dict(data: dict, *, source_dir: Path | None = None, source_text: str = 
 def loads(text: str, source: str = "<string>", source_dir: Path | None = None) -> SweepSpec:
     """Parse SPEC text; see :func:`from_dict`.
 
+    Parameters
+    ----------
+    text : str
+        The SPEC's TOML: ``[sweep]`` (base set, analyses, sampling), ``[axes]`` (docs/interface.md
+        s. 5).
+    source : str
+        Name quoted in the messages.
+    source_dir : Path, optional
+        Folder a relative ``sweep.base`` is taken from.
+
+    Returns
+    -------
+    SweepSpec
+        ``fields`` (the axes), ``n_points``, ``analyses``, ``base`` (a :class:`Params`).
+
     Raises
     ------
     InputError
         Malformed TOML (quoting ``source`` and the parser's location).
     ParameterError
         A field breaks its rule.
+
+    Examples
+    --------
+    >>> s = loads('[axes]\\n"potential.c_r" = { values = [0.5, 2.0] }\\n'
+    ...           '"formation.n_robots" = { values = [10, 20, 30] }\\n')
+    >>> s.fields, s.n_points
+    (('potential.c_r', 'formation.n_robots'), 6)
+    >>> loads('[axes]\\n"potential.l_r" = { values = [1.0] }\\n')     # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+        ...
+    cno_analysis.errors.ParameterError: ...
     """
     from ..params import parse_toml
 
@@ -359,12 +385,28 @@ def loads(text: str, source: str = "<string>", source_dir: Path | None = None) -
 def load(path: str | Path) -> SweepSpec:
     """Read a SPEC file; a relative ``sweep.base`` is taken relative to the SPEC's folder.
 
+    Parameters
+    ----------
+    path : str or Path
+        The SPEC file (UTF-8 TOML).
+
+    Returns
+    -------
+    SweepSpec
+        See :func:`loads`.
+
     Raises
     ------
     InputError
         The file is missing, unreadable or not TOML.
     ParameterError
         A field breaks its rule.
+
+    Examples
+    --------
+    >>> from cno_analysis.resources import examples_dir
+    >>> load(examples_dir() / "sweep_hstability.toml").n_points     # 6 x 6 x 2 grid
+    72
     """
     p = Path(path)
     try:

@@ -15,8 +15,14 @@ silent pass).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
+
+from ..params import Params, require_params
+
+if TYPE_CHECKING:
+    from ..simulate import SimulationResult
 
 __all__ = ["TRACKING_BOUND_RTOL", "certified_tracking_bound", "assert_tracking_bound_holds"]
 
@@ -25,8 +31,38 @@ __all__ = ["TRACKING_BOUND_RTOL", "certified_tracking_bound", "assert_tracking_b
 TRACKING_BOUND_RTOL = 1e-3
 
 
-def certified_tracking_bound(params) -> tuple[float, str]:
-    """(d, how) for ``params``; raises ValueError when no certified bound applies."""
+def certified_tracking_bound(params: Params) -> tuple[float, str]:
+    """(d, how) for ``params``: the certified ultimate bound d of (eq. 5) on rho.
+
+    One robot: the SOS / envelope certificate of :func:`cno_analysis.tracking.certified_bound`;
+    several: the formation small-gain bound of :mod:`cno_analysis.tracking.coupled`.
+
+    Parameters
+    ----------
+    params : Params
+        A whole parameter set.
+
+    Returns
+    -------
+    (float, str)
+        d and how it was obtained.
+
+    Raises
+    ------
+    ValueError
+        No certified bound applies (saturation, sampling, obstacles, no certificate, or the
+        small-gain condition fails).
+    ParameterError
+        ``params`` is not a whole :class:`~cno_analysis.params.Params`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> d, how = certified_tracking_bound(DEFAULT.replace(formation={"n_robots": 1}))
+    >>> round(d, 4), how
+    (0.2612, 'single robot, SOS certificate d = 0.261214')
+    """
+    params = require_params(params)
     from ..tracking import coupled
     from ..tracking.checks import certified_bound
 
@@ -51,7 +87,10 @@ def certified_tracking_bound(params) -> tuple[float, str]:
     return sg.d, f"{n} robots, small-gain bound d = {sg.d:.6g} (loop gain {sg.loop_gain:.3g})"
 
 
-def assert_tracking_bound_holds(params, *, reference=None, result=None, tail: float = 0.1,
+def assert_tracking_bound_holds(params: Params, *,
+                                reference: Callable[[float], tuple[np.ndarray, np.ndarray]]
+                                | None = None,
+                                result: SimulationResult | None = None, tail: float = 0.1,
                                 rtol: float = TRACKING_BOUND_RTOL) -> dict:
     """Simulate ``params`` and assert max rho over the last ``tail`` of the run <= d (1 + rtol).
 
@@ -64,6 +103,10 @@ def assert_tracking_bound_holds(params, *, reference=None, result=None, tail: fl
         ``reference.max_speed`` (checked at the recorded times).
     result : SimulationResult, optional
         Use this run instead of simulating.
+    tail : float
+        Fraction of the run, at its end, over which max rho is taken.
+    rtol : float
+        Relative slack on d (:data:`TRACKING_BOUND_RTOL`: the integrator's error).
 
     Returns
     -------
@@ -77,13 +120,24 @@ def assert_tracking_bound_holds(params, *, reference=None, result=None, tail: fl
     ValueError
         No certified bound applies, the reference is faster than ``reference.max_speed``, or
         the simulation diverged.
+
+    Examples
+    --------
+    One robot behind a line at V = 1 settles at rho = V/gamma = 0.2 (docs/simulator.md):
+
+    >>> from cno_analysis.params import DEFAULT
+    >>> p = DEFAULT.replace(formation={"n_robots": 1}, scenario={"duration": 5.0},
+    ...                     reference={"type": "line", "velocity": [1.0, 0.0]})
+    >>> r = assert_tracking_bound_holds(p)
+    >>> round(r["max_rho_tail"], 4), round(r["d"], 4)
+    (0.2, 0.2612)
     """
     from ..simulate import simulate
     from ..simulate.references import from_params
 
     d, how = certified_tracking_bound(params)
     if result is None:
-        result = simulate(params, reference=reference, progress=False)
+        result = simulate(params, reference=reference)
     if result.status != "ok":
         raise ValueError(f"simulation did not finish: {result.message}")
     ref = reference if reference is not None else from_params(params.reference)

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..formation import equilibrium as eqm
+from ..params import Params, require_params
 
 __all__ = ["SpacingComparison", "compare_spacing_with_simulation",
            "assert_spacing_matches_simulation"]
@@ -82,7 +83,7 @@ def _pair_distances(P: np.ndarray) -> np.ndarray:
     return np.sort(np.linalg.norm(P[i] - P[j], axis=1))
 
 
-def compare_spacing_with_simulation(params, *, n_robots: int | None = None,
+def compare_spacing_with_simulation(params: Params, *, n_robots: int | None = None,
                                     duration: float | None = None, seed: int | None = None,
                                     n_starts: int | None = None) -> SpacingComparison:
     """Simulate ``params`` and solve its equilibrium; return the numbers (no assertion).
@@ -95,8 +96,31 @@ def compare_spacing_with_simulation(params, *, n_robots: int | None = None,
         Override ``formation.n_robots``, ``scenario.duration``, ``scenario.seed``.
     n_starts : int, optional
         Multi-start count of the solver (its default when None).
+
+    Returns
+    -------
+    SpacingComparison
+        The simulated and the equilibrium spacings (min, median nearest, sorted pair
+        distances for N <= 4), Phi of both, their statuses; ``summary()`` says it in one line.
+
+    Raises
+    ------
+    ValueError
+        ``reference.type`` is not ``"static"``.
+    ParameterError
+        ``params`` is not a whole :class:`~cno_analysis.params.Params`, or an override breaks
+        a rule.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> c = compare_spacing_with_simulation(DEFAULT, n_robots=3, duration=20.0)
+    >>> round(c.simulated_min_spacing, 5), round(c.equilibrium_min_spacing, 5)   # n3_spacing
+    (0.46619, 0.46619)
     """
     from ..simulate import simulate  # imported here: the simulator is the independent witness
+
+    params = require_params(params)
 
     form = {} if n_robots is None else {"n_robots": int(n_robots)}
     scen = {}
@@ -109,7 +133,7 @@ def compare_spacing_with_simulation(params, *, n_robots: int | None = None,
     if p.reference.type != "static":
         raise ValueError(f"`reference.type` must be 'static' for an equilibrium, got "
                          f"{p.reference.type!r}")
-    sim = simulate(p, progress=False)
+    sim = simulate(p)
     P_sim = np.asarray(sim.state[-1, :, :2], dtype=float)
     n = P_sim.shape[0]
     ref = tuple(p.reference.position)
@@ -137,7 +161,7 @@ def compare_spacing_with_simulation(params, *, n_robots: int | None = None,
         equilibrium_phi=eq.phi, simulated_phi=phi_sim)
 
 
-def assert_spacing_matches_simulation(params, *, n_robots: int | None = None,
+def assert_spacing_matches_simulation(params: Params, *, n_robots: int | None = None,
                                       rtol: float = 0.05, atol: float = 1e-3,
                                       duration: float | None = None, seed: int | None = None,
                                       n_starts: int | None = None) -> SpacingComparison:
@@ -145,12 +169,37 @@ def assert_spacing_matches_simulation(params, *, n_robots: int | None = None,
 
     For N <= 4 every sorted pair distance must agree within ``atol``; for N > 4 the median
     nearest-neighbour spacing within ``rtol`` (relative). The equilibrium must have converged
-    and the simulation must not have diverged. Returns the :class:`SpacingComparison`.
+    and the simulation must not have diverged.
+
+    Parameters
+    ----------
+    params : Params
+        A whole parameter set with ``reference.type = "static"``.
+    n_robots, duration, seed, n_starts : optional
+        As in :func:`compare_spacing_with_simulation`.
+    rtol : float
+        Relative tolerance on the median nearest spacing (N > 4).
+    atol : float
+        Absolute tolerance on each sorted pair distance (N <= 4).
+
+    Returns
+    -------
+    SpacingComparison
+        The numbers compared.
 
     Raises
     ------
     AssertionError
         With :meth:`SpacingComparison.summary` in the message.
+    ValueError
+        ``reference.type`` is not ``"static"``.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> c = assert_spacing_matches_simulation(DEFAULT, n_robots=3, duration=20.0)
+    >>> c.summary()                                      # doctest: +ELLIPSIS
+    'N = 3: simulated median nearest spacing 0.466188, equilibrium 0.466188 ...'
     """
     c = compare_spacing_with_simulation(params, n_robots=n_robots, duration=duration, seed=seed,
                                         n_starts=n_starts)

@@ -320,12 +320,9 @@ def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
     ParameterError
         ``params`` when it is not a ``Params``.
     """
-    from ..errors import ParameterError
-    from ..params import Params
+    from ..params import require_params
 
-    if not isinstance(params, Params):
-        raise ParameterError("params", type(params).__name__, "must be a whole Params "
-                             "(cno_analysis.params.load or DEFAULT)")
+    params = require_params(params)
     tr = params.tracking
     W = params.reference.max_speed
     ff = bool(feedforward_flag(tr))

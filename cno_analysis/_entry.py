@@ -39,14 +39,17 @@ def run(argv: list[str] | None = None) -> int:
     """
     args = sys.argv[1:] if argv is None else list(argv)
     main_thread = False
+    previous = None
     try:
         # everything inside the try: an interrupt while importing these is handled too
+        import signal
         import threading
 
         from . import interrupt   # os, signal, sys only
 
         main_thread = threading.current_thread() is threading.main_thread()
         if main_thread:
+            previous = signal.getsignal(signal.SIGINT)
             interrupt.install()
         from .cli import main
 
@@ -63,4 +66,6 @@ def run(argv: list[str] | None = None) -> int:
         if main_thread:
             from . import interrupt
 
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
             interrupt.restore_output()

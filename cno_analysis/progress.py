@@ -91,7 +91,7 @@ def checked(progress: Any, name: str = "progress") -> Progress | None:
     ------
     TypeError
         ``progress`` is neither callable nor ``None`` (a ``bool`` included: ``True`` / ``False``
-        were the simulator's flag before version 0.2).
+        were the simulator's flag in earlier versions).
 
     Examples
     --------
@@ -110,7 +110,7 @@ def from_legacy_flag(progress: Any, function: str) -> Progress | None:
     """Like :func:`checked`, but still takes the ``bool`` flag ``function`` used to take.
 
     ``False`` is ``None``; ``True`` is :class:`TerminalLines` on stderr. Both warn with a
-    ``DeprecationWarning`` (kept for callers written before version 0.2).
+    ``DeprecationWarning`` (kept for callers written against earlier versions).
     """
     if isinstance(progress, bool):
         warnings.warn(f"{function}(progress={progress}) is deprecated: pass a callable taking "

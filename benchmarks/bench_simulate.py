@@ -97,7 +97,7 @@ def sensed_per_robot(P: np.ndarray, s_d: float) -> float:
 def time_compiled(p, threads: int | None = None) -> dict:
     """One whole ``simulate()`` call: wall and CPU seconds, its timing split, neighbours."""
     t0, c0 = time.perf_counter(), time.process_time()
-    r = simulate(p, progress=False, threads=threads)
+    r = simulate(p, threads=threads)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     assert r.status == "ok", r.message
     s_d = p.potential.sensing_distance
@@ -185,7 +185,7 @@ def main(argv=None) -> int:
                     help="OpenMP threads (default: the simulator's, 2 from N = 4096)")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()
-    simulate(scenario("fig5", 50, 2), progress=False)  # compile / load the kernels first
+    simulate(scenario("fig5", 50, 2))  # compile / load the kernels first
     print(f"RK4, dt = {DT}, exact feed-forward, v_max = inf; load average at start "
           f"{load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} on {os.cpu_count()} cores")
     head = (f"{'scenario':>11} {'N':>7} {'steps':>5} {'sensed/robot':>13} {'s/step':>9} "

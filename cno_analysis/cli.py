@@ -9,12 +9,10 @@ output that could not be written (full disk, file-size limit: one line, no trace
 from __future__ import annotations
 
 import argparse
-import contextlib
 import errno
 import json
 import os
 import sys
-import warnings
 from typing import Sequence
 
 from .errors import CnoError, InputError
@@ -170,13 +168,12 @@ def _cmd_sweep(args) -> int:
     spec = load_spec(args.spec)   # refuse a bad SPEC before Dask starts
     if args.scheduler is not None and not args.scheduler.strip():
         raise InputError("--scheduler: must be an address such as tcp://127.0.0.1:8786, got ''")
-    from .sweep.runner import ProgressLine, prepare_output, run_sweep
+    from .sweep.runner import prepare_output, run_sweep
 
     prepare_output(args.out, args.resume)   # ... and an unusable --out
     result = run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers,
                        resume=args.resume,
-                       progress=ProgressLine(spec.n_points,
-                                             enabled=False if args.quiet else None))
+                       progress=_progress_printer(args))
     s = result.summary
     v = s["verdicts"]
     print(f"{s['done']}/{s['points']} points stored ({s['computed']} computed, {s['resumed']} "
@@ -227,7 +224,7 @@ def _cmd_simulate(args) -> int:
 
     # locked before the run, so that a concurrent run into the same folder is refused at once
     with OutputLock(args.out) as lock:
-        result = simulate(params, progress=False if args.quiet else None)
+        result = simulate(params, progress=_progress_printer(args))
         step_stability.attach(result)  # the step-size diagnostic runs the analyses' code
         write_outputs(result, args.out, animate=args.animate, lock=lock)
     s = result.summary
@@ -249,14 +246,11 @@ def _cmd_simulate(args) -> int:
 
 
 def _progress_printer(args=None):
-    """A progress callback writing to stderr when it is a terminal and ``--quiet`` is not given,
-    else ``None`` (silent)."""
-    if getattr(args, "quiet", False) or not sys.stderr.isatty():
-        return None
+    """The commands' ``progress``: lines on stderr when it is a terminal and ``--quiet`` is not
+    given, else ``None`` (silent); see :func:`cno_analysis.progress.to_stderr`."""
+    from .progress import to_stderr
 
-    def show(line: str) -> None:
-        print(line, file=sys.stderr, flush=True)
-    return show
+    return to_stderr(quiet=getattr(args, "quiet", False))
 
 
 def _cmd_report(args) -> int:
@@ -336,8 +330,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if main_thread:
         interrupt.install()
     try:
-        with _quiet_float_warnings():
-            code = _COMMANDS[args.command](args)
+        code = _COMMANDS[args.command](args)
         if interrupt.requested():   # a library swallowed the KeyboardInterrupt and went on
             interrupt.announce(f"cno-analysis {args.command}: interrupted after its outputs "
                                "were written whole")
@@ -374,19 +367,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         if main_thread:
             signal.signal(signal.SIGINT, previous)
             interrupt.restore_output()
-
-
-@contextlib.contextmanager
-def _quiet_float_warnings():
-    """numpy's floating-point RuntimeWarnings (overflow, underflow, invalid value, divide by
-    zero) stay out of the command's output: extreme but valid parameters (alpha1 = 1e-300,
-    c_a = 1e300) overflow intermediates, and each analysis turns a non-finite result into
-    ``fail`` or ``inconclusive`` with its reason; the library API still warns."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", category=RuntimeWarning,
-                                message=r"(overflow|underflow|invalid value|divide by zero) "
-                                        r"encountered")
-        yield
 
 
 #: Write failures that are the environment's, not a bug: one line and exit 1.

@@ -72,8 +72,8 @@ def _simulated(shift) -> dict:
         return {"available": False, "reason": f"simulator not available: {exc}"}
     out = {"available": True, "shift": list(shift)}
     for mode in ("literal", "direction"):
-        r0 = simulate(_scenario((0.0, 0.0), mode), progress=False)
-        r1 = simulate(_scenario(shift, mode), progress=False)
+        r0 = simulate(_scenario((0.0, 0.0), mode))
+        r1 = simulate(_scenario(shift, mode))
         if r0.status != "ok" or r1.status != "ok":
             out[mode] = {"status": [r0.status, r1.status], "message": [r0.message, r1.message]}
             continue

@@ -41,7 +41,7 @@ def main() -> ClaimVerdict:
     if tunnel is None:
         return unavailable(ID, STATEMENT, "examples/fig6_tunnel.toml has no pair of walls "
                            "(rectangles overlapping in x)")
-    r = simulate(p, progress=False)
+    r = simulate(p)
     if r.status != "ok":
         return unavailable(ID, STATEMENT, f"the simulation did not complete: {r.message}",
                            run=run_summary(r))

@@ -61,7 +61,7 @@ def main() -> ClaimVerdict:
     runs = []
     for seed in SEEDS:
         p = base.replace(scenario={"seed": base.scenario.seed + seed})
-        r = simulate(p, progress=False)
+        r = simulate(p)
         if r.status != "ok":
             return unavailable(ID, STATEMENT, f"a simulation did not complete: {r.message}")
         P = r.state[-1, :, :2]

@@ -27,7 +27,7 @@ def main() -> ClaimVerdict:
         return unavailable(ID, STATEMENT, "examples/fig4_leader.toml is not available")
     if not p.leader.enabled:
         return unavailable(ID, STATEMENT, "examples/fig4_leader.toml does not enable [leader]")
-    r = simulate(p, progress=False)
+    r = simulate(p)
     if r.status != "ok":
         return unavailable(ID, STATEMENT, f"the simulation did not complete: {r.message}",
                            run=run_summary(r))

@@ -37,7 +37,7 @@ def main() -> ClaimVerdict:
         base = bases[name]
         p = base.replace(scenario={"seed": base.scenario.seed + seed},
                          obstacle_avoidance={"mode": mode})
-        r = simulate(p, progress=False)
+        r = simulate(p)
         runs.append({"scenario": f"examples/{name}.toml", "mode": mode,
                      "seed": p.scenario.seed, "encounters": r.encounters,
                      "max_penetration": max_penetration(r.state[:, :, :2], p.obstacles),

@@ -29,7 +29,7 @@ def main() -> ClaimVerdict:
     p = example("fig4_path")
     if p is None:
         return unavailable(ID, STATEMENT, "examples/fig4_path.toml is not available")
-    r = simulate(p, progress=False)
+    r = simulate(p)
     if r.status != "ok":
         return unavailable(ID, STATEMENT, f"the simulation did not complete: {r.message}",
                            run=run_summary(r))

@@ -112,7 +112,7 @@ def test_an_overlapping_start_with_default_free_fields_is_refused_with_the_reaso
 def test_initial_min_distance_is_the_simulators_first_sample(params):
     from cno_analysis.simulate import simulate
 
-    run = simulate(params.replace(scenario={"duration": 0.02}), progress=False)
+    run = simulate(params.replace(scenario={"duration": 0.02}))
     assert initial_min_distance(params) == pytest.approx(float(run.min_distance_t[0]),
                                                          rel=1e-12)
     # the literal draw overlaps at t = 0, the redrawn one does not

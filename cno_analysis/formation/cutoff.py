@@ -30,9 +30,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 import scipy.linalg as sla
 
 from ..model import numeric as num
+from ..params import PotentialParams, require_section
 from . import phi as phm
 from .budget import Budget
 from .spectrum import ZERO_EIG_RTOL, Spectrum, symmetry_modes
@@ -109,13 +111,45 @@ class CutoffPair:
                 "force_jump": self.force_jump, "energy_jump": self.energy_jump}
 
 
-def cutoff_pairs(P, potential, band: float = CUTOFF_BAND, *,
+def cutoff_pairs(P: ArrayLike, potential: PotentialParams, band: float = CUTOFF_BAND, *,
                  backend: str | None = None) -> list[CutoffPair]:
     """Pairs whose distance is within ``band * s_d`` of the sensing distance s_d.
 
     There the cut-off makes Phi discontinuous: crossing s_d switches the pair's force
     |f(d)| (eq. 7) on or off. Empty when s_d is infinite.
+
+    Parameters
+    ----------
+    P : array_like, shape (N, 2)
+        Robot positions.
+    potential : PotentialParams
+        The ``[potential]`` section (its ``sensing_distance`` is s_d).
+    band : float
+        Relative width of the band about s_d.
+    backend : {"compiled", "casadi"} or None
+        Pair terms, see :func:`~.phi.phi_terms`.
+
+    Returns
+    -------
+    list of CutoffPair
+        ``i``, ``j``, ``distance``, ``sensed`` (distance < s_d), ``force_jump``,
+        ``energy_jump``.
+
+    Raises
+    ------
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT                  # s_d = 2
+    >>> [(c.i, c.j, c.sensed) for c in cutoff_pairs([[0, 0], [1.999, 0]], DEFAULT.potential)]
+    [(0, 1, True)]
+    >>> cutoff_pairs([[0, 0], [1.0, 0]], DEFAULT.potential)
+    []
     """
+    require_section(potential, "potential")
     s_d = potential.sensing_distance
     P = np.asarray(P, dtype=float)
     if not math.isfinite(s_d) or P.shape[0] < 2:
@@ -129,7 +163,7 @@ def cutoff_pairs(P, potential, band: float = CUTOFF_BAND, *,
     near = np.abs(r - s_d) <= band * s_d
     pairs, d, r = pairs[near], d[near], r[near]
     u, f, _ = phm._eval_pairs(d, num.theta(potential), backend)
-    fj = np.linalg.norm(f, axis=1)
+    fj = np.hypot(f[:, 0], f[:, 1])   # no overflow of |f|^2 for forces near 1e300 (c_a = 1e300)
     return [CutoffPair(int(a), int(b), float(rr), bool(rr < s_d), float(ff), float(abs(uu)))
             for (a, b), rr, ff, uu in zip(pairs, r, fj, u)]
 
@@ -245,7 +279,8 @@ def reduced_spectrum(P, potential, alpha1, reference, sensed, contacts, nu, *,
     L = H - _constraint_hessian(n, nu, e, r, ci, cj)
     Q = symmetry_modes(P, alpha1, reference) if n >= 2 else np.zeros((2 * n, 0))
     k = Q.shape[1]
-    sym_res = float(np.max(np.linalg.norm(L @ Q, axis=0))) if k else 0.0
+    with np.errstate(over="ignore"):   # c_r = 1e300: the residual is inf, judged as not zero
+        sym_res = float(np.max(np.linalg.norm(L @ Q, axis=0))) if k else 0.0
     Z = sla.null_space(np.vstack([Jh, Q.T])) if (len(ci) or k) else np.eye(2 * n)
     proj = 2 * n - Z.shape[1]
     if Z.shape[1] == 0:

@@ -18,10 +18,12 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 import scipy.linalg as sla
 import scipy.optimize as so
 import scipy.sparse as sp
 
+from ..params import PotentialParams, require_section
 from . import _blas
 from .phi import (CONVERGED, GRAD_RTOL, NOT_CONVERGED, PhiTerms, _backend, _candidate_pairs,
                   phi_terms, sensed_pairs)
@@ -144,7 +146,8 @@ class LocalMinimum:
 
 
 @_blas.limited()
-def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
+def minimize_phi(P0: ArrayLike, potential: PotentialParams, alpha1: float = math.inf,
+                 reference: ArrayLike = (0.0, 0.0), *,
                  rtol: float = GRAD_RTOL, max_iter: int = 500,
                  method: str | None = None, backend: str | None = None,
                  budget: Budget | None = None) -> LocalMinimum:
@@ -175,7 +178,25 @@ def minimize_phi(P0, potential, alpha1: float = math.inf, reference=(0.0, 0.0), 
     Returns
     -------
     LocalMinimum
+        ``status``, ``positions``, ``phi``, the ``residual`` ||grad Phi||_inf and its
+        ``tolerance``, ``kind`` (interior or on the cut-off).
+
+    Raises
+    ------
+    ValueError
+        ``P0`` is not of shape (N, 2), or ``method`` is unknown.
+    ParameterError
+        ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
+        ``params.potential``, not the whole set).
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> m = minimize_phi([[-0.3, 0.0], [0.3, 0.0]], DEFAULT.potential, alpha1=0.5)
+    >>> m.status, round(float(np.linalg.norm(m.positions[0] - m.positions[1])), 6)   # = n2_spacing(.., 0.5)
+    ('converged', 0.450292)
     """
+    require_section(potential, "potential")
     t0 = time.perf_counter()
     P0 = np.asarray(P0, dtype=float)
     n = P0.shape[0]
@@ -557,7 +578,8 @@ def _newton(x, evaluate, rtol, max_iter, step_cap, bail_tau=None, budget=None):
         tau = max(tau if failed_first else tau / 10.0, NEWTON_TAU_FLOOR * h)
         failed_first = False
         moved = False
-        gnorm2 = float(g @ g)
+        with np.errstate(over="ignore"):   # alpha1 = 1e-300: |g|^2 = inf still compares right
+            gnorm2 = float(g @ g)
         trials = 0
         for _shift in range(NEWTON_MAX_SHIFTS):
             if trials >= NEWTON_MAX_TRIALS:
@@ -579,7 +601,9 @@ def _newton(x, evaluate, rtol, max_iter, step_cap, bail_tau=None, budget=None):
                 trials += 1
                 armijo = tn.continuous_value <= t.continuous_value + NEWTON_ARMIJO * a * slope
                 noise = t.value_noise + tn.value_noise
-                flat = (tn.continuous_value <= t.continuous_value + noise and float(tn.gradient @ tn.gradient) < gnorm2)
+                with np.errstate(over="ignore"):   # as gnorm2: an inf square compares right
+                    flat = (tn.continuous_value <= t.continuous_value + noise
+                            and float(tn.gradient @ tn.gradient) < gnorm2)
                 if math.isfinite(tn.continuous_value) and (armijo or flat):
                     moved = True
                     break

@@ -99,10 +99,19 @@ class RootResult:
     message: str
 
 
+@functools.lru_cache(maxsize=4)
+def _unit_grid(n: int) -> np.ndarray:
+    """n points log-spaced on [1e-7, 1] (scaled by r_max per call: geomspace per call cost
+    ~0.2 ms a point in a sweep)."""
+    g = np.geomspace(1e-7, 1.0, n)
+    g.setflags(write=False)
+    return g
+
+
 def _bracket(potential, r_max: float, n_grid: int = 4000) -> tuple[float, float] | None:
     # g(r) = u'(r)/r is continuous on (0, inf) and has the same roots as u' there; in s = r^2 it is
     # a difference of two exponentials, so it has at most one root and a grid cannot skip a pair.
-    r = np.geomspace(1e-7 * r_max, r_max, n_grid)
+    r = r_max * _unit_grid(n_grid)
     _, du, _ = num.radial(r, potential)
     g = du / r
     idx = np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]
@@ -114,25 +123,28 @@ def _bracket(potential, r_max: float, n_grid: int = 4000) -> tuple[float, float]
 
 @functools.cache
 def _residual() -> ca.Function:
-    """g(log r; theta, l_max) = u'(r)/r e^{r^2/l_max}, built once per process: the potential
-    is an input, not constants folded into a Function built per call (which cost ~1 ms)."""
+    """g(log r; theta, l_max, scale) = u'(r)/r e^{r^2/l_max} / scale, built once per process:
+    the potential is an input, not constants folded into a Function built per call (which cost
+    ~1 ms), and so is the scale max(c_a/l_a, c_r/l_r), so that one absolute tolerance on g
+    serves every potential and the Newton solver is built once."""
     r = ca.SX.sym("r")
     theta = ca.SX.sym("potential", 4)
     l_max = ca.SX.sym("l_max")
+    scale = ca.SX.sym("scale")
     _, du, _ = sym.radial_profile()(r, theta)
     # Solve in s = log r so Newton cannot step to r <= 0, and rescale by the slower Gaussian
     # e^{-r^2/max(l)} so the residual stays O(c/l) however far out r* lies.
     s = ca.SX.sym("s")
-    g = ca.substitute(du / r * ca.exp(r ** 2 / l_max), r, ca.exp(s))
-    return ca.Function("radial_gradient_residual", [s, ca.vertcat(theta, l_max)], [g],
-                       ["log_r", "potential_l_max"], ["g"])
+    g = ca.substitute(du / r * ca.exp(r ** 2 / l_max) / scale, r, ca.exp(s))
+    return ca.Function("radial_gradient_residual", [s, ca.vertcat(theta, l_max, scale)], [g],
+                       ["log_r", "potential_l_max_scale"], ["g"])
 
 
-@functools.lru_cache(maxsize=64)
-def _solver(abstol: float) -> ca.Function:
-    # abstol is a construction option of CasADi's Newton: one solver per tolerance
+@functools.cache
+def _solver() -> ca.Function:
+    # |g| <= ROOT_ABSTOL on the scaled residual: |u'(r)/r e^{r^2/l_max}| <= ROOT_ABSTOL scale
     return ca.rootfinder("pair_spacing", "newton", _residual(),
-                         {"abstol": abstol, "max_iter": 100, "error_on_fail": False})
+                         {"abstol": ROOT_ABSTOL, "max_iter": 100, "error_on_fail": False})
 
 
 #: CasADi Functions keep one evaluation memory: calls from two threads must not interleave.
@@ -177,13 +189,13 @@ def rootfinder_spacing(potential: PotentialParams) -> RootResult:
         return RootResult("none", None, None, f"u'(r)/r has no sign change on (0, {r_max:.3g}]")
     l_max = max(potential.l_a, potential.l_r)
     scale = max(potential.c_a / potential.l_a, potential.c_r / potential.l_r)
-    p = np.append(theta, l_max)
+    p = np.append(theta, [l_max, scale])
     s0 = math.log(0.5 * (bracket[0] + bracket[1]))
     with _SOLVER_LOCK:
-        solver = _solver(ROOT_ABSTOL * scale)
+        solver = _solver()
         s_star = float(solver(s0, p))
         stats = solver.stats()
-        res = abs(float(_residual()(s_star, p)))
+        res = abs(float(_residual()(s_star, p))) * scale
     ok = stats.get("success", False)
     r_star = math.exp(s_star)
     inside = bracket[0] * 0.5 <= r_star <= bracket[1] * 2.0

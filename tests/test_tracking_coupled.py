@@ -37,6 +37,28 @@ def test_L_is_the_pair_jacobian_norm():
     assert r_at == 0.0
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_L_is_the_radial_and_tangential_maximum_for_random_potentials(seed):
+    """On random potentials: L from the pair-force Jacobians along a ray (CasADi's pair_force)
+    equals max(|u''(r)|, |u'(r)/r|) from the radial profile on the same grid, and is attained
+    at r_at; the grid's r = 0 uses the limit u'(r)/r -> u''(0)."""
+    from cno_analysis.params import PotentialParams
+
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        p = PotentialParams(c_a=float(10 ** rng.uniform(-1, 1)), l_a=float(10 ** rng.uniform(-2, 1)),
+                            c_r=float(10 ** rng.uniform(-1, 2)), l_r=float(10 ** rng.uniform(-2, 1)),
+                            sensing_distance=float(rng.uniform(0.2, 6.0)))
+        L, r_at = coupled.pair_jacobian_bound(p)
+        r_max = min(p.sensing_distance, 10.0 * math.sqrt(max(p.l_a, p.l_r)))
+        r = np.linspace(0.0, r_max, 20001)[1:]
+        _, du, d2u = num.radial(r, p)
+        _, _, d2u0 = num.radial(np.array([0.0]), p)
+        brute = max(np.max(np.abs(d2u)), np.max(np.abs(du / r)), abs(float(d2u0[0])))
+        assert L == pytest.approx(brute, rel=1e-9)
+        assert 0.0 <= r_at <= r_max
+
+
 def test_small_gain_holds_and_bounds_the_simulated_formation():
     params = line_scenario(n_robots=2, alpha1=0.02)
     sg = coupled.small_gain(params, 1 / params.tracking.gamma)

@@ -81,12 +81,14 @@ def lattice_sum(potential, a: float, *, cutoff: bool = False) -> float:
     if cutoff and math.isfinite(potential.sensing_distance):
         reach = min(reach, potential.sensing_distance)
     m = int(math.floor(reach / a))
-    g = np.arange(-m, m + 1) * a
-    X, Y = np.meshgrid(g, g)
-    d = np.column_stack([X.ravel(), Y.ravel()])
+    # The lattice and the disc are symmetric under the 8 symmetries of the square: u is
+    # evaluated on the wedge 0 <= j <= i only, each site weighted by the size of its orbit.
+    i, j = np.tril_indices(m + 1)
+    weight = np.where(i == 0, 1.0, np.where((j == 0) | (j == i), 4.0, 8.0))
+    d = np.column_stack([i * a, j * a])
     r2 = np.einsum("ij,ij->i", d, d)
     keep = r2 < reach ** 2 if cutoff else r2 <= reach ** 2
-    return float(np.sum(num.pair_potential_batch(d[keep], potential)))
+    return float(np.dot(weight[keep], num.pair_potential_batch(d[keep], potential)))
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,13 @@ def pair_jacobian_bound(potential, n_grid: int = 20001) -> tuple[float, float]:
     r = np.linspace(0.0, r_max, n_grid)
     d = np.column_stack([r, np.zeros_like(r)])
     _, jac = num.pair_force_batch(d, potential)
+    if np.all(jac[:, 0, 1] == 0.0) and np.all(jac[:, 1, 0] == 0.0) and np.isfinite(jac).all():
+        # along the x axis J = u''-type radial term and u'/r on the diagonal, nothing off it
+        # (d_y = 0 exactly): the spectral norm of a diagonal matrix is its largest |entry|,
+        # exactly (an SVD would compute the same value to an ulp)
+        norms = np.maximum(np.abs(jac[:, 0, 0]), np.abs(jac[:, 1, 1]))
+        i = int(np.argmax(norms))
+        return float(norms[i]), float(r[i])
     i = _argmax_spectral_norm(jac)
     return float(np.linalg.norm(jac[i], ord=2)), float(r[i])
 

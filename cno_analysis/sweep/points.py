@@ -69,13 +69,19 @@ _LAST_BASE: list = [None, None]
 
 def point_params_dict(base: params_mod.Params, values: dict) -> dict:
     """The parameter set of a point as a nested dict (unvalidated: a combination may break a
-    cross-field rule, which the task reports as an inconclusive row)."""
+    cross-field rule, which the task reports as an inconclusive row). Its sections are new
+    dicts; values inside them (lists of the base set) may be shared with later points, so a
+    caller must not mutate them in place (``params.from_dict`` and JSON do not)."""
     if _LAST_BASE[0] is not base:   # identity, not ==: 0.0 == -0.0 but their dicts differ
         _LAST_BASE[:] = [base, params_mod.to_dict(base)]
-    data = _copy_plain(_LAST_BASE[1])
+    base_dict = _LAST_BASE[1]
+    # copy on write: the sections a point changes are copied, the others are fresh copies only
+    # of their top level (their values, plain data, are shared with the cached base)
+    data = {name: dict(table) if isinstance(table, dict) else _copy_plain(table)
+            for name, table in base_dict.items()}
     for field, value in values.items():
         section, key = field.split(".", 1)
-        data[section][key] = value
+        data[section][key] = _copy_plain(value)
     return data
 
 

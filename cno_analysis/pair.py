@@ -478,7 +478,7 @@ def check_section(params: Params) -> CheckSection:
     Returns
     -------
     CheckSection
-        Key ````"pair"````: the section's JSON data and its checks (docs/interface.md s. 2).
+        Key ``"pair"``: the section's JSON data and its checks (docs/interface.md s. 2).
 
     Raises
     ------
@@ -540,7 +540,7 @@ def theorem1_check_section(params: Params) -> CheckSection:
     Returns
     -------
     CheckSection
-        Key ````"theorem1"````: the section's JSON data and its checks (docs/interface.md s. 2).
+        Key ``"theorem1"``: the section's JSON data and its checks (docs/interface.md s. 2).
 
     Raises
     ------

@@ -287,3 +287,24 @@ def test_worker_allocator_tuning_is_accepted_on_glibc():
     if not _sys.platform.startswith("linux") or platform.libc_ver()[0] != "glibc":
         pytest.skip("mallopt tuning applies to glibc only")
     assert _tune_allocator() is True     # both thresholds accepted by glibc's mallopt
+
+
+def test_journal_keeps_non_finite_numbers_and_reads_the_earlier_spelling(tmp_path):
+    """A row's +-inf / nan survive the journal (what a kill before the next Parquet write
+    leaves), and journals written by earlier versions ({"float": "inf"}) still read."""
+    rows = [{"point_index": 0, "point_key": "a", "verdict": "fail", "pair.spacing": math.inf,
+             "tracking.d": -math.inf, "formation.min_spacing": math.nan, "error": None},
+            {"point_index": 1, "point_key": "b", "verdict": "pass", "pair.spacing": 1.5}]
+    store = store_mod.RowStore(tmp_path, {"schema": "x"})
+    assert store.add(rows) == 2 and store.add(rows[:1]) == 0   # one row per key
+    store._journal.close()   # as a kill leaves it: the journal only, no Parquet file
+    with open(tmp_path / store_mod.JOURNAL, "a") as fh:
+        fh.write('{"point_index": 2, "point_key": "c", "pair.spacing": {"float": "-inf"}}\n')
+    got = {r["point_key"]: r for r in store_mod.read_rows(tmp_path)}
+    assert got["a"]["pair.spacing"] == math.inf and got["a"]["tracking.d"] == -math.inf
+    assert math.isnan(got["a"]["formation.min_spacing"]) and got["a"]["error"] is None
+    assert got["b"] == rows[1] and got["c"]["pair.spacing"] == -math.inf
+    # and the Parquet file written from them holds the same values
+    store_mod.write_parquet(tmp_path / store_mod.RESULTS, list(got.values()), {})
+    back = {r["point_key"]: r for r in store_mod.read_rows_file(tmp_path / store_mod.RESULTS)}
+    assert back["a"]["pair.spacing"] == math.inf and back["c"]["verdict"] is None

@@ -31,8 +31,10 @@ from .task import evaluate_batch, evaluate_packed, evaluate_point, pack_batch
 __all__ = ["SCHEMA", "SweepResult", "run_sweep", "batch_size", "ProgressLine"]
 
 SCHEMA = "cno-analysis/sweep/1"
-#: Largest number of points per task; small enough that a killed worker loses little work.
-MAX_BATCH = 32
+#: Largest number of points per task: with the cheap analyses (~3 ms a point) a task takes
+#: ~0.4 s, so a killed worker loses little work, while the scheduler's and the driver's cost
+#: per task (a few ms of the driver's CPU, which shares the cores) is spread over many points.
+MAX_BATCH = 128
 #: Times a task that Dask gave up on (KilledWorker) is submitted afresh before its points are
 #: stored as inconclusive rows.
 RESUBMIT_KILLED = 3
@@ -355,9 +357,7 @@ def _run_points(client, spec: SweepSpec, todo: list[Point], rows, n_workers: int
     queue = as_completed(list(futures))
     for fut in queue:
         items = futures.pop(fut)
-        holders = []
         try:
-            holders = list(client.who_has([fut]).get(fut.key, ()))
             batch = fut.result()
         except KilledWorker as exc:
             # Dask gives up after a few worker deaths; ours (ending a timed-out worker) can
@@ -370,13 +370,17 @@ def _run_points(client, spec: SweepSpec, todo: list[Point], rows, n_workers: int
                 continue
             batch = _lost_rows(items, f"the workers running this point died "
                                       f"({type(exc).__name__}: {exc})")
+        timed_out = any(r.get("timed_out") for r in batch)
+        # asked only after a time-out (a round trip to the scheduler a task otherwise); the
+        # future is still held, so the scheduler still knows where it ran
+        holders = list(client.who_has([fut]).get(fut.key, ())) if timed_out else []
         new = rows.add(batch)
         computed += new
         done += new
         rows.flush()
         progress.update(done)
         fut.release()
-        if any(r.get("timed_out") for r in batch):
+        if timed_out:
             _restart(client, holders)
             rest = [it for it in items if it[1] not in rows]
             if rest:

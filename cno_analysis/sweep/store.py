@@ -13,7 +13,6 @@ point key.
 from __future__ import annotations
 
 import json
-import math
 import os
 import tempfile
 from pathlib import Path
@@ -86,9 +85,7 @@ def write_parquet(path: Path, rows: list[dict], metadata: dict) -> None:
 
     rows = sorted(rows, key=lambda r: r["point_index"])
     schema = arrow_schema(rows, metadata)
-    columns = {f.name: [r.get(f.name) for r in rows] for f in schema}
-    table = pa.table({n: pa.array(v, type=schema.field(n).type) for n, v in columns.items()},
-                     schema=schema)
+    table = pa.Table.from_pylist(rows, schema=schema)   # columns missing in a row are null
     fd, tmp = tempfile.mkstemp(prefix=".results-", suffix=".parquet.tmp", dir=path.parent)
     os.close(fd)
     try:
@@ -116,16 +113,13 @@ def read_metadata(path) -> dict:
 
 
 def _decode(value):
-    # the journal writes non-finite floats as the strings of check's JSON convention
+    # journals of earlier versions wrote non-finite floats as {"float": "inf"}
     if isinstance(value, dict) and set(value) == {"float"}:
         return float(value["float"])
     return value
 
 
-def _encode(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return {"float": repr(value)}
-    return value
+_JOURNAL_ENCODER = json.JSONEncoder(allow_nan=True, separators=(",", ":"))
 
 
 def read_rows_file(path) -> list[dict]:
@@ -181,8 +175,9 @@ class RowStore:
         new = [r for r in batch if r["point_key"] not in self.rows]
         if not new:
             return 0
-        text = "".join(json.dumps({k: _encode(v) for k, v in r.items()}, allow_nan=False)
-                       + "\n" for r in new)
+        # one C-encoder call a row; non-finite floats as NaN / Infinity, which json.loads
+        # reads back (the journal is this module's own file, never read by users)
+        text = "".join(_JOURNAL_ENCODER.encode(r) + "\n" for r in new)
         self._journal.write(text)
         self._journal.flush()
         os.fsync(self._journal.fileno())

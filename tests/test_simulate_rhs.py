@@ -319,6 +319,101 @@ def test_pair_kernel_of_the_pair_loop_matches_the_model_and_ignores_its_lane_par
         lib.set_lanes(True)  # back to the default: the widest the CPU has
 
 
+def _stage_inputs(m, seed):
+    """m rows of stage_lin's inputs (q, P_r, F, s_o, rot_o, literal, alpha, gains, feedforward,
+    v_max) spanning its branches: rho = 0 rows, headings far outside [-pi, pi], both obstacle
+    readings, switches on and off, feed-forward on and off, v_max finite and infinite, a few
+    non-finite entries."""
+    rng = np.random.default_rng(seed)
+    x = np.zeros((m, 17))
+    x[:, 0:2] = rng.uniform(-5, 5, (m, 2))
+    x[:, 2] = rng.uniform(-40, 40, m)
+    x[:, 3:5] = rng.uniform(-5, 5, (m, 2))
+    x[:, 5:7] = rng.normal(0, 2, (m, 2))
+    x[:, 7] = rng.integers(0, 2, m)
+    a = rng.uniform(0, 2 * np.pi, m)
+    x[:, 8], x[:, 9] = np.cos(a), np.sin(a)
+    x[:, 10] = rng.integers(0, 2, m)
+    x[:, 11:13] = rng.uniform(0.05, 2.0, (m, 2))
+    x[:, 13:15] = rng.uniform(0.1, 10.0, (m, 2))
+    x[:, 15] = rng.integers(0, 2, m)
+    x[:, 16] = rng.choice([np.inf, 0.7], m)
+    x[:6, 3:5], x[:6, 5:7], x[:6, 7] = x[:6, 0:2], 0.0, 0.0   # at P_d: rho = 0
+    x[6, 5] = np.nan
+    x[7, 2] = np.inf
+    return x
+
+
+def _stage_by_casadi(x):
+    f = kernels.stage_lin()
+    m = x.shape[0]
+    ins, o = [], 0
+    for i in range(f.n_in()):
+        k = f.numel_in(i)
+        ins.append(x[:, o:o + k].T)
+        o += k
+    cols = []
+    for v in f.map(m)(*ins):
+        v = np.asarray(v)
+        r, c = v.shape[0], v.shape[1] // m
+        cols.append(v.reshape(r, m, c).transpose(1, 2, 0).reshape(m, r * c))
+    return np.column_stack(cols)
+
+
+@pytest.mark.parametrize("four", [False, True])
+def test_stage_kernel_of_phase_a2_matches_the_model_and_ignores_its_lane_partners(four):
+    """Phase A2 evaluates the generated stage_lin (eq. 3, 4, 8, 10) one robot at a time or four
+    at a time (AVX2, libmvec's atan2, sin and cos): its outputs equal the model's Function
+    evaluated by CasADi (the four-lane one within a few ulp of the angle, scaled by gamma rho:
+    COMPILED_VS_CASADI), non-finite entries where CasADi has them, and a robot's bits do not
+    depend on the robots sharing its vector (so not on the thread count either)."""
+    from cno_analysis.simulate import compiled
+
+    lib = compiled.load()
+    lanes = lib.set_stage_lanes(four)
+    try:
+        x = _stage_inputs(1003, seed=21)  # not a multiple of 4: the last group is short
+        y, used = lib.stage_values(x)
+        assert used == lanes and (used == 4) == (four and lanes == 4)
+        want = _stage_by_casadi(x)
+        assert np.array_equal(np.isfinite(y), np.isfinite(want))
+        ok = np.isfinite(want)
+        assert np.max(np.abs(y - want)[ok] / np.maximum(1.0, np.abs(want[ok]))) \
+            < tol.COMPILED_VS_CASADI
+        yr, _ = lib.stage_values(x[::-1])
+        assert np.array_equal(yr[::-1], y, equal_nan=True)
+        for i in (0, 1, 2, 3, 6, 7, 500, 1002):
+            yi, _ = lib.stage_values(x[i:i + 1])
+            assert np.array_equal(yi[0], y[i], equal_nan=True)
+    finally:
+        lib.set_stage_lanes(True)  # back to the default: the widest the CPU has
+
+
+def test_rk4_step_with_the_four_lane_stage_kernel_agrees_with_the_scalar_one():
+    """The whole step (leader on, an obstacle switch on for some robots) with stage_lin four
+    robots at a time and one at a time: the same to round-off."""
+    from cno_analysis.simulate import compiled
+
+    lib = compiled.load()
+    p = DEFAULT.replace(leader={"enabled": True})
+    n = 203
+    q = random_state(n, 5.0, seed=13)
+    so, rot = no_obstacle(n)
+    so[::7] = 1.0
+    rot[::7] = [np.cos(0.3), np.sin(0.3)]
+    ref3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
+    got = []
+    try:
+        for four in (False, True):
+            lib.set_stage_lanes(four)
+            be = CompiledBackend(make_par(p), n, threads=2)
+            got.append([a.copy() for a in be.rk4(q, 0.01, ref3, so, rot)[:3]])
+    finally:
+        lib.set_stage_lanes(True)
+    for a, b in zip(*got):
+        assert _rel(b, a) < tol.COMPILED_VS_CASADI
+
+
 def test_rk4_step_is_bitwise_the_same_for_any_thread_count_cell_and_memory_budget(monkeypatch):
     """The fused RK4 step: every robot's sums run over its row in an order fixed by the
     positions (and the cell side), for every thread count (odd shares included); with no memory
@@ -364,6 +459,7 @@ def test_fallback_builds_without_libmvec_or_openmp_agree_with_the_default_build(
         lib = compiled.CompiledKernels(
             compiled._build_with(scalar, compiled.find_compiler(), flags))
         assert lib.set_lanes(True) == 1  # the scalar build has no vector kernel
+        assert lib.set_stage_lanes(True) == 1
         monkeypatch.setattr(compiled, "load", lambda lib=lib: lib)
         got = CompiledBackend(make_par(p), n, threads=2).rk4(q, 0.01, ref3, so, rot)[0]
         monkeypatch.undo()

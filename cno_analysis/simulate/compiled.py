@@ -64,7 +64,10 @@ def generate_source() -> str:
         sizes["SZ_W"] = max(sizes["SZ_W"], renamed.sz_w())
     macros = "".join(f"#define {k} {v}\n" for k, v in sizes.items())
     driver = (Path(__file__).with_name("driver.c")).read_text(encoding="utf-8")
-    return cg.dump() + "\n" + macros + "\n" + pair_kernel_v2() + "\n" + driver
+    pair = pair_kernel_v2()
+    # the four-lane stage kernel reuses the pair kernel's AVX2 prelude (and needs libmvec too)
+    stage = stage_kernel_v4() if "#define CNO_PAIR_V2 1" in pair else "#define CNO_STAGE_V4 0\n"
+    return cg.dump() + "\n" + macros + "\n" + pair + "\n" + stage + "\n" + driver
 
 
 #: The pair kernel on two pairs at once (SSE2 vectors, glibc's libmvec exp): CasADi's generated
@@ -238,6 +241,15 @@ class CompiledKernels:
         lib.cno_pair_values.argtypes = [_ll, _dbl, _dbl, _dbl, _dbl]
         lib.cno_pair_values.restype = ctypes.c_int
         self._pair_values = lib.cno_pair_values
+        lib.cno_stage_values.argtypes = [_ll, _dbl, _dbl]
+        lib.cno_stage_values.restype = ctypes.c_int
+        self._stage_values = lib.cno_stage_values
+        try:
+            lib.cno_set_stage_lanes.argtypes = [ctypes.c_int]
+            lib.cno_set_stage_lanes.restype = ctypes.c_int
+            self._set_stage_lanes = lib.cno_set_stage_lanes
+        except AttributeError:  # no four-lane stage kernel in this build
+            self._set_stage_lanes = None
         try:
             lib.cno_set_lanes.argtypes = [ctypes.c_int]
             lib.cno_set_lanes.restype = ctypes.c_int
@@ -249,6 +261,21 @@ class CompiledKernels:
         """Test hook: use the four-lane AVX2 pair kernel (where the CPU has AVX2) or the
         two-lane one; returns the lanes now in use (1 for the scalar build)."""
         return self._set_lanes(1 if four else 0) if self._set_lanes else 1
+
+    def set_stage_lanes(self, four: bool) -> int:
+        """Test hook: evaluate stage_lin four robots at a time (AVX2, where the CPU has it) or
+        one at a time; returns the lanes now in use (1 when the build has no vector kernel)."""
+        return self._set_stage_lanes(1 if four else 0) if self._set_stage_lanes else 1
+
+    def stage_values(self, x: np.ndarray) -> tuple[np.ndarray, int]:
+        """stage_lin exactly as phase A2 evaluates it (a test hook): ``x`` (m, 17) rows of its
+        inputs in the Function's order; returns its outputs (m, 18) and the lanes used."""
+        x = np.ascontiguousarray(x, dtype=float).reshape(-1, 17)
+        y = np.zeros((max(x.shape[0], 1), 18))
+        code = self._stage_values(x.shape[0], x if x.size else np.zeros((1, 17)), y)
+        if code < 0:
+            raise SimulationError(f"the stage kernel returned error flag {-code}")
+        return y[:x.shape[0]], int(code)
 
     def pair_values(self, d: np.ndarray, potential) -> tuple[np.ndarray, np.ndarray, bool]:
         """The pair kernel exactly as the pair loop evaluates it (a test hook).
@@ -277,3 +304,111 @@ def load() -> CompiledKernels:
         No C compiler, or the compilation failed (the compiler's message is quoted).
     """
     return CompiledKernels(_build(generate_source(), find_compiler()))
+
+
+#: The tracking law ``stage_lin`` (eq. 3, 4, 8, 10) on four robots at once: CasADi's generated
+#: code with ``double`` replaced by the AVX2 vector type, operation for operation. The scalar
+#: code's truth values (0.0 / 1.0 doubles) stay 0.0 / 1.0 vectors: ``c?x:0`` keeps x where c is
+#: non-zero (NaN included, as C's ``?:``), ``!c`` and the comparisons give 1.0 or 0.0, fmax,
+#: fmin and sqrt are the scalar functions lane by lane (bitwise the scalar code's), and atan2,
+#: sin, cos are libmvec's (within a few ulp of the scalar libm; every lane independent of the
+#: others, so a robot's values do not depend on the robots sharing its vector).
+STAGE_V4_PRELUDE = """typedef long long cno_v4l __attribute__((vector_size(32)));
+extern cno_v4d _ZGVdN4vv_atan2(cno_v4d, cno_v4d);
+extern cno_v4d _ZGVdN4v_sin(cno_v4d);
+extern cno_v4d _ZGVdN4v_cos(cno_v4d);
+#define SV_BC(c) ((cno_v4d){(c), (c), (c), (c)})
+#define SV_SEL(c, v) ((cno_v4d) ((cno_v4l) (v) & ((c) != SV_BC(0.0))))
+#define SV_TRUTH(m) ((cno_v4d) ((cno_v4l) SV_BC(1.0) & (m)))
+static inline CNO_AVX2 cno_v4d SV_LANES2(double (*f)(double, double), cno_v4d a, cno_v4d b) {
+  cno_v4d r; int l;
+  for (l = 0; l < 4; ++l) r[l] = f(a[l], b[l]);
+  return r;
+}
+static inline CNO_AVX2 cno_v4d SV_SQRT(cno_v4d a) {
+  cno_v4d r; int l;
+  for (l = 0; l < 4; ++l) r[l] = sqrt(a[l]);
+  return r;
+}
+"""
+
+#: Scalar spellings in the generated code -> the four-lane ones of STAGE_V4_PRELUDE.
+_STAGE_V4_CALLS = {"casadi_sq": "cno_vsq4", "casadi_fmax": "SV_FMAX", "casadi_fmin": "SV_FMIN",
+                   "sqrt": "SV_SQRT", "atan2": "_ZGVdN4vv_atan2", "sin": "_ZGVdN4v_sin",
+                   "cos": "_ZGVdN4v_cos", "exp": "cno_vexp4"}
+
+
+#: (inputs, outputs) of ``stage_lin`` as (name, elements), as driver.c reads and writes them.
+STAGE_LIN_SIGNATURE = (
+    [("q", 3), ("P_r", 2), ("F", 2), ("s_o", 1), ("rot_o", 2), ("literal", 1), ("alpha", 2),
+     ("gains", 2), ("feedforward", 1), ("v_max", 1)],
+    [("P_d", 2), ("P_dot", 2), ("w0", 1), ("dw_drates", 4), ("q_dot0", 3), ("dq_dot_dw", 3),
+     ("rho", 1), ("dphi", 1), ("v", 1)])
+
+
+def _offsets(names, sizes) -> tuple[dict, int]:
+    off, out = 0, {}
+    for name, size in zip(names, sizes):
+        out[name] = off
+        off += size
+    return out, off
+
+
+def stage_kernel_v4() -> str:
+    """C source of ``cno_stage_lin_v4(x, y)``: ``stage_lin`` on four robots, x its inputs and
+    y its outputs, each a flat array of four-lane vectors in the Function's order (the macros
+    ``CNO_SI_<input>`` and ``CNO_SO_<output>`` give each one's offset), with
+    ``#define CNO_STAGE_V4 1``; or ``#define CNO_STAGE_V4 0`` when the generated code has a
+    form this mechanical rewrite does not know (then the driver calls the scalar kernel)."""
+    import re
+
+    f = kernels.stage_lin()
+    signature = ([(f.name_in(i), f.numel_in(i)) for i in range(f.n_in())],
+                 [(f.name_out(i), f.numel_out(i)) for i in range(f.n_out())])
+    if signature != STAGE_LIN_SIGNATURE:   # the driver's gather and scatter assume this one
+        return "#define CNO_STAGE_V4 0\n"
+    ins, n_in = _offsets(f.name_in(), [f.numel_in(i) for i in range(f.n_in())])
+    outs, n_out = _offsets(f.name_out(), [f.numel_out(i) for i in range(f.n_out())])
+    names = list(ins) + list(outs)
+    if any(not re.fullmatch(r"[A-Za-z_]\w*", n) for n in names) or len(set(names)) != len(names):
+        return "#define CNO_STAGE_V4 0\n"
+    cg = ca.CodeGenerator("cno_stage_v4.c", {"with_header": False, "casadi_int": "long long",
+                                            "casadi_real": "double"})
+    cg.add(ca.Function("cno_stage_v4", f.sx_in(), f.call(f.sx_in()), {"cse": True}))
+    src = cg.dump()
+    head = "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, " \
+           "casadi_real* w, int mem) {\n"
+    try:
+        body = src[src.index(head) + len(head):]
+        body = body[:body.index("\n}\n")]
+    except ValueError:
+        return "#define CNO_STAGE_V4 0\n"
+    in_off = [ins[n] for n in f.name_in()]
+    out_off = [outs[n] for n in f.name_out()]
+    body = body.replace("casadi_real a", "cno_v4d a").replace("  return 0;", "")
+    body = re.sub(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0",
+                  lambda m: f"x[{in_off[int(m.group(1))] + int(m.group(2))}]", body)
+    body = re.sub(r"if \(res\[(\d+)\]!=0\) res\[\1\]\[(\d+)\]=",
+                  lambda m: f"y[{out_off[int(m.group(1))] + int(m.group(2))}]=", body)
+    number = r"-?(?:\d+\.?\d*(?:[eE][-+]?\d+)?|\.\d+(?:[eE][-+]?\d+)?)"
+    body = re.sub(rf"=({number});", r"=SV_BC(\1);", body)          # constants: broadcast
+    body = re.sub(r"\((a\d+)\?(a\d+):0\)", r"SV_SEL(\1,\2)", body)
+    body = re.sub(r"\(!(a\d+)\)", r"SV_TRUTH(\1==SV_BC(0.0))", body)
+    body = re.sub(r"\((a\d+)(<=|<|==|!=)(a\d+)\)", r"SV_TRUTH(\1\2\3)", body)
+    body = re.sub(r"\b(" + "|".join(_STAGE_V4_CALLS) + r")\(",
+                  lambda m: _STAGE_V4_CALLS[m.group(1)] + "(", body)
+    body = body.replace("SV_FMAX(", "SV_LANES2(fmax, ").replace("SV_FMIN(", "SV_LANES2(fmin, ")
+    # Only locals, x, y, arithmetic, the helpers and numbers may remain; anything else (a new
+    # CasADi idiom: another ternary, a function this rewrite does not map) falls back.
+    rest = re.sub(r"\b(a\d+|x|y|cno_v4d|SV_BC|SV_SEL|SV_TRUTH|SV_LANES2|fmax|fmin|"
+                  + "|".join(re.escape(v) for v in _STAGE_V4_CALLS.values()) + r")\b", "", body)
+    rest = re.sub(number, "", rest)
+    if re.search(r"[A-Za-z_?]", rest) or \
+            set(int(k) for k in re.findall(r"y\[(\d+)\]=", body)) != set(range(n_out)):
+        return "#define CNO_STAGE_V4 0\n"
+    macros = "".join(f"#define CNO_SI_{k} {v}\n" for k, v in ins.items()) + \
+        "".join(f"#define CNO_SO_{k} {v}\n" for k, v in outs.items()) + \
+        f"#define CNO_SI_N {n_in}\n#define CNO_SO_N {n_out}\n"
+    return (STAGE_V4_PRELUDE + macros
+            + "static CNO_AVX2 void cno_stage_lin_v4(const cno_v4d* x, cno_v4d* y) {\n"
+            + body + "\n}\n#define CNO_STAGE_V4 1\n")

@@ -692,8 +692,101 @@ static void over_strips(cno_ctx* c, int which, const double* q, const double* pa
   }
 }
 
+#if CNO_PAIR_V2 && CNO_STAGE_V4
+/* 1 = stage_lin four robots at a time (AVX2), 0 = one at a time; -1 = not decided yet. */
+static int g_stage4 = -1;
+
+/* Test hook: force the scalar (0) or, where the CPU allows, the four-lane stage kernel (1);
+ * returns the lanes now in use. */
+CASADI_SYMBOL_EXPORT int cno_set_stage_lanes(int four) {
+  g_stage4 = four && __builtin_cpu_supports("avx2");
+  return g_stage4 ? 4 : 1;
+}
+
+/* stage_lin of robots 4 g .. 4 g + 3 (the lanes past robot n - 1 repeat it; their results are
+ * not stored): the same inputs as the scalar call of phase_robots_a, the same outputs. */
+static CNO_AVX2 void stage_group_v4(cno_ctx* c, long long g, const double* q,
+                                    const double* ref, const double* par, const double* so,
+                                    const double* rot, double* out, double* Pd) {
+  const long long n = c->n;
+  const int leader = par[13] != 0.0;
+  cno_v4d x[CNO_SI_N], y[CNO_SO_N];
+  int l, k;
+  for (l = 0; l < 4; ++l) {
+    const long long i = 4 * g + l < n ? 4 * g + l : n - 1;
+    const int own = leader && i == 0;  /* the leader ignores the formation */
+    for (k = 0; k < 3; ++k) x[CNO_SI_q + k][l] = q[3 * i + k];
+    x[CNO_SI_P_r][l] = leader && i > 0 ? q[0] : ref[0];
+    x[CNO_SI_P_r + 1][l] = leader && i > 0 ? q[1] : ref[1];
+    x[CNO_SI_F][l] = own ? 0.0 : c->F[2 * i];
+    x[CNO_SI_F + 1][l] = own ? 0.0 : c->F[2 * i + 1];
+    x[CNO_SI_s_o][l] = so[i];
+    x[CNO_SI_rot_o][l] = rot[2 * i]; x[CNO_SI_rot_o + 1][l] = rot[2 * i + 1];
+  }
+  x[CNO_SI_literal] = SV_BC(par[12]);
+  x[CNO_SI_alpha] = SV_BC(par[5]); x[CNO_SI_alpha + 1] = SV_BC(par[6]);
+  x[CNO_SI_gains] = SV_BC(par[7]); x[CNO_SI_gains + 1] = SV_BC(par[8]);
+  x[CNO_SI_feedforward] = SV_BC(par[9]);
+  x[CNO_SI_v_max] = SV_BC(par[10]);
+  cno_stage_lin_v4(x, y);
+  for (l = 0; l < 4 && 4 * g + l < n; ++l) {
+    const long long i = 4 * g + l;
+    double* L = c->lin + LIN_W * i;
+    Pd[2 * i] = y[CNO_SO_P_d][l]; Pd[2 * i + 1] = y[CNO_SO_P_d + 1][l];
+    c->Pdot[2 * i] = y[CNO_SO_P_dot][l]; c->Pdot[2 * i + 1] = y[CNO_SO_P_dot + 1][l];
+    L[0] = y[CNO_SO_w0][l];
+    for (k = 0; k < 4; ++k) L[1 + k] = y[CNO_SO_dw_drates + k][l];
+    for (k = 0; k < 3; ++k) L[5 + k] = y[CNO_SO_q_dot0 + k][l];
+    for (k = 0; k < 3; ++k) L[8 + k] = y[CNO_SO_dq_dot_dw + k][l];
+    out[4 * i + 2] = y[CNO_SO_rho][l];
+    out[4 * i + 3] = y[CNO_SO_dphi][l];
+    out[4 * i] = y[CNO_SO_v][l];
+  }
+}
+#endif
+
+#if CNO_PAIR_V2 && CNO_STAGE_V4
+static CNO_AVX2 void stage_values_v4(long long m, const double* x, double* y) {
+  long long g;
+  for (g = 0; g < m; g += 4) {
+    cno_v4d xv[CNO_SI_N], yv[CNO_SO_N];
+    int l, k;
+    for (l = 0; l < 4; ++l) {
+      const long long r = g + l < m ? g + l : m - 1;
+      for (k = 0; k < CNO_SI_N; ++k) xv[k][l] = x[CNO_SI_N * r + k];
+    }
+    cno_stage_lin_v4(xv, yv);
+    for (l = 0; l < 4 && g + l < m; ++l)
+      for (k = 0; k < CNO_SO_N; ++k) y[CNO_SO_N * (g + l) + k] = yv[k][l];
+  }
+}
+#endif
+
+/* Test hook: stage_lin as phase A2 evaluates it, on m rows x (m, 17) of its inputs in the
+ * Function's order, into y (m, 18) of its outputs. Returns the lanes of the kernel used (4
+ * AVX2, 1 scalar), < 0 on error. */
+CASADI_SYMBOL_EXPORT int cno_stage_values(long long m, const double* x, double* y) {
+  long long r;
+#if CNO_PAIR_V2 && CNO_STAGE_V4
+  if (g_stage4 < 0) g_stage4 = __builtin_cpu_supports("avx2");
+  if (g_stage4) { if (m > 0) stage_values_v4(m, x, y); return 4; }
+#endif
+  for (r = 0; r < m; ++r) {
+    DECLARE_WORK;
+    static const int in_size[10] = {3, 2, 2, 1, 2, 1, 2, 2, 1, 1};
+    static const int out_size[9] = {2, 2, 1, 4, 3, 3, 1, 1, 1};
+    int a, o = 0;
+    for (a = 0; a < 10; o += in_size[a], ++a) arg[a] = x + 17 * r + o;
+    for (a = 0, o = 0; a < 9; o += out_size[a], ++a) res[a] = y + 18 * r + o;
+    if (cno_stage_lin(arg, res, iw, w, 0)) return -ERR_STAGE_A;
+  }
+  return 1;
+}
+
 /* Phase A2 (work-shared over robots; barrier): stage_lin (eq. 3, 4, 8, 10) of every robot with
- * its force F_i, the nearest distances out, and G zeroed for phase C. near2 may be NULL. */
+ * its force F_i, the nearest distances out, and G zeroed for phase C. near2 may be NULL.
+ * With the four-lane kernel the robots go in fixed groups of four (robot i in group i / 4,
+ * whatever the thread count), each lane computed independently of its partners. */
 static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const double* par,
                            const double* so, const double* rot, double* out, double* Pd,
                            double* near2) {
@@ -703,6 +796,21 @@ static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const
   long long i;
   DECLARE_WORK;
   double F[2], Pr[2];
+#if CNO_PAIR_V2 && CNO_STAGE_V4
+  if (g_stage4) {
+#pragma omp for schedule(static)
+    for (i = 0; i < (n + 3) / 4; ++i) {
+      long long e;
+      if (c->err) continue;
+      for (e = 4 * i; e < 4 * i + 4 && e < n; ++e) {
+        if (near2) near2[e] = c->near[e] < cell2 ? c->near[e] : INFINITY;  /* want_near */
+        c->G[2 * e] = 0.0; c->G[2 * e + 1] = 0.0;
+      }
+      stage_group_v4(c, i, q, ref, par, so, rot, out, Pd);
+    }
+    return;
+  }
+#endif
 #pragma omp for schedule(static)
   for (i = 0; i < n; ++i) {
     double* L = c->lin + LIN_W * i;
@@ -784,6 +892,9 @@ static int prepare(cno_ctx* c) {
 #endif
   c->err = 0;
   c->J_thread = c->J_budget / nt;
+#if CNO_PAIR_V2 && CNO_STAGE_V4
+  if (g_stage4 < 0) g_stage4 = __builtin_cpu_supports("avx2");  /* before the threads start */
+#endif
   return ensure_buffers(c, nt);
 }
 

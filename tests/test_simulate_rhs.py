@@ -464,3 +464,31 @@ def test_fallback_builds_without_libmvec_or_openmp_agree_with_the_default_build(
         got = CompiledBackend(make_par(p), n, threads=2).rk4(q, 0.01, ref3, so, rot)[0]
         monkeypatch.undo()
         assert _rel(got, want) < tol.COMPILED_VS_CASADI
+
+
+def test_colliding_pairs_listed_by_the_scan_equal_brute_force():
+    """The compiled backend lists, with near2, the pairs closer than 2 robot_radius found in its
+    neighbour scan (the run's collision count): the same keys as a brute-force search over all
+    pairs at the state of the call, for rk4 (its start) and rhs, whatever the thread count
+    (a thread count lower than the previous call's leaves no stale entries)."""
+    from scipy.spatial.distance import pdist
+
+    p = DEFAULT
+    collide = 0.3
+    for n, side, seed in ((400, 3.0, 31), (57, 0.4, 32), (1, 1.0, 33)):
+        q = random_state(n, side, seed)
+        so, rot = no_obstacle(n)
+        i, j = np.triu_indices(n, k=1)
+        want = np.sort((i * n + j)[pdist(q[:, :2]) < collide]) if n > 1 else np.zeros(0)
+        be = CompiledBackend(make_par(p), n, threads=3, collide=collide)
+        be.rk4(q, 0.01, np.zeros((3, 4)), so, rot)
+        assert np.array_equal(be.collisions(), want)
+        for threads in (2, 1):
+            be.threads = threads
+            be.rhs(q, np.zeros(4), so, rot)
+            assert np.array_equal(be.collisions(), want)
+        q2 = random_state(n, side, seed + 100)   # a later call replaces the list
+        be.rk4(q2, 0.01, np.zeros((3, 4)), so, rot)
+        i2 = pdist(q2[:, :2]) < collide if n > 1 else np.zeros(0, bool)
+        assert np.array_equal(be.collisions(), np.sort((i * n + j)[i2]) if n > 1 else want)
+    assert CompiledBackend(make_par(p), 5, threads=1).collisions() is None

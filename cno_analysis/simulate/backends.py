@@ -65,11 +65,15 @@ class CompiledBackend:
         Strip height and search radius of the neighbour search, at least the sensing distance
         (default: it); the engine
         passes max(s_d, 2 robot_radius), the distance below which ``near2`` is exact.
+    collide : float, optional
+        List, with every ``near2``, the pairs closer than this (at most ``cell``; the engine
+        passes 2 robot_radius): :meth:`collisions`. Default: none listed.
     """
 
     name = "compiled"
 
-    def __init__(self, par: np.ndarray, n: int, threads: int = 1, cell: float | None = None):
+    def __init__(self, par: np.ndarray, n: int, threads: int = 1, cell: float | None = None,
+                 collide: float | None = None):
         from . import compiled
         self.lib = compiled.load()
         self.threads = int(threads)
@@ -83,6 +87,11 @@ class CompiledBackend:
         if not self._ctx:
             raise SimulationError(f"out of memory for the simulator's work arrays ({n} robots)")
         self._free = self.lib.ctx_free
+        self.collide = collide
+        if collide is not None:
+            if not 0.0 <= collide <= self.cell:
+                raise ValueError(f"collide {collide} is outside [0, cell = {self.cell}]")
+            self.lib.ctx_set_collide(self._ctx, float(collide))
         self.out = np.zeros((n, 4))
         self.Pd = np.zeros((n, 2))
         self.near2 = np.zeros(n)
@@ -91,6 +100,19 @@ class CompiledBackend:
         ctx, self._ctx = getattr(self, "_ctx", None), None
         if ctx:
             self._free(ctx)
+
+    def collisions(self) -> np.ndarray | None:
+        """Keys i n + j (i < j, sorted, int64) of the pairs closer than ``collide`` at the
+        state of the last call that returned ``near2`` (``rhs``, or ``rk4``'s start); None
+        when no ``collide`` was given."""
+        if self.collide is None:
+            return None
+        m = int(self.lib.ctx_collisions(self._ctx, None))
+        keys = np.empty(m, dtype=np.int64)
+        if m:
+            self.lib.ctx_collisions(self._ctx, keys.ctypes.data)
+        keys.sort()
+        return keys
 
     @property
     def builds(self) -> int:
@@ -157,11 +179,16 @@ class CasadiBackend:
 
     name = "casadi"
 
-    def __init__(self, par: np.ndarray, n: int, threads: int = 1, cell: float | None = None):
+    def __init__(self, par: np.ndarray, n: int, threads: int = 1, cell: float | None = None,
+                 collide: float | None = None):
         self.par = np.asarray(par, dtype=float)
         self.n = n
         self.cell = float(np.sqrt(self.par[4]) if cell is None else cell)
         self.builds = 0
+
+    def collisions(self) -> None:
+        """None: this backend does not list collisions (the metrics search them)."""
+        return None
 
     def _forces(self, P):
         par = self.par

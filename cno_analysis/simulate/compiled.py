@@ -218,6 +218,12 @@ class CompiledKernels:
         lib.cno_ctx_builds.restype = _ll
         lib.cno_ctx_pairs.argtypes = [vp]
         lib.cno_ctx_pairs.restype = _ll
+        lib.cno_ctx_set_collide.argtypes = [vp, ctypes.c_double]
+        lib.cno_ctx_set_collide.restype = None
+        lib.cno_ctx_collisions.argtypes = [vp, ctypes.c_void_p]
+        lib.cno_ctx_collisions.restype = _ll
+        self.ctx_set_collide = lib.cno_ctx_set_collide
+        self.ctx_collisions = lib.cno_ctx_collisions
         lib.cno_rhs.argtypes = [vp, _dbl, _dbl, _dbl, _dbl, _dbl, _dbl, _dbl, _dbl, _dbl_or_null]
         lib.cno_rhs.restype = ctypes.c_int
         lib.cno_rk4.argtypes = [vp, _dbl, ctypes.c_double, _dbl, _dbl, _dbl, _dbl, _dbl, _dbl,

@@ -197,6 +197,7 @@ CASADI_SYMBOL_EXPORT int cno_pair_values(long long m, const double* d, const dou
 typedef struct {
   int* j; double* J;
   long long cap_j, cap_J, used_j, used_J;
+  long long* col; long long cap_col, used_col;  /* colliding pairs found by this thread */
 } row_buffer;
 
 /* A robot's sort key: its strip (floor(y / cell)), then x, then its index: a strict total
@@ -226,6 +227,8 @@ typedef struct {
   row_buffer* tb; int ntb;
   long long builds, pairs_last;  /* neighbour builds; directed sensed pairs of the last one */
   int want_near;             /* this evaluation returns the nearest distances (near2) */
+  double collide2;           /* pairs closer than sqrt(collide2) are listed with near2 (the
+                              * robots' collisions); < 0: none listed */
   /* flags, written only inside a work-shared loop and read after its barrier */
   volatile int err;
 } cno_ctx;
@@ -233,7 +236,7 @@ typedef struct {
 CASADI_SYMBOL_EXPORT void cno_ctx_free(cno_ctx* c) {
   int t;
   if (!c) return;
-  for (t = 0; t < c->ntb; ++t) { free(c->tb[t].j); free(c->tb[t].J); }
+  for (t = 0; t < c->ntb; ++t) { free(c->tb[t].j); free(c->tb[t].J); free(c->tb[t].col); }
   free(c->tb); free(c->key); free(c->keytmp); free(c->slot); free(c->cellof); free(c->sx); free(c->sy); free(c->sj); free(c->run0);
   free(c->runrow); free(c->runnext); free(c->runpar); free(c->rowstart); free(c->rowJ);
   free(c->rowlen); free(c->rowthr); free(c->F); free(c->G); free(c->near); free(c->Pdot);
@@ -247,7 +250,7 @@ CASADI_SYMBOL_EXPORT cno_ctx* cno_ctx_new(long long n, double cell, long long J_
   const long long m = n > 0 ? n : 1;
   long long i;
   if (!c) return 0;
-  c->n = n; c->cell = cell; c->strip = cell * (1.0 + 1e-12);
+  c->n = n; c->cell = cell; c->strip = cell * (1.0 + 1e-12); c->collide2 = -1.0;
   c->J_budget = J_budget_bytes / (long long) sizeof(double);
   c->key = (strip_key*) malloc(m * sizeof(strip_key));
   c->keytmp = (strip_key*) malloc(m * sizeof(strip_key));
@@ -284,6 +287,25 @@ CASADI_SYMBOL_EXPORT cno_ctx* cno_ctx_new(long long n, double cell, long long J_
   return c;
 }
 
+/* List, at every evaluation that returns near2, the pairs closer than `collide` (<= cell):
+ * keys i n + j, i < j, each unordered pair once, in no fixed order. */
+CASADI_SYMBOL_EXPORT void cno_ctx_set_collide(cno_ctx* c, double collide) {
+  c->collide2 = collide >= 0.0 ? collide * collide : -1.0;
+}
+
+/* The pairs listed by the last evaluation that returned near2: how many, and (when out is not
+ * NULL) their keys copied to out. */
+CASADI_SYMBOL_EXPORT long long cno_ctx_collisions(const cno_ctx* c, long long* out) {
+  long long s = 0;
+  int t;
+  for (t = 0; t < c->ntb; ++t) {
+    if (out && c->tb[t].used_col)
+      memcpy(out + s, c->tb[t].col, (size_t) c->tb[t].used_col * sizeof(long long));
+    s += c->tb[t].used_col;
+  }
+  return s;
+}
+
 /* Neighbour builds so far, and directed sensed pairs (2 x unordered) at the last build. */
 CASADI_SYMBOL_EXPORT long long cno_ctx_builds(const cno_ctx* c) { return c->builds; }
 CASADI_SYMBOL_EXPORT long long cno_ctx_pairs(const cno_ctx* c) { return c->pairs_last; }
@@ -297,6 +319,17 @@ static int ensure_buffers(cno_ctx* c, int nt) {
   if (!tb) return ERR_MEMORY;
   for (t = c->ntb; t < nt; ++t) memset(tb + t, 0, sizeof(row_buffer));
   c->tb = tb; c->ntb = nt;
+  return 0;
+}
+
+static int push_collision(row_buffer* b, long long key) {
+  if (b->used_col == b->cap_col) {
+    const long long cap = 2 * b->cap_col + 256;
+    long long* p = (long long*) realloc(b->col, cap * sizeof(long long));
+    if (!p) return ERR_MEMORY;
+    b->col = p; b->cap_col = cap;
+  }
+  b->col[b->used_col++] = key;
   return 0;
 }
 
@@ -457,6 +490,10 @@ static void build_strips(cno_ctx* c, const double* q, int want_near, int count_r
   {
     if (count_rows) count_pairs(c);  /* the previous evaluation's rows, before they change */
     c->want_near = want_near;
+    if (want_near) {  /* the collision list is that of the last near2 evaluation */
+      int t;
+      for (t = 0; t < c->ntb; ++t) c->tb[t].used_col = 0;
+    }
     for (p = 0; p < n; ++p) {
       strip_key* k = c->key + p;
       const double x = q[3 * k->i];
@@ -553,6 +590,9 @@ static void flush_chunk(cno_ctx* c, row_buffer* b, pair_chunk* ch, long long cnt
     if (NEAR) {                                                                         \
       m = rr < m ? rr : m;                                                              \
       near[j] = rr < near[j] ? rr : near[j];                                            \
+      if (rr < col2 && push_collision(b, i < j ? (long long) i * c->n + j               \
+                                                : (long long) j * c->n + i))            \
+        c->err = ERR_MEMORY;                                                            \
     }                                                                                   \
     ch.dx[cnt] = ex; ch.dy[cnt] = ey; ch.j[cnt] = j;                                    \
     cnt += rr < sd2;                                                                    \
@@ -569,6 +609,7 @@ static void flush_chunk(cno_ctx* c, row_buffer* b, pair_chunk* ch, long long cnt
 static void forces_of_strip(cno_ctx* c, long long g, const double* par, row_buffer* b,
                             int t) {
   const double sd2 = par[4];
+  const double col2 = c->collide2;
   const double theta[4] = {par[0], par[1], par[2], par[3]};
   const double* restrict sx = c->sx;
   const double* restrict sy = c->sy;

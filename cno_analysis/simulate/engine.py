@@ -152,8 +152,21 @@ def _redraw_overlaps(q: np.ndarray, gap: float, region, rng: np.random.Generator
                              f"{REDRAW_MAX_PACKING:g} (enlarge the region, or set "
                              "scenario.redraw_overlaps = false)")
     moved = np.ones(n, dtype=bool)  # drawn in the last round (the first: everyone)
-    for _ in range(REDRAW_ROUNDS):
-        pairs = cKDTree(q[:, :2]).query_pairs(gap, output_type="ndarray")
+    for rnd in range(REDRAW_ROUNDS):
+        tree = cKDTree(q[:, :2])
+        if rnd == 0:
+            pairs = tree.query_pairs(gap, output_type="ndarray")
+        else:
+            # every overlap left involves a robot drawn in the last round (the others were
+            # clear of each other): search around those only, the same pairs
+            idx = np.flatnonzero(moved)
+            near = tree.query_ball_point(q[idx, :2], gap)
+            cnt = np.fromiter((len(x) for x in near), dtype=np.int64, count=idx.size)
+            a = np.repeat(idx, cnt)
+            b = np.fromiter((j for x in near for j in x), dtype=np.int64, count=int(cnt.sum()))
+            keep = a != b
+            lo_hi = np.unique(np.minimum(a[keep], b[keep]) * n + np.maximum(a[keep], b[keep]))
+            pairs = np.column_stack([lo_hi // n, lo_hi % n])
         if pairs.size:
             d = q[pairs[:, 0], :2] - q[pairs[:, 1], :2]
             pairs = pairs[np.einsum("ij,ij->i", d, d) < gap * gap]  # strict, as a collision
@@ -202,9 +215,9 @@ class _Recorder:
             if self.inverse is None:
                 self.state[i] = q
                 self.desired[i] = Pd
-            else:
-                self.state[i] = q[self.inverse]
-                self.desired[i] = Pd[self.inverse]
+            else:   # straight into the frame, without a temporary
+                np.take(q, self.inverse, axis=0, out=self.state[i])
+                np.take(Pd, self.inverse, axis=0, out=self.desired[i])
             self.reference[i] = ref4[:2]
             near = np.sqrt(near2)
             near = near[near < radius]
@@ -213,6 +226,8 @@ class _Recorder:
 
     def arrays(self):
         c = self.count
+        if c == len(self.t):   # every frame filled (a run that ended): no copy needed
+            return self.t, self.state, self.desired, self.reference, self.mean_nearest
         return (self.t[:c].copy(), self.state[:c].copy(), self.desired[:c].copy(),
                 self.reference[:c].copy(), self.mean_nearest[:c].copy())
 
@@ -381,7 +396,8 @@ def simulate(params: Params, *,
     if not (isinstance(threads, int) and threads >= 1):
         raise InputError(f"`threads` must be an integer >= 1, got {threads!r}")
     check_all_pairs_size(n, params.potential.sensing_distance)
-    impl = BACKENDS[backend](make_par(params), n, threads, cell=radius)
+    collide = 2.0 * params.formation.robot_radius
+    impl = BACKENDS[backend](make_par(params), n, threads, cell=radius, collide=collide)
     enc = EncounterState(n, params.obstacles, params.obstacle_avoidance,
                          np.random.default_rng(seeds[1]))
     metrics = Metrics(n, params.formation.robot_radius, params.obstacles,
@@ -391,7 +407,7 @@ def simulate(params: Params, *,
     status, message, failed_step, failed_robot = OK, "", -1, -1
 
     def sample(k, t, q, out, Pd, near2, ref4, final=False):
-        smallest = metrics.observe(t, q, out[:, 2], near2)
+        smallest = metrics.observe(t, q, out[:, 2], near2, impl.collisions())
         rec.sample(k, t, q, Pd, ref4, smallest, near2, radius, final=final)
 
     k_done = 0

@@ -4,8 +4,9 @@ A *sample* is the state at the start of every integration step and the final sta
 robot's nearest squared distance comes from the backend (``near2``: exact below the cell radius
 r = max(s_d, 2 robot_radius), inf above), so the smallest distance is exact; when no robot has
 a neighbour closer than r it is found with a k-d tree. Collisions (pairs closer than
-2 robot_radius <= r) are listed with a k-d tree only at samples whose smallest distance is below
-2 robot_radius.
+2 robot_radius <= r) come from the compiled backend's neighbour scan (it lists them with
+near2), or, for the CasADi backend, from a k-d tree among the robots with near2 below
+(2 robot_radius)^2, only at samples whose smallest distance is below 2 robot_radius.
 """
 
 from __future__ import annotations
@@ -53,8 +54,13 @@ class Metrics:
         self.intrusions = 0
         self.max_rho_final = 0.0
 
-    def observe(self, t: float, q: np.ndarray, rho: np.ndarray, near2: np.ndarray) -> float:
-        """Fold in one sample; returns its smallest pair distance (inf for N = 1)."""
+    def observe(self, t: float, q: np.ndarray, rho: np.ndarray, near2: np.ndarray,
+                colliding: np.ndarray | None = None) -> float:
+        """Fold in one sample; returns its smallest pair distance (inf for N = 1).
+
+        ``colliding``: the keys i n + j (i < j) of the sample's pairs closer than
+        2 robot_radius when the backend listed them in its neighbour scan (the compiled one);
+        None: they are searched here."""
         smallest = math.inf
         if self.n >= 2:
             smallest2 = float(np.min(near2))
@@ -62,14 +68,17 @@ class Metrics:
                 smallest2 = float(np.min(exact_nearest(q))) ** 2
             smallest = math.sqrt(smallest2)
             self.min_r2 = min(self.min_r2, smallest2)
-            if smallest2 < self.collide2:  # else no pair is closer (skip the search)
+            if colliding is not None:
+                if colliding.size:
+                    self._pending.append(colliding)
+            elif smallest2 < self.collide2:  # else no pair is closer (skip the search)
                 # both robots of a colliding pair have near2 < collide^2 (exact there, since
                 # collide <= the cell radius): search among those robots only
                 close = np.flatnonzero(near2 < self.collide2)
                 i, j = pairs_within(q[close], self.collide)
                 self._pending.append(close[i] * self.n + close[j])
-                if len(self._pending) >= 64:
-                    self._merge()
+            if len(self._pending) >= 64:
+                self._merge()
         if self.obstacles:
             self.intrusions += int(np.count_nonzero(obst.inside(q[:, :2], self.obstacles)))
         if t >= self.window_start - 1e-12 * max(1.0, abs(t)):

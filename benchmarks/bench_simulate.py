@@ -182,7 +182,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="N up to 1e4 only")
     ap.add_argument("--threads", type=int, default=None,
-                    help="OpenMP threads (default: the simulator's, 2 from N = 4096)")
+                    help="OpenMP threads (default: the simulator's, 2 from N = 4096 "
+                         "on an idle machine)")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()
     simulate(scenario("fig5", 50, 2))  # compile / load the kernels first

@@ -452,3 +452,25 @@ def test_cli_progress_on_a_terminal_and_quiet(tmp_path):
     code, drawn = _cli_on_a_terminal("simulate", str(f), "--out", str(tmp_path / "b"),
                                      "--quiet")
     assert code == 0 and "simulate [" not in drawn
+
+
+def test_default_thread_count_is_two_for_large_swarms_unless_the_other_core_is_busy(
+        monkeypatch):
+    """Two threads from PARALLEL_FROM_N robots on, one below; one when every other core has a
+    runnable process (a second thread would wait for its turn); unknown load: two."""
+    from cno_analysis.simulate import engine
+
+    monkeypatch.setattr(engine.os, "cpu_count", lambda: 2)
+    for running, want in ((1, 2), (2, 1), (5, 1), (None, 2)):
+        monkeypatch.setattr(engine, "runnable_processes", lambda r=running: r)
+        assert engine.default_threads(engine.PARALLEL_FROM_N) == want
+        assert engine.default_threads(engine.PARALLEL_FROM_N - 1) == 1
+    # one quiet look among the three is enough: a short-lived process does not count
+    looks = iter([3, 1, 3])
+    monkeypatch.setattr(engine, "runnable_processes", lambda: next(looks))
+    assert engine.default_threads(10 ** 5) == 2
+    monkeypatch.setattr(engine.os, "cpu_count", lambda: 1)
+    assert engine.default_threads(10 ** 5) == 1
+    monkeypatch.undo()
+    running = engine.runnable_processes()   # this process is running: at least 1 on Linux
+    assert running is None or running >= 1

@@ -180,6 +180,10 @@ def _build_with(source: str, compiler: str, flags: tuple[str, ...],
                                error=SimulationError)
 
 
+#: Iterations a waiting OpenMP thread spins before it sleeps (libgomp's $GOMP_SPINCOUNT; a few
+#: hundred microseconds at most), unless the caller sets $OMP_WAIT_POLICY or $GOMP_SPINCOUNT.
+GOMP_SPINCOUNT = 10000
+
 _dbl = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 _ll = ctypes.c_longlong
 
@@ -201,12 +205,16 @@ class CompiledKernels:
 
     def __init__(self, path: Path):
         self.path = path
-        # libgomp reads its wait policy when it is loaded. Its default spins at every barrier,
-        # which on a machine shared with other jobs burns this process's CPU share while a
-        # descheduled thread holds the barrier (measured: 2 threads 3.7x the CPU time of 1 per
-        # step, and slower in wall time); passive waiting sleeps instead. The caller's own
-        # $OMP_WAIT_POLICY wins. Results do not depend on it.
-        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+        # libgomp reads its wait policy when it is loaded. Its default spins up to 3e5
+        # iterations at every barrier, which on a machine shared with other jobs burns this
+        # process's CPU share while a descheduled thread holds the barrier (measured: 2 threads
+        # 3.7x the CPU time of 1 per step); sleeping at once (PASSIVE) pays a wake-up at each of
+        # the ~28 barriers of a step. A short spin, then sleep, is faster on an idle machine
+        # (fig5, N = 1e4, interleaved whole runs: median 6.0e5 against 5.1e5 robot-steps/s);
+        # on a busy one the engine runs one thread (engine.default_threads). The caller's own
+        # $OMP_WAIT_POLICY or $GOMP_SPINCOUNT wins. Results do not depend on it.
+        if "OMP_WAIT_POLICY" not in os.environ:
+            os.environ.setdefault("GOMP_SPINCOUNT", str(GOMP_SPINCOUNT))
         lib = ctypes.CDLL(str(path))
         self._lib = lib
         vp = ctypes.c_void_p

@@ -29,10 +29,46 @@ from .obstacles import EncounterState
 from .progress import ProgressBar
 from .references import checked, from_params
 
-__all__ = ["simulate", "SimulationResult", "OK", "DIVERGED", "initial_state"]
+__all__ = ["simulate", "SimulationResult", "OK", "DIVERGED", "initial_state", "default_threads"]
 
 #: Swarm size from which the compiled backend uses two threads by default.
 PARALLEL_FROM_N = 4096
+
+
+
+def runnable_processes() -> int | None:
+    """Processes (threads) runnable on this machine right now, this one included
+    (``procs_running`` of /proc/stat); None where the system does not say."""
+    try:
+        with open("/proc/stat", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("procs_running "):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def default_threads(n: int) -> int:
+    """The compiled backend's default thread count for ``n`` robots: 1 below
+    :data:`PARALLEL_FROM_N`; else 2 (or the core count if smaller), unless every other core is
+    busy right now (another runnable process per spare core): then a second thread would only
+    wait for its turn (measured on 2 cores with one busy: 2 threads 1.2-1.6x slower than 1).
+    The result does not depend on it (bitwise)."""
+    cores = os.cpu_count() or 1
+    if n < PARALLEL_FROM_N or cores < 2:
+        return 1
+    # the fewest of three looks a millisecond apart: a short-lived process (a shell command, a
+    # kernel worker) does not make a machine busy
+    samples = []
+    for k in range(3):
+        if k:
+            time.sleep(1e-3)
+        samples.append(runnable_processes())
+    if None not in samples and min(samples) - 1 >= cores - 1:
+        return 1
+    return 2
+
 
 OK = "ok"
 DIVERGED = "diverged"
@@ -304,9 +340,9 @@ def simulate(params: Params, *,
         Record every k-th step (the metrics still see every step). Default 1, raised
         automatically when the frames would exceed ``tolerances.RECORD_BUDGET_BYTES``.
     threads : int, optional
-        OpenMP threads of the compiled backend; default ``$CNO_ANALYSIS_THREADS``, else 2 (or
-        the core count if smaller) from :data:`PARALLEL_FROM_N` robots on and 1 below. The
-        result does not depend on it.
+        OpenMP threads of the compiled backend; default ``$CNO_ANALYSIS_THREADS``, else
+        :func:`default_threads` (2 from :data:`PARALLEL_FROM_N` robots on unless the other
+        core is busy, 1 below). The result does not depend on it.
 
     Returns
     -------
@@ -386,10 +422,9 @@ def simulate(params: Params, *,
     if threads is None:
         # Results are bitwise identical for any thread count (docs/simulator.md), so large swarms
         # use both cores by default (benchmarks/bench_simulate.py --threads 1 / 2).
-        default = min(2, os.cpu_count() or 1) if n >= PARALLEL_FROM_N else 1
-        env = os.environ.get("CNO_ANALYSIS_THREADS", str(default))
+        env = os.environ.get("CNO_ANALYSIS_THREADS")
         try:
-            threads = int(env)
+            threads = default_threads(n) if env is None else int(env)
         except ValueError:
             raise InputError(f"$CNO_ANALYSIS_THREADS must be an integer >= 1, got {env!r}") \
                 from None

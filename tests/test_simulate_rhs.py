@@ -492,3 +492,26 @@ def test_colliding_pairs_listed_by_the_scan_equal_brute_force():
         i2 = pdist(q2[:, :2]) < collide if n > 1 else np.zeros(0, bool)
         assert np.array_equal(be.collisions(), np.sort((i * n + j)[i2]) if n > 1 else want)
     assert CompiledBackend(make_par(p), 5, threads=1).collisions() is None
+
+
+def test_final_nearest_distances_from_near2_equal_the_k_d_tree():
+    """The run's final nearest-neighbour distances come from the backend's near2 where it is
+    exact (below the cell radius) and from a k-d tree for the other robots: the same values as
+    a k-d tree for everyone, including isolated robots and a swarm where nobody is within the
+    radius."""
+    from cno_analysis.simulate.metrics import exact_nearest
+
+    p = DEFAULT
+    exact_seen = far_seen = 0
+    for n, side, seed in ((500, 8.0, 41), (40, 60.0, 42), (2, 0.5, 43), (3, 50.0, 44)):
+        q = random_state(n, side, seed)
+        so, rot = no_obstacle(n)
+        cell = 2.0
+        near2 = CompiledBackend(make_par(p), n, threads=2, cell=cell).rhs(
+            q, np.zeros(4), so, rot)[3]
+        got = exact_nearest(q, near2, cell * cell)
+        want = exact_nearest(q)
+        np.testing.assert_allclose(got, want, rtol=1e-15, atol=0)
+        exact_seen += int(np.sum(near2 < cell * cell))
+        far_seen += int(np.sum(~(near2 < cell * cell)))
+    assert exact_seen > 500 and far_seen >= 10   # both paths taken

@@ -143,6 +143,9 @@ class SimulationResult:
 #: about 0.547; well below it a few rounds suffice).
 REDRAW_ROUNDS = 1000
 REDRAW_MAX_PACKING = 0.4
+#: After the first round, the robots just drawn are compared with everyone directly while
+#: (robots drawn) x N is at most this many distances (cheaper than a new k-d tree).
+REDRAW_BRUTE_FORCE = 200_000
 
 
 def initial_state(params, rng: np.random.Generator) -> np.ndarray:
@@ -189,17 +192,23 @@ def _redraw_overlaps(q: np.ndarray, gap: float, region, rng: np.random.Generator
                              "scenario.redraw_overlaps = false)")
     moved = np.ones(n, dtype=bool)  # drawn in the last round (the first: everyone)
     for rnd in range(REDRAW_ROUNDS):
-        tree = cKDTree(q[:, :2])
         if rnd == 0:
-            pairs = tree.query_pairs(gap, output_type="ndarray")
+            pairs = cKDTree(q[:, :2]).query_pairs(gap, output_type="ndarray")
         else:
             # every overlap left involves a robot drawn in the last round (the others were
-            # clear of each other): search around those only, the same pairs
+            # clear of each other): candidates around those only (a superset of the pairs
+            # closer than gap, all of them kept by the exact test below: the same pairs)
             idx = np.flatnonzero(moved)
-            near = tree.query_ball_point(q[idx, :2], gap)
-            cnt = np.fromiter((len(x) for x in near), dtype=np.int64, count=idx.size)
-            a = np.repeat(idx, cnt)
-            b = np.fromiter((j for x in near for j in x), dtype=np.int64, count=int(cnt.sum()))
+            if idx.size * n <= REDRAW_BRUTE_FORCE:
+                d2 = ((q[idx, None, :2] - q[None, :, :2]) ** 2).sum(axis=-1)
+                a, b = np.nonzero(d2 < gap * gap * (1.0 + 1e-9))
+                a = idx[a]
+            else:
+                near = cKDTree(q[:, :2]).query_ball_point(q[idx, :2], gap * (1.0 + 1e-9))
+                cnt = np.fromiter((len(x) for x in near), dtype=np.int64, count=idx.size)
+                a = np.repeat(idx, cnt)
+                b = np.fromiter((j for x in near for j in x), dtype=np.int64,
+                                count=int(cnt.sum()))
             keep = a != b
             lo_hi = np.unique(np.minimum(a[keep], b[keep]) * n + np.maximum(a[keep], b[keep]))
             pairs = np.column_stack([lo_hi // n, lo_hi % n])
@@ -491,6 +500,7 @@ def simulate(params: Params, *,
                 bar.update(k_done)
     t_stepping = time.perf_counter() - wall0 - t_setup
     t_end = k_done * dt
+    near2_final = None
     if status == OK or integrator == "rk4":
         # Final sample at the last good state.
         enc.update(q[:, :2])
@@ -501,6 +511,7 @@ def simulate(params: Params, *,
             out[:, 2] = np.hypot(*(Pd_hold - q[:, :2]).T) if Pd_hold is not None else out[:, 2]
             Pd = Pd_hold if Pd_hold is not None else Pd
         sample(k_done, t_end, q, out, Pd, near2, ref4, final=True)
+        near2_final = near2[inverse] if inverse is not None else near2
     if status == OK:
         message = f"completed {k_done} steps of dt = {dt:g} ({n} robots)"
     t_arr, state, desired, reference_arr, mean_near = rec.arrays()
@@ -509,7 +520,7 @@ def simulate(params: Params, *,
         warnings.append(f"scenario.duration = {sc.duration:g} is not a whole number of steps of "
                         f"dt = {dt:g}: the run has {steps} steps and ends at t = {steps * dt:g}")
     q_final = q[inverse] if inverse is not None else q
-    summary = metrics.summary(n, t_end, k_done, q_final)
+    summary = metrics.summary(n, t_end, k_done, q_final, near2_final)
     t_output = time.perf_counter() - wall0 - t_setup - t_stepping
     summary.update(timings(t_setup, t_stepping, t_output))
     return SimulationResult(

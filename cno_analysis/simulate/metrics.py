@@ -28,12 +28,25 @@ SUMMARY_KEYS = ("schema", "n_robots", "duration", "steps", "min_distance", "fina
                 "stepping_time_s", "output_time_s")
 
 
-def exact_nearest(P: np.ndarray) -> np.ndarray:
-    """Distance from each robot to its nearest other robot (inf for a single robot); (N,)."""
-    if P.shape[0] < 2:
-        return np.full(P.shape[0], np.inf)
-    dist, _ = cKDTree(P[:, :2]).query(P[:, :2], k=2)
-    return dist[:, 1]
+def exact_nearest(P: np.ndarray, near2: np.ndarray | None = None,
+                  radius2: float = 0.0) -> np.ndarray:
+    """Distance from each robot to its nearest other robot (inf for a single robot); (N,).
+
+    ``near2`` (optional): each robot's smallest squared distance to another, exact where it is
+    below ``radius2`` (the backends' ``near2``): those robots take its square root, and only the
+    others are looked up in a k-d tree."""
+    n = P.shape[0]
+    if n < 2:
+        return np.full(n, np.inf)
+    if near2 is None:
+        dist, _ = cKDTree(P[:, :2]).query(P[:, :2], k=2)
+        return dist[:, 1]
+    out = np.sqrt(near2)
+    far = np.flatnonzero(~(near2 < radius2))
+    if far.size:
+        dist, _ = cKDTree(P[:, :2]).query(P[far, :2], k=2)
+        out[far] = dist[:, 1]
+    return out
 
 
 class Metrics:
@@ -99,11 +112,13 @@ class Metrics:
         self._merge()
         return {(int(k // self.n), int(k % self.n)) for k in self._pairs}
 
-    def summary(self, n: int, duration: float, steps: int, q_final: np.ndarray) -> dict:
+    def summary(self, n: int, duration: float, steps: int, q_final: np.ndarray,
+                near2_final: np.ndarray | None = None) -> dict:
         """The summary.json mapping of the run's metrics: :data:`SUMMARY_KEYS` but the timings
         (the engine adds them) and ``step_stability`` (None: the step-size diagnostic,
-        :mod:`cno_analysis.step_stability`, is run by the commands that report it)."""
-        nearest = exact_nearest(q_final)
+        :mod:`cno_analysis.step_stability`, is run by the commands that report it).
+        ``near2_final``: the backend's near2 at ``q_final`` (same order), if known."""
+        nearest = exact_nearest(q_final, near2_final, self.radius2)
         finite = nearest[np.isfinite(nearest)]
         return {
             "schema": SCHEMA,

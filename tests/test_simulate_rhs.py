@@ -503,7 +503,9 @@ def test_final_nearest_distances_from_near2_equal_the_k_d_tree():
 
     p = DEFAULT
     exact_seen = far_seen = 0
-    for n, side, seed in ((500, 8.0, 41), (40, 60.0, 42), (2, 0.5, 43), (3, 50.0, 44)):
+    # (dense; sparse: a few robots looked up directly; 2000 isolated ones: by the k-d tree)
+    for n, side, seed in ((500, 8.0, 41), (40, 60.0, 42), (2, 0.5, 43), (3, 50.0, 44),
+                          (2000, 3000.0, 45)):
         q = random_state(n, side, seed)
         so, rot = no_obstacle(n)
         cell = 2.0
@@ -514,4 +516,4 @@ def test_final_nearest_distances_from_near2_equal_the_k_d_tree():
         np.testing.assert_allclose(got, want, rtol=1e-15, atol=0)
         exact_seen += int(np.sum(near2 < cell * cell))
         far_seen += int(np.sum(~(near2 < cell * cell)))
-    assert exact_seen > 500 and far_seen >= 10   # both paths taken
+    assert exact_seen > 500 and far_seen >= 1000   # every path taken

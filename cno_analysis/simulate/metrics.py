@@ -43,7 +43,13 @@ def exact_nearest(P: np.ndarray, near2: np.ndarray | None = None,
         return dist[:, 1]
     out = np.sqrt(near2)
     far = np.flatnonzero(~(near2 < radius2))
-    if far.size:
+    if far.size * n <= 200_000:   # a few robots: directly, cheaper than building a tree
+        for i in far:
+            d = P[:, :2] - P[i, :2]
+            r2 = np.einsum("ij,ij->i", d, d)
+            r2[i] = np.inf
+            out[i] = math.sqrt(float(np.min(r2)))
+    else:
         dist, _ = cKDTree(P[:, :2]).query(P[far, :2], k=2)
         out[far] = dist[:, 1]
     return out

@@ -540,48 +540,89 @@ typedef struct {
   int j[CHUNK];
 } pair_chunk;
 
-/* One chunk of sorted entry p's forward neighbours: f and J by the pair kernel; f added to
- * (a0, a1) in row order and subtracted from each neighbour's F (f is odd in d, bitwise); j (and
- * J while the row is within the budget) appended to the thread's row. */
-static void flush_chunk(cno_ctx* c, row_buffer* b, pair_chunk* ch, long long cnt,
-                        const double* theta, int* store, long long J0, double* a0,
-                        double* a1) {
+/* The rows of a chunk: the chunk holds the pairs of consecutive sorted entries of one strip
+ * (a row may continue into the next chunk), so the kernel runs on full vectors even where
+ * rows are short. */
+typedef struct {
+  int n;                      /* rows with entries (or none) in the chunk */
+  long long p[CHUNK];         /* their sorted entries */
+  int start[CHUNK + 1];       /* first chunk entry of each row; start[n] = the chunk's count */
+  double s0, s1;              /* the first row's sum of f so far (it began in an earlier chunk) */
+} chunk_rows;
+
+/* The pair kernel on the chunk's cnt pairs, then, row by row in order: each row's f summed in
+ * its order into (s0, s1), F_j -= f (f is odd in d: bitwise the value j would compute), j (and
+ * J while within the budget) appended to the thread's buffers; a row that ended adds its sum to
+ * F_i, a row that goes on (the last one, unless `last`) carries it to the next chunk. The order
+ * of every sum is the rows' order, as if each row were flushed on its own. */
+static void flush_rows(cno_ctx* c, row_buffer* b, pair_chunk* ch, chunk_rows* cr, int cnt,
+                       const double* theta, int last) {
   double* fo[FJ_W] = {ch->out[0], ch->out[1], ch->out[2], ch->out[3], ch->out[4], ch->out[5]};
-  long long e;
-  if (eval_pairs(ch->dx, ch->dy, cnt, theta, fo)) { c->err = ERR_PAIR; return; }
-  if (grow_j(b, cnt)) { c->err = ERR_MEMORY; return; }
-  if (*store && !grow_J(b, 4 * cnt, c->J_thread)) { *store = 0; b->used_J = J0; }
-  {
-    /* locals, so that the stores below do not make the compiler reload the buffer state */
-    int* restrict js = b->j + b->used_j;
-    double* restrict F = c->F;
-    const double* restrict f0s = ch->out[0];
-    const double* restrict f1s = ch->out[1];
-    double s0 = *a0, s1 = *a1;
-    for (e = 0; e < cnt; ++e) {
+  double* restrict F = c->F;
+  const double* restrict f0s = ch->out[0];
+  const double* restrict f1s = ch->out[1];
+  int* restrict js;
+  int r, e = 0, store;
+  double s0 = cr->s0, s1 = cr->s1;
+  cr->start[cr->n] = cnt;
+  if (cnt) {
+    if (eval_pairs(ch->dx, ch->dy, cnt, theta, fo)) { c->err = ERR_PAIR; return; }
+    if (grow_j(b, cnt)) { c->err = ERR_MEMORY; return; }
+  }
+  /* J of this chunk's rows is stored if it fits; else every row with pairs here evaluates it
+   * again in phase C (its J stored in earlier chunks is given back) */
+  store = cnt == 0 || grow_J(b, 4LL * cnt, c->J_thread);
+  if (!store) {
+    for (r = 0; r < cr->n; ++r) {
+      const long long p = cr->p[r];
+      if (c->rowJ[p] >= 0 && c->rowJ[p] < b->used_J) b->used_J = c->rowJ[p];
+      c->rowJ[p] = -1;
+    }
+  }
+  js = b->j + b->used_j;
+  for (r = 0; r < cr->n; ++r) {
+    const long long p = cr->p[r];
+    const int end = cr->start[r + 1];
+    if (store && cr->start[r] < end && (r > 0 || c->rowJ[p] == -2))
+      c->rowJ[p] = b->used_J + 4LL * cr->start[r];  /* the row's first stored J */
+    for (; e < end; ++e) {
       const int j = ch->j[e];
       const double f0 = f0s[e], f1 = f1s[e];
       s0 += f0; s1 += f1;
       F[2 * j] -= f0; F[2 * j + 1] -= f1;
       js[e] = j;
     }
-    if (*store) {
-      double* restrict Js = b->J + b->used_J;
-      for (e = 0; e < cnt; ++e) {
-        Js[4 * e] = ch->out[2][e]; Js[4 * e + 1] = ch->out[3][e];
-        Js[4 * e + 2] = ch->out[4][e]; Js[4 * e + 3] = ch->out[5][e];
-      }
-      b->used_J += 4 * cnt;
+    if (r + 1 < cr->n || last) {
+      const int i = c->sj[p];
+      F[2 * i] += s0; F[2 * i + 1] += s1;
+      s0 = 0.0; s1 = 0.0;
+      if (c->rowJ[p] == -2) c->rowJ[p] = b->used_J + 4LL * cnt;  /* no pairs: any index */
     }
-    b->used_j += cnt;
-    *a0 = s0; *a1 = s1;
   }
+  if (store && cnt) {
+    double* restrict Js = b->J + b->used_J;
+    for (e = 0; e < cnt; ++e) {
+      Js[4 * e] = ch->out[2][e]; Js[4 * e + 1] = ch->out[3][e];
+      Js[4 * e + 2] = ch->out[4][e]; Js[4 * e + 3] = ch->out[5][e];
+    }
+    b->used_J += 4LL * cnt;
+  }
+  b->used_j += cnt;
+  /* the chunk starts again with the row that goes on, if any */
+  if (!last && cr->n) {
+    cr->p[0] = cr->p[cr->n - 1]; cr->n = 1;
+  } else {
+    cr->n = 0;
+  }
+  cr->start[0] = 0;
+  cr->s0 = s0; cr->s1 = s1;
 }
 
 /* Candidates of one sorted entry in [k, k1) of the sorted arrays whose x is at most xhi: the
- * squared distance of each updates both nearest distances; the sensed ones (r^2 < s_d^2) go to
- * the chunk, flushed every CHUNK. Branch-free: every candidate is written to the chunk and kept
- * (cnt advances) only when sensed, so the cut-off test is not a mispredicted branch. */
+ * squared distance of each updates both nearest distances (and the collision list); the sensed
+ * ones (r^2 < s_d^2) go to the chunk, flushed when it holds CHUNK pairs. Branch-free: every
+ * candidate is written to the chunk and kept (cnt advances) only when sensed, so the cut-off
+ * test is not a mispredicted branch. */
 #define SCAN_CANDIDATES(K0, K1, XHI, NEAR)                                                  \
   for (k = (K0); k < (K1) && sx[k] <= (XHI); ++k) {                                     \
     const double ex = xi - sx[k], ey = yi - sy[k];                                      \
@@ -597,8 +638,8 @@ static void flush_chunk(cno_ctx* c, row_buffer* b, pair_chunk* ch, long long cnt
     ch.dx[cnt] = ex; ch.dy[cnt] = ey; ch.j[cnt] = j;                                    \
     cnt += rr < sd2;                                                                    \
     if (cnt == CHUNK) {                                                                 \
-      flush_chunk(c, b, &ch, cnt, theta, &store, J0, &a0, &a1);                         \
-      len += cnt; cnt = 0;                                                              \
+      flush_rows(c, b, &ch, &cr, cnt, theta, 0);                                        \
+      cnt = 0;                                                                          \
     }                                                                                   \
   }
 
@@ -618,15 +659,26 @@ static void forces_of_strip(cno_ctx* c, long long g, const double* par, row_buff
   const long long p0 = c->run0[g], p1 = c->run0[g + 1], g2 = c->runnext[g];
   long long w = g2 >= 0 ? c->run0[g2] : 0, w1 = g2 >= 0 ? c->run0[g2 + 1] : 0, p;
   pair_chunk ch;
+  chunk_rows cr;
+  int cnt = 0;
+  cr.n = 0; cr.start[0] = 0; cr.s0 = 0.0; cr.s1 = 0.0;
   for (p = p0; p < p1 && !c->err; ++p) {
     const double xi = sx[p], yi = sy[p];
     /* the window is a pruning only (the exact tests are on r^2): widened past round-off */
     const double mg = 1e-9 * c->cell + 4e-16 * fabs(xi);
     const double xlo = xi - c->cell - mg, xhi = xi + c->cell + mg;
     const int i = sj[p];
-    double a0 = 0.0, a1 = 0.0, m = INFINITY;
-    long long cnt = 0, row0 = b->used_j, J0 = b->used_J, len = 0, k;
-    int store = 1;
+    double m = INFINITY;
+    long long k, len0;
+    if (cr.n == CHUNK) {  /* the chunk's row list is full: its rows have all ended */
+      flush_rows(c, b, &ch, &cr, cnt, theta, 1);
+      cnt = 0;
+    }
+    /* this row's entries land after the buffer's and the chunk's */
+    c->rowstart[p] = b->used_j + cnt; c->rowthr[p] = t;
+    c->rowJ[p] = -2;  /* set when its first pairs are flushed (-1: J evaluated again) */
+    cr.p[cr.n] = p; cr.start[cr.n] = cnt; cr.n++;
+    len0 = b->used_j + cnt;
     /* the nearest distances are wanted at the step's first stage only */
     if (c->want_near) {
       SCAN_CANDIDATES(p + 1, p1, xhi, 1)
@@ -652,15 +704,10 @@ static void forces_of_strip(cno_ctx* c, long long g, const double* par, row_buff
         }
       }
     }
-    if (cnt) {
-      flush_chunk(c, b, &ch, cnt, theta, &store, J0, &a0, &a1);
-      len += cnt;
-    }
-    c->F[2 * i] += a0; c->F[2 * i + 1] += a1;
+    c->rowlen[p] = (int) (b->used_j + cnt - len0);
     if (c->want_near) near[i] = m < near[i] ? m : near[i];
-    c->rowstart[p] = row0; c->rowlen[p] = (int) len; c->rowthr[p] = t;
-    c->rowJ[p] = store ? J0 : -1;
   }
+  if (!c->err) flush_rows(c, b, &ch, &cr, cnt, theta, 1);
 }
 
 /* Phase C, one strip g: for each entry's forward row, c = J (Pdot_i - Pdot_j) (J even in d),

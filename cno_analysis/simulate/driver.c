@@ -25,7 +25,8 @@
  * (0) per robot its key (F and the nearest distance zeroed); one thread sorts and lists the
  *     strips by parity;
  * (A) per strip (one task): each robot's forward neighbours j, the pair force f(P_i - P_j)
- *     and Jacobian J (eq. 7) by the generated kernel on chunks of CHUNK pairs;
+ *     and Jacobian J (eq. 7) by the generated kernel on chunks of CHUNK pairs (a chunk holds
+ *     consecutive rows of the strip; every sum still runs in row order);
  *     F_i += sum f in row order, F_j -= f (f is odd in d: bitwise the value j would compute);
  *     j and J are kept in the thread's row buffer (J only while the buffer is within its
  *     memory budget; beyond it the row keeps j and phase C evaluates J again from the same d,

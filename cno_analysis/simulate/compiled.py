@@ -82,23 +82,30 @@ static inline cno_v2d cno_vsq(cno_v2d x) { return x * x; }
 """
 
 
+def _generated_body(f: ca.Function, name: str) -> str | None:
+    """The statements of the C that CasADi generates for ``f`` (common subexpressions shared),
+    between its function's braces; None when the generated file has another layout."""
+    cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_int": "long long",
+                                        "casadi_real": "double"})
+    cg.add(ca.Function(name, f.sx_in(), f.call(f.sx_in()), {"cse": True}))
+    src = cg.dump()
+    head = "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, " \
+           "casadi_real* w, int mem) {\n"
+    try:
+        body = src[src.index(head) + len(head):]
+        return body[:body.index("\n}\n")]
+    except ValueError:
+        return None
+
+
 def _pair_kernel_body() -> str | None:
     """The body of the generated ``pair_force`` C with the lanes' type left as ``VEC`` and
     the broadcast of parameter k as ``BCAST(k)``; None for a construct the rewrite does not
     know."""
     import re
 
-    f = kernels.pair_force()
-    cg = ca.CodeGenerator("cno_pair_v2.c", {"with_header": False, "casadi_int": "long long",
-                                           "casadi_real": "double"})
-    cg.add(ca.Function("cno_pair_v2", f.sx_in(), f.call(f.sx_in()), {"cse": True}))
-    src = cg.dump()
-    head = "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, " \
-           "casadi_real* w, int mem) {\n"
-    try:
-        body = src[src.index(head) + len(head):]
-        body = body[:body.index("\n}\n")]
-    except ValueError:
+    body = _generated_body(kernels.pair_force(), "cno_pair_v2")
+    if body is None:
         return None
     body = body.replace("casadi_real a", "VEC a").replace("  return 0;", "")
     body = re.sub(r"arg\[0\]\? arg\[0\]\[([01])\] : 0", r"d\1[0]", body)
@@ -386,16 +393,8 @@ def stage_kernel_v4() -> str:
     names = list(ins) + list(outs)
     if any(not re.fullmatch(r"[A-Za-z_]\w*", n) for n in names) or len(set(names)) != len(names):
         return "#define CNO_STAGE_V4 0\n"
-    cg = ca.CodeGenerator("cno_stage_v4.c", {"with_header": False, "casadi_int": "long long",
-                                            "casadi_real": "double"})
-    cg.add(ca.Function("cno_stage_v4", f.sx_in(), f.call(f.sx_in()), {"cse": True}))
-    src = cg.dump()
-    head = "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, " \
-           "casadi_real* w, int mem) {\n"
-    try:
-        body = src[src.index(head) + len(head):]
-        body = body[:body.index("\n}\n")]
-    except ValueError:
+    body = _generated_body(f, "cno_stage_v4")
+    if body is None:
         return "#define CNO_STAGE_V4 0\n"
     in_off = [ins[n] for n in f.name_in()]
     out_off = [outs[n] for n in f.name_out()]

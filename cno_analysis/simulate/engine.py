@@ -35,7 +35,6 @@ __all__ = ["simulate", "SimulationResult", "OK", "DIVERGED", "initial_state", "d
 PARALLEL_FROM_N = 4096
 
 
-
 def runnable_processes() -> int | None:
     """Processes (threads) runnable on this machine right now, this one included
     (``procs_running`` of /proc/stat); None where the system does not say."""

@@ -422,6 +422,8 @@ def stage_kernel_v4() -> str:
     macros = "".join(f"#define CNO_SI_{k} {v}\n" for k, v in ins.items()) + \
         "".join(f"#define CNO_SO_{k} {v}\n" for k, v in outs.items()) + \
         f"#define CNO_SI_N {n_in}\n#define CNO_SO_N {n_out}\n"
-    return (STAGE_V4_PRELUDE + macros
+    # only with the pair kernel's vectors (a build without libmvec turns CNO_PAIR_V2 off, and
+    # then no reference to libmvec may remain)
+    return ("#if CNO_PAIR_V2\n" + STAGE_V4_PRELUDE + macros
             + "static CNO_AVX2 void cno_stage_lin_v4(const cno_v4d* x, cno_v4d* y) {\n"
-            + body + "\n}\n#define CNO_STAGE_V4 1\n")
+            + body + "\n}\n#define CNO_STAGE_V4 1\n#else\n#define CNO_STAGE_V4 0\n#endif\n")

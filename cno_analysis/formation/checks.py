@@ -27,10 +27,14 @@ __all__ = ["CHECK_NS", "formation_section", "scalability_section", "check_sectio
 
 #: Robot counts of the curve ``check`` computes (kept short: ``check`` must stay quick).
 CHECK_NS = (2, 5, 10, 20, 30, 50)
-#: Wall-clock budgets of the two sections (issue 11: ``check`` under 3 s median, never above
-#: 15 s for n_robots <= 50, with ~1.5 s for the other analyses). A search cut short by its budget
-#: keeps what it found; an unfinished solve is ``inconclusive`` with the reason.
-FORMATION_BUDGET_S = 2.5
+#: CPU budgets of the two sections (issue 11: ``check`` under 3 s median, never above 15 s for
+#: n_robots <= 50, with ~1.5 s for the other analyses). A search cut short by its budget keeps
+#: what it found; an unfinished solve is ``inconclusive`` with the reason. The formation search
+#: normally stops on its iteration count (:data:`~.search.SEARCH_ITERATIONS`, ~1.2 s here), so
+#: what it finds does not depend on the machine's speed; its budget is the cap behind that,
+#: twice the search's usual time so that a machine 1.6x slower (seen here) still finishes on the
+#: count and leaves the spectra their time.
+FORMATION_BUDGET_S = 5.0
 SCALABILITY_BUDGET_S = 2.5
 #: The smallest Hessian eigenvalue counts as resolved when one Newton step from the reported
 #: equilibrium changes it by at most this fraction (the solve stops at a residual, not at the
@@ -98,7 +102,8 @@ def formation_section(params: Params, eq: eqm.Equilibrium | None = None) -> Chec
     """The ``formation`` section: spacing, stability and safe separation at ``n_robots``.
 
     The rest formation of (eq. 10) with the fixed reference ``reference.position``
-    (:func:`~.equilibrium.solve_equilibrium` within a 2.5 s budget), classified by its Hessian.
+    (:func:`~.equilibrium.solve_equilibrium` within :data:`FORMATION_BUDGET_S`), classified by its
+    Hessian.
 
     Parameters
     ----------

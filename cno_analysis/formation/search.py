@@ -16,8 +16,11 @@ smallest spacing (safe separation). Starts, in this order (:func:`diverse_starts
 4. basin hopping: random kicks of 1/3 of the nearest spacing from the lowest minimum found.
 
 :func:`search_minima` stops when ``patience`` starts in a row found neither a lower Phi_c nor a
-smaller spacing than the best so far (after at least ``min_starts``), at ``max_starts``, or when
-the :class:`~.budget.Budget` is half spent (the rest is kept for the spectra).
+smaller spacing than the best so far (after at least ``min_starts``), at ``max_starts``, or,
+with a :class:`~.budget.Budget`, once its local solves have used :data:`SEARCH_ITERATIONS`
+iterations: a count, not a clock, so the starts run, and so the minima found, are the same on a
+fast and on a slow machine. Half of the budget spent also stops it (then the message says so,
+and the result depends on the machine's speed): the rest is kept for the spectra.
 """
 
 from __future__ import annotations
@@ -49,6 +52,11 @@ PHI_RTOL = 1e-7
 COMPACT_STARTS = SMALL_N_STARTS
 #: Largest share of the search budget one start may use.
 START_SHARE = 0.15
+#: Local-solve iterations after which a search with a budget starts no new start: ~1.2 s of
+#: CPU at the ~0.5 ms a Newton iteration costs for N <= 50 on the reference machine (measured:
+#: 2292 iterations in 29 starts at N = 20, 2355 in 23 at N = 30, 1983 in 11 at N = 50 within
+#: the former rule, half of a 2.5 s budget).
+SEARCH_ITERATIONS = 2400
 SPACING_RTOL = 1e-4
 
 
@@ -248,11 +256,15 @@ def _same(a: LocalMinimum, b: Minimum, length: float) -> bool:
 def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0.0), *,
                   seed: int = 0, n_starts: int | None = None, starts=None,
                   rtol: float | None = None, method=None, backend=None,
-                  budget: Budget | None = None, hops: int = 4) -> SearchResult:
+                  budget: Budget | None = None, hops: int = 4,
+                  max_iterations: int | None = None) -> SearchResult:
     """Run local solves from diverse starts until new starts stop finding new rest points.
 
     ``n_starts`` fixes the number of starts (no stop rule, no hops); ``starts`` gives them
     explicitly. Every solve is recorded; converged ones are grouped into distinct minima.
+    ``max_iterations`` caps the local-solve iterations of the adaptive search (default
+    :data:`SEARCH_ITERATIONS` when a finite ``budget`` is given, else no cap): no new start or
+    basin hop begins once they are used.
     """
     kw = {"method": method, "backend": backend, "budget": budget}
     if rtol is not None:
@@ -271,6 +283,12 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
         source = diverse_starts(n, potential, alpha1, reference, seed=seed)
         lo, hi, patience = search_limits(n)
     fixed = starts is not None or n_starts is not None
+    if max_iterations is None and budget is not None and math.isfinite(budget.seconds):
+        max_iterations = SEARCH_ITERATIONS
+    iteration_cap = math.inf if fixed or max_iterations is None else max_iterations
+
+    def used() -> int:
+        return sum(int(r.iterations or 0) for r in out.results)
     length = reference_spacing(potential)
     rng = np.random.default_rng(seed + 7919)
     quiet = 0
@@ -328,6 +346,9 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
             out.stopped = (f"{patience} starts in a row found no lower Phi_c and no smaller "
                            "spacing")
             break
+        if k >= 1 and used() >= iteration_cap:
+            out.stopped = f"{used()} local-solve iterations used (cap {max_iterations})"
+            break
         if budget is not None and k >= 1 and not fixed and budget.fraction_left() < 0.5:
             out.stopped = f"half of {budget.reason().split('budget of ')[-1].split(' ran')[0]} spent"
             break
@@ -336,7 +357,8 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
     else:
         out.stopped = out.stopped or f"{k} starts"
     for _ in range(hops):
-        if not out.minima or (budget is not None and budget.fraction_left() < 0.5):
+        if not out.minima or used() >= iteration_cap or \
+                (budget is not None and budget.fraction_left() < 0.5):
             break
         best = min(out.minima, key=lambda m: m.phi_c).result
         P = best.positions

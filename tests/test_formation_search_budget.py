@@ -1,0 +1,67 @@
+"""The adaptive formation search stops on a count, not a clock: the same starts and the same
+minima on a fast and on a slow machine (a slower machine is simulated by a CPU clock that runs
+faster than the real one)."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from cno_analysis.formation import budget as budget_mod
+from cno_analysis.formation import search
+from cno_analysis.formation.budget import Budget
+from cno_analysis.params import DEFAULT
+
+POT = DEFAULT.potential
+ALPHA1 = DEFAULT.formation.alpha1
+N = 20
+#: small enough that the test is quick (~0.3 s of solves at N = 20), large enough that the
+#: search stops on the count and not on its patience (it ran 31 starts to 2400 here)
+CAP = 600
+
+
+def _search(monkeypatch, clock_speed: float, budget_s: float = 4.0):
+    real = time.process_time
+    t0 = real()
+    monkeypatch.setattr(budget_mod.time, "process_time",
+                        lambda: t0 + clock_speed * (real() - t0))
+    out = search.search_minima(POT, N, ALPHA1, budget=Budget(budget_s, "formation"),
+                               max_iterations=CAP)
+    monkeypatch.undo()
+    return out
+
+
+def _summary(out):
+    return ([(r["start"], r["status"], r["iterations"]) for r in out.records],
+            sorted(round(m.phi_c, 9) for m in out.minima), out.stopped)
+
+
+def test_a_slower_machine_runs_the_same_starts_and_finds_the_same_minima(monkeypatch):
+    fast = _search(monkeypatch, 1.0)
+    slow = _search(monkeypatch, 2.0)
+    assert "local-solve iterations used" in fast.stopped
+    used = sum(r["iterations"] for r in fast.records)
+    # the cap is checked before each start: the last start began below it
+    assert used >= CAP and used - fast.records[-1]["iterations"] < CAP
+    assert _summary(slow) == _summary(fast)
+
+
+def test_a_much_slower_machine_is_told_the_budget_stopped_the_search(monkeypatch):
+    # half of the budget is gone before the count is reached: the stop names the budget
+    out = _search(monkeypatch, 40.0)
+    assert out.stopped.startswith("half of 4 s (CPU) spent")
+    assert sum(r["iterations"] for r in out.records) < CAP
+
+
+def test_the_cap_applies_by_default_only_with_a_budget():
+    assert search.SEARCH_ITERATIONS > CAP
+    few = search.search_minima(POT, 3, ALPHA1, max_iterations=None)
+    assert "local-solve iterations" not in few.stopped
+
+
+@pytest.mark.parametrize("n_starts", [3])
+def test_a_fixed_number_of_starts_ignores_the_cap(n_starts):
+    out = search.search_minima(POT, N, ALPHA1, n_starts=n_starts, max_iterations=1,
+                               budget=Budget(10.0, "formation"))
+    assert len(out.records) == n_starts

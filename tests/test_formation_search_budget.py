@@ -17,7 +17,7 @@ POT = DEFAULT.potential
 ALPHA1 = DEFAULT.formation.alpha1
 N = 20
 #: small enough that the test is quick (~0.3 s of solves at N = 20), large enough that the
-#: search stops on the count and not on its patience (it ran 31 starts to 2400 here)
+#: search stops on the count and not on its patience (~8 starts)
 CAP = 600
 
 

@@ -52,11 +52,12 @@ PHI_RTOL = 1e-7
 COMPACT_STARTS = SMALL_N_STARTS
 #: Largest share of the search budget one start may use.
 START_SHARE = 0.15
-#: Local-solve iterations after which a search with a budget starts no new start: ~1.2 s of
-#: CPU at the ~0.5 ms a Newton iteration costs for N <= 50 on the reference machine (measured:
-#: 2292 iterations in 29 starts at N = 20, 2355 in 23 at N = 30, 1983 in 11 at N = 50 within
-#: the former rule, half of a 2.5 s budget).
-SEARCH_ITERATIONS = 2400
+#: Local-solve iterations after which a search with a budget starts no new start (checked
+#: before each start, so one long start can overshoot it). Measured here (N = 20, 30: 0.4-0.6 ms
+#: a Newton iteration): 0.9 s at N = 20 (21 starts), 1.0 s at N = 30 (16 starts); the smallest
+#: spacing and the lowest Phi_c found were those of a search run to its patience (36 starts) on
+#: the four sets compared (benchmarks/bench_check_corpus.py's slowest and the Fig. 5 set).
+SEARCH_ITERATIONS = 1600
 SPACING_RTOL = 1e-4
 
 

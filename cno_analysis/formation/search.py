@@ -57,6 +57,8 @@ START_SHARE = 0.15
 #: a Newton iteration): 0.9 s at N = 20 (21 starts), 1.0 s at N = 30 (16 starts); the smallest
 #: spacing and the lowest Phi_c found were those of a search run to its patience (36 starts) on
 #: the four sets compared (benchmarks/bench_check_corpus.py's slowest and the Fig. 5 set).
+#: Where an iteration costs ~10x more (indefinite Hessians at N = 50) half of the budget is
+#: spent first, and that stop, named in ``stopped``, still depends on the machine's speed.
 SEARCH_ITERATIONS = 1600
 SPACING_RTOL = 1e-4
 

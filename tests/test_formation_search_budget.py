@@ -4,6 +4,7 @@ faster than the real one)."""
 
 from __future__ import annotations
 
+import math
 import time
 
 import pytest
@@ -16,9 +17,9 @@ from cno_analysis.params import DEFAULT
 POT = DEFAULT.potential
 ALPHA1 = DEFAULT.formation.alpha1
 N = 20
-#: small enough that the test is quick (~0.3 s of solves at N = 20), large enough that the
-#: search stops on the count and not on its patience (~8 starts)
-CAP = 600
+#: work units: small enough that the test is quick (~0.3 s of solves at N = 20), large enough
+#: that the search stops on the count and not on its patience (~8 starts)
+CAP = 800.0
 
 
 def _search(monkeypatch, clock_speed: float, budget_s: float = 4.0):
@@ -27,7 +28,7 @@ def _search(monkeypatch, clock_speed: float, budget_s: float = 4.0):
     monkeypatch.setattr(budget_mod.time, "process_time",
                         lambda: t0 + clock_speed * (real() - t0))
     out = search.search_minima(POT, N, ALPHA1, budget=Budget(budget_s, "formation"),
-                               max_iterations=CAP)
+                               max_work=CAP)
     monkeypatch.undo()
     return out
 
@@ -40,28 +41,61 @@ def _summary(out):
 def test_a_slower_machine_runs_the_same_starts_and_finds_the_same_minima(monkeypatch):
     fast = _search(monkeypatch, 1.0)
     slow = _search(monkeypatch, 2.0)
-    assert "local-solve iterations used" in fast.stopped
-    used = sum(r["iterations"] for r in fast.records)
-    # the cap is checked before each start: the last start began below it
-    assert used >= CAP and used - fast.records[-1]["iterations"] < CAP
+    assert "units of work done" in fast.stopped
+    assert fast.work >= CAP
     assert _summary(slow) == _summary(fast)
+    assert slow.work == fast.work
 
 
 def test_a_much_slower_machine_is_told_the_budget_stopped_the_search(monkeypatch):
     # half of the budget is gone before the count is reached: the stop names the budget
     out = _search(monkeypatch, 40.0)
     assert out.stopped.startswith("half of 4 s (CPU) spent")
-    assert sum(r["iterations"] for r in out.records) < CAP
+    assert out.work < CAP
 
 
 def test_the_cap_applies_by_default_only_with_a_budget():
-    assert search.SEARCH_ITERATIONS > CAP
-    few = search.search_minima(POT, 3, ALPHA1, max_iterations=None)
-    assert "local-solve iterations" not in few.stopped
+    assert search.SEARCH_WORK > CAP
+    few = search.search_minima(POT, 3, ALPHA1, max_work=None)
+    assert "units of work" not in few.stopped
 
 
 @pytest.mark.parametrize("n_starts", [3])
 def test_a_fixed_number_of_starts_ignores_the_cap(n_starts):
-    out = search.search_minima(POT, N, ALPHA1, n_starts=n_starts, max_iterations=1,
+    out = search.search_minima(POT, N, ALPHA1, n_starts=n_starts, max_work=1.0,
                                budget=Budget(10.0, "formation"))
     assert len(out.records) == n_starts
+
+
+def test_work_counts_evaluations_by_their_pairs_and_is_per_thread():
+    import threading
+
+    import numpy as np
+
+    from cno_analysis.formation import phi
+    from cno_analysis.formation.budget import work_done, work_ticks
+
+    P = np.random.default_rng(3).uniform(-1, 1, (30, 2))
+    mark = work_ticks()
+    t = phi.phi_terms(P, POT, ALPHA1)
+    assert work_done(since=mark) == round(1000 * (1.0 + t.n_pairs / phi.PAIR_WORK)) / 1000
+    seen = []
+    th = threading.Thread(target=lambda: seen.append(work_ticks()))
+    th.start()
+    th.join()
+    assert seen == [0]   # another thread's count starts at zero
+
+
+def test_a_budget_of_work_expires_on_the_count_and_says_so():
+    import numpy as np
+
+    from cno_analysis.formation import phi
+
+    b = Budget(math.inf, "start", work=2.5)
+    P = np.random.default_rng(4).uniform(-1, 1, (5, 2))
+    phi.phi_terms(P, POT, ALPHA1)   # 1 unit and a few pairs
+    assert not b.expired()
+    phi.phi_terms(P, POT, ALPHA1)
+    phi.phi_terms(P, POT, ALPHA1)
+    assert b.expired() and b.reason() == "the start work budget of 2.5 units ran out"
+    assert not Budget(math.inf, "start").expired()

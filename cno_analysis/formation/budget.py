@@ -14,18 +14,47 @@ would make the search, and so the verdict, depend on what else runs. The CPU clo
 from __future__ import annotations
 
 import math
+import threading
 import time
 
-__all__ = ["Budget"]
+__all__ = ["Budget", "add_work", "work_done", "work_ticks"]
+
+_work = threading.local()
+#: Work is counted in integer thousandths of a unit, so that a difference of two counts, and a
+#: stop rule on it, do not depend on what was counted before.
+_TICKS = 1000
+
+
+def add_work(units: float) -> None:
+    """Count ``units`` of work done on this thread (see :func:`work_done`)."""
+    _work.ticks = getattr(_work, "ticks", 0) + round(units * _TICKS)
+
+
+def work_done(since: int = 0) -> float:
+    """Work counted on this thread since the count :func:`work_ticks` returned as ``since``:
+    one unit per evaluation of Phi plus one per :data:`~.phi.PAIR_WORK` of its sensed pairs
+    (:func:`~.phi.phi_terms`), and each KKT solve of the cut-off by its size
+    (:data:`~.cutoff.KKT_SOLVE_WORK`). A count, not a clock: a stop rule on it gives the same
+    result on a fast and on a slow machine."""
+    return (work_ticks() - since) / _TICKS
+
+
+def work_ticks() -> int:
+    """This thread's count of work, in thousandths of a unit (a mark for :func:`work_done`)."""
+    return getattr(_work, "ticks", 0)
 
 
 class Budget:
-    """CPU seconds allowed from construction (``math.inf``: no limit)."""
+    """CPU seconds allowed from construction (``math.inf``: no limit), and optionally units of
+    work (:func:`work_done` on the constructing thread): expired when either is used up."""
 
-    def __init__(self, seconds: float = math.inf, what: str = "analysis"):
+    def __init__(self, seconds: float = math.inf, what: str = "analysis",
+                 work: float = math.inf):
         self.seconds = float(seconds)
         self.what = what
+        self.work = float(work)
         self.start = time.process_time()
+        self.mark = work_ticks()
 
     def elapsed(self) -> float:
         return time.process_time() - self.start
@@ -33,14 +62,20 @@ class Budget:
     def remaining(self) -> float:
         return self.seconds - self.elapsed()
 
+    def work_exceeded(self) -> bool:
+        return work_done(since=self.mark) > self.work
+
     def expired(self) -> bool:
-        return self.elapsed() > self.seconds
+        return self.work_exceeded() or self.elapsed() > self.seconds
 
     def fraction_left(self) -> float:
         return self.remaining() / self.seconds if math.isfinite(self.seconds) else 1.0
 
     def reason(self) -> str:
+        if self.work_exceeded():
+            return f"the {self.what} work budget of {self.work:g} units ran out"
         return f"the {self.what} time budget of {self.seconds:g} s (CPU) ran out"
 
     def __repr__(self) -> str:
-        return f"Budget({self.seconds:g} s, {self.elapsed():.3f} s used)"
+        return (f"Budget({self.seconds:g} s, {self.elapsed():.3f} s used; {self.work:g} units, "
+                f"{work_done(since=self.mark):g} used)")

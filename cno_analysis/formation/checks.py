@@ -30,10 +30,9 @@ CHECK_NS = (2, 5, 10, 20, 30, 50)
 #: CPU budgets of the two sections (issue 11: ``check`` under 3 s median, never above 15 s for
 #: n_robots <= 50, with ~1.5 s for the other analyses). A search cut short by its budget keeps
 #: what it found; an unfinished solve is ``inconclusive`` with the reason. The formation search
-#: normally stops on its iteration count (:data:`~.search.SEARCH_ITERATIONS`, ~1 s here), so
+#: normally stops on its count of work (:data:`~.search.SEARCH_WORK`, 0.8-1.6 s here), so
 #: what it finds does not depend on the machine's speed; behind it, half of this budget stops it
-#: on a machine twice slower than the reference one, or where iterations cost more (cut-off
-#: active sets), and the check's detail says so.
+#: on a machine about twice slower than the reference one, and the check's detail says so.
 FORMATION_BUDGET_S = 4.0
 SCALABILITY_BUDGET_S = 2.5
 #: The smallest Hessian eigenvalue counts as resolved when one Newton step from the reported

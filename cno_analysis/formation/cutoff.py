@@ -36,7 +36,7 @@ import scipy.linalg as sla
 from ..model import numeric as num
 from ..params import PotentialParams, require_section
 from . import phi as phm
-from .budget import Budget
+from .budget import Budget, add_work
 from .spectrum import ZERO_EIG_RTOL, Spectrum, symmetry_modes
 
 __all__ = ["CUTOFF_BAND", "CutoffPair", "cutoff_pairs", "CONTACT_RTOL", "MULTIPLIER_RTOL", "CutoffSolution", "contact_jump",
@@ -63,6 +63,10 @@ KKT_MAX_ITER = 60
 MAX_ROUNDS = 12
 #: The residual is "stalled" when STALL_ITER iterations in a row fail to halve it.
 STALL_ITER = 8
+#: Work units (:func:`~.budget.work_done`) of one KKT solve (an SVD least-squares solve of the
+#: (2N + m) square system) of size KKT_SOLVE_SIZE, scaled by the cube of the size.
+KKT_SOLVE_WORK = 5.0
+KKT_SOLVE_SIZE = 110.0
 #: The SLSQP fallback (:func:`_contact_nlp`): iterations, and the distance to s_d (units of s_d)
 #: below which a constraint counts as active (SLSQP's own accuracy is ~1e-10 here).
 NLP_MAX_ITER = 200
@@ -369,6 +373,7 @@ def _kkt_newton(x, n, potential, alpha1, reference, sensed, contacts, rtol, budg
         L = H - _constraint_hessian(n, nu, e, r, ci, cj)
         K = np.block([[L, -Jh.T], [Jh, np.zeros((m, m))]])
         rhs = -np.concatenate([R1, R2])
+        add_work(KKT_SOLVE_WORK * (K.shape[0] / KKT_SOLVE_SIZE) ** 3)
         step = sla.lstsq(K, rhs, lapack_driver="gelsd", cond=1e-13)[0]
         dx, dnu = step[:2 * n], step[2 * n:]
         # at most a fifth of s_d per robot and step: Newton from a kink point can overshoot

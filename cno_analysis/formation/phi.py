@@ -35,6 +35,7 @@ from scipy.spatial import cKDTree
 from ..model import compiled as cmp
 from ..model import numeric as num
 from ..params import PotentialParams, require_section
+from .budget import add_work
 
 __all__ = ["GRAD_RTOL", "GRAD_ATOL", "CONVERGED", "NOT_CONVERGED", "BACKENDS", "pair_terms",
            "candidate_pairs", "sensed_pairs", "cutoff_shift", "PhiTerms", "phi_terms"]
@@ -260,6 +261,11 @@ class PhiTerms:
         return max((GRAD_RTOL if rtol is None else rtol) * self.force_scale, GRAD_ATOL)
 
 
+#: Sensed pairs whose terms cost about as much as the fixed part of one evaluation of Phi
+#: (work units of :func:`~.budget.work_done`; measured: 0.3 ms + 0.3 ms per 1000 pairs).
+PAIR_WORK = 1000.0
+
+
 def phi_terms(P: ArrayLike, potential: PotentialParams, alpha1: float = math.inf,
               reference: ArrayLike = (0.0, 0.0), *, hessian: bool = True,
               sparse: bool | None = None,
@@ -374,6 +380,7 @@ def phi_terms(P: ArrayLike, potential: PotentialParams, alpha1: float = math.inf
         H = _assemble_hessian(n, i, j, jac, diag, pull, sparse, compiled=diag is not None)
     noise = float(np.finfo(float).eps) * math.sqrt(n_used + n + 1) * noise_terms
     shifted = value - cutoff_shift(potential) * n_used
+    add_work(1.0 + n_used / PAIR_WORK)  # the evaluation's cost: a fixed part and its pairs
     return PhiTerms(value, grad.ravel(), H, interaction, n_used,
                     float(mag.max()) if n else 0.0, noise, used, shifted)
 

@@ -17,8 +17,10 @@ smallest spacing (safe separation). Starts, in this order (:func:`diverse_starts
 
 :func:`search_minima` stops when ``patience`` starts in a row found neither a lower Phi_c nor a
 smaller spacing than the best so far (after at least ``min_starts``), at ``max_starts``, or,
-with a :class:`~.budget.Budget`, once its local solves have used :data:`SEARCH_ITERATIONS`
-iterations: a count, not a clock, so the starts run, and so the minima found, are the same on a
+with a :class:`~.budget.Budget`, once its local solves have done :data:`SEARCH_WORK` units of
+work (:func:`~.budget.work_done`: evaluations of Phi weighted by their pairs, and the cut-off's
+KKT solves by their size): a count, not a clock, so the starts run, and so the minima found, are
+the same on a
 fast and on a slow machine. Half of the budget spent also stops it (then the message says so,
 and the result depends on the machine's speed): the rest is kept for the spectra.
 """
@@ -30,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .budget import Budget
+from .budget import Budget, work_done, work_ticks
 from .closed_forms import ring_spacing
 from .local import LocalMinimum, minimize_phi, reference_spacing
 from .stats import spacing_stats
@@ -50,16 +52,17 @@ SMALL_N_STARTS = 16
 PHI_RTOL = 1e-7
 #: The former search's compact starts kept in the sequence (see :func:`diverse_starts`).
 COMPACT_STARTS = SMALL_N_STARTS
-#: Largest share of the search budget one start may use.
-START_SHARE = 0.15
-#: Local-solve iterations after which a search with a budget starts no new start (checked
-#: before each start, so one long start can overshoot it). Measured here (N = 20, 30: 0.4-0.6 ms
-#: a Newton iteration): 0.9 s at N = 20 (21 starts), 1.0 s at N = 30 (16 starts); the smallest
-#: spacing and the lowest Phi_c found were those of a search run to its patience (36 starts) on
-#: the four sets compared (benchmarks/bench_check_corpus.py's slowest and the Fig. 5 set).
-#: Where an iteration costs ~10x more (indefinite Hessians at N = 50) half of the budget is
-#: spent first, and that stop, named in ``stopped``, still depends on the machine's speed.
-SEARCH_ITERATIONS = 1600
+#: Largest share of the search's work (:data:`SEARCH_WORK`) one start may use, and of its
+#: time budget, the cap behind it (a start at N = 50 does ~1000 units, 0.3-0.6 s here).
+START_SHARE = 0.5
+START_CLOCK_SHARE = 0.5
+#: Work (:func:`~.budget.work_done`) after which a search with a budget starts no new start
+#: (checked before each start, so one long start can overshoot it). A unit took 0.24-0.49 ms
+#: of CPU on the reference machine over nine sets (N = 5 to 50, with and without pairs on the
+#: cut-off; local-solve iterations, by contrast, took 0.5-6 ms), so the cap is ~0.8-1.6 s of
+#: search there; at N = 20 (Fig. 5) it runs ~28 starts, and on the four sets compared the
+#: smallest spacing and the lowest Phi_c found were those of a search run to its patience.
+SEARCH_WORK = 3200.0
 SPACING_RTOL = 1e-4
 
 
@@ -226,6 +229,8 @@ class SearchResult:
     #: for each record, the Minimum its solve reached (None when it did not converge)
     owners: list = field(default_factory=list)
     stopped: str = ""
+    #: work done by the search (:func:`~.budget.work_done`), as of its last stop test
+    work: float = 0.0
 
 
 def _fingerprint(P: np.ndarray) -> np.ndarray:
@@ -260,13 +265,13 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
                   seed: int = 0, n_starts: int | None = None, starts=None,
                   rtol: float | None = None, method=None, backend=None,
                   budget: Budget | None = None, hops: int = 4,
-                  max_iterations: int | None = None) -> SearchResult:
+                  max_work: float | None = None) -> SearchResult:
     """Run local solves from diverse starts until new starts stop finding new rest points.
 
     ``n_starts`` fixes the number of starts (no stop rule, no hops); ``starts`` gives them
     explicitly. Every solve is recorded; converged ones are grouped into distinct minima.
-    ``max_iterations`` caps the local-solve iterations of the adaptive search (default
-    :data:`SEARCH_ITERATIONS` when a finite ``budget`` is given, else no cap): no new start or
+    ``max_work`` caps the work (:func:`~.budget.work_done`) of the adaptive search (default
+    :data:`SEARCH_WORK` when a finite ``budget`` is given, else no cap): no new start or
     basin hop begins once they are used.
     """
     kw = {"method": method, "backend": backend, "budget": budget}
@@ -286,12 +291,14 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
         source = diverse_starts(n, potential, alpha1, reference, seed=seed)
         lo, hi, patience = search_limits(n)
     fixed = starts is not None or n_starts is not None
-    if max_iterations is None and budget is not None and math.isfinite(budget.seconds):
-        max_iterations = SEARCH_ITERATIONS
-    iteration_cap = math.inf if fixed or max_iterations is None else max_iterations
+    if max_work is None and budget is not None and math.isfinite(budget.seconds):
+        max_work = SEARCH_WORK
+    work_cap = math.inf if fixed or max_work is None else max_work
+    work0 = work_ticks()
 
-    def used() -> int:
-        return sum(int(r.iterations or 0) for r in out.results)
+    def used() -> float:
+        out.work = work_done(since=work0)
+        return out.work
     length = reference_spacing(potential)
     rng = np.random.default_rng(seed + 7919)
     quiet = 0
@@ -303,9 +310,11 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
             # the others (it is recorded as not converged, with the reason); a fixed number of
             # starts shares the budget out evenly
             left = max(budget.remaining(), 0.0)
-            share = (left / max(hi - len(out.records), 1) if fixed else
-                     min(left, START_SHARE * budget.seconds))
-            kw["budget"] = Budget(share, "start")
+            if fixed:
+                kw["budget"] = Budget(left / max(hi - len(out.records), 1), "start")
+            else:   # by work (the same cut on any machine), the clock only behind it
+                kw["budget"] = Budget(min(left, START_CLOCK_SHARE * budget.seconds), "start",
+                                      work=START_SHARE * work_cap)
         r = minimize_phi(start, potential, alpha1, reference, **kw)
         out.results.append(r)
         rec = {"start": label, "phi": r.phi, "phi_continuous": r.phi_continuous,
@@ -349,8 +358,9 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
             out.stopped = (f"{patience} starts in a row found no lower Phi_c and no smaller "
                            "spacing")
             break
-        if k >= 1 and used() >= iteration_cap:
-            out.stopped = f"{used()} local-solve iterations used (cap {max_iterations})"
+        if k >= 1 and used() >= work_cap:
+            out.stopped = (f"{out.work:.0f} units of work done (cap {max_work:g}; a unit is about "
+                           "one evaluation of Phi)")
             break
         if budget is not None and k >= 1 and not fixed and budget.fraction_left() < 0.5:
             out.stopped = f"half of {budget.reason().split('budget of ')[-1].split(' ran')[0]} spent"
@@ -360,7 +370,7 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
     else:
         out.stopped = out.stopped or f"{k} starts"
     for _ in range(hops):
-        if not out.minima or used() >= iteration_cap or \
+        if not out.minima or used() >= work_cap or \
                 (budget is not None and budget.fraction_left() < 0.5):
             break
         best = min(out.minima, key=lambda m: m.phi_c).result

@@ -61,9 +61,10 @@ START_CLOCK_SHARE = 0.5
 #: of CPU on the reference machine over nine sets (N = 5 to 50, with and without pairs on the
 #: cut-off; local-solve iterations, by contrast, took 0.5-6 ms), so the cap is ~0.8-1.6 s of
 #: search there; at N = 20 (Fig. 5) it runs ~28 starts. Against a search run to its patience
-#: (36 starts), a cap of about half this found the same smallest spacing and lowest Phi_c on
-#: three of four sets (Fig. 5 at N = 20 and 30, and an N = 14 set); on an N = 21 set with pairs
-#: on the cut-off the long search (20 s) found a lower Phi_c (260.66 against 261.42).
+#: (36 starts), caps of 1200-2400 local-solve iterations found the same smallest spacing and
+#: lowest Phi_c on three of four sets (Fig. 5 at N = 20 and 30, and an N = 14 set); on an
+#: N = 21 set with pairs on the cut-off the long search (20 s) found a lower Phi_c (260.66
+#: against 261.42).
 SEARCH_WORK = 3200.0
 SPACING_RTOL = 1e-4
 

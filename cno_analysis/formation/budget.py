@@ -9,6 +9,9 @@ on one thread (``_blas.limited``), so on an idle machine the two agree, and on a
 average 11 on 2 cores was measured while this was written: wall = 3.5 x CPU) a wall-clock budget
 would make the search, and so the verdict, depend on what else runs. The CPU clock keeps a
 ``check`` reproducible up to timer noise; its wall time is then the CPU time times the load.
+
+The CPU clock still depends on the machine's speed, so the formation search stops on a count of
+work instead (:func:`work_done`, ``Budget(work=...)``), and the clock is only the cap behind it.
 """
 
 from __future__ import annotations

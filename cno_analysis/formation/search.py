@@ -20,9 +20,9 @@ smaller spacing than the best so far (after at least ``min_starts``), at ``max_s
 with a :class:`~.budget.Budget`, once its local solves have done :data:`SEARCH_WORK` units of
 work (:func:`~.budget.work_done`: evaluations of Phi weighted by their pairs, and the cut-off's
 KKT solves by their size): a count, not a clock, so the starts run, and so the minima found, are
-the same on a
-fast and on a slow machine. Half of the budget spent also stops it (then the message says so,
-and the result depends on the machine's speed): the rest is kept for the spectra.
+the same on a fast and on a slow machine. Half of the budget spent also stops it (then the
+message says so, and the result depends on the machine's speed): the rest is kept for the
+spectra.
 """
 
 from __future__ import annotations
@@ -275,7 +275,7 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
     explicitly. Every solve is recorded; converged ones are grouped into distinct minima.
     ``max_work`` caps the work (:func:`~.budget.work_done`) of the adaptive search (default
     :data:`SEARCH_WORK` when a finite ``budget`` is given, else no cap): no new start or
-    basin hop begins once they are used.
+    basin hop begins once that much is done.
     """
     kw = {"method": method, "backend": backend, "budget": budget}
     if rtol is not None:

@@ -39,8 +39,10 @@ def _summary(out):
 
 
 def test_a_slower_machine_runs_the_same_starts_and_finds_the_same_minima(monkeypatch):
-    fast = _search(monkeypatch, 1.0)
-    slow = _search(monkeypatch, 2.0)
+    # a budget far above the ~0.3 s the count takes here, so that a machine several times
+    # slower than this one still stops on the count in both runs
+    fast = _search(monkeypatch, 1.0, budget_s=40.0)
+    slow = _search(monkeypatch, 2.0, budget_s=40.0)
     assert "units of work done" in fast.stopped
     assert fast.work >= CAP
     assert _summary(slow) == _summary(fast)

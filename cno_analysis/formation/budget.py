@@ -58,6 +58,7 @@ class Budget:
         self.work = float(work)
         self.start = time.process_time()
         self.mark = work_ticks()
+        self.cause = ""   # set by share(): the parent budget had run out already
 
     def elapsed(self) -> float:
         return time.process_time() - self.start
@@ -68,6 +69,20 @@ class Budget:
     def work_exceeded(self) -> bool:
         return work_done(since=self.mark) > self.work
 
+    def work_left(self) -> float:
+        """Units of work still allowed (``math.inf`` without a work limit; may be < 0)."""
+        return self.work - work_done(since=self.mark)
+
+    def share(self, parts: int, what: str | None = None) -> Budget:
+        """A new budget of one of ``parts`` even parts of what is left: of the CPU seconds
+        and of the work (each ``inf`` stays ``inf``), named ``what`` (default: this one's)."""
+        parts = max(int(parts), 1)
+        part = Budget(max(self.remaining(), 0.0) / parts, self.what if what is None else what,
+                      work=max(self.work_left(), 0.0) / parts)
+        if self.expired():   # its reason is the parent's, not "a budget of 0 s"
+            part.cause = self.reason()
+        return part
+
     def expired(self) -> bool:
         return self.work_exceeded() or self.elapsed() > self.seconds
 
@@ -75,9 +90,13 @@ class Budget:
         return self.remaining() / self.seconds if math.isfinite(self.seconds) else 1.0
 
     def reason(self) -> str:
-        if self.work_exceeded():
-            return f"the {self.what} work budget of {self.work:g} units ran out"
-        return f"the {self.what} time budget of {self.seconds:g} s (CPU) ran out"
+        if self.cause:
+            return self.cause
+        # the clock first: when both ran out, it is the news (a machine slower than the count
+        # was sized for, whose results may differ from a faster one's)
+        if self.elapsed() > self.seconds or not self.work_exceeded():
+            return f"the {self.what} time budget of {self.seconds:g} s (CPU) ran out"
+        return f"the {self.what} work budget of {self.work:g} units ran out"
 
     def __repr__(self) -> str:
         return (f"Budget({self.seconds:g} s, {self.elapsed():.3f} s used; {self.work:g} units, "

@@ -8,8 +8,8 @@ its minimum pair distance against 2 ``robot_radius`` (safe separation) and its s
 ``catastrophic``) with a short spacing-vs-N curve at the configured alpha1 and s_d as evidence.
 
 A solve that does not reach its residual tolerance makes its check ``inconclusive``, never
-``pass``; so does one cut short by its time budget (:data:`FORMATION_BUDGET_S`,
-:data:`SCALABILITY_BUDGET_S`), with the reason in the detail.
+``pass``; so does one cut short by its budget (:data:`FORMATION_BUDGET_S`,
+:data:`SCALABILITY_WORK` and :data:`SCALABILITY_BUDGET_S`), with the reason in the detail.
 """
 
 from __future__ import annotations
@@ -34,7 +34,15 @@ CHECK_NS = (2, 5, 10, 20, 30, 50)
 #: what it finds does not depend on the machine's speed; behind it, half of this budget stops it
 #: on a machine about twice slower than the reference one, and the check's detail says so.
 FORMATION_BUDGET_S = 4.0
-SCALABILITY_BUDGET_S = 2.5
+#: The scalability curve stops on a count of work too (:func:`~.budget.work_done`), shared out
+#: evenly over the N still to do (and over the starts of each N), so which of its points
+#: converge, hence the ``scalability.curve`` status, is the same on any machine. On the 100 sets
+#: of ``benchmarks/bench_check_corpus.py`` the curves that converge everywhere used at most 5600
+#: units; the five that reach the count took 1.6-3.6 s here (a solve stops between iterations,
+#: so a curve can overrun the count by up to a third). Behind it the CPU budget, which binds
+#: only on a machine about 1.7 times slower than this one (then the detail names it).
+SCALABILITY_WORK = 6000.0
+SCALABILITY_BUDGET_S = 6.0
 #: The smallest Hessian eigenvalue counts as resolved when one Newton step from the reported
 #: equilibrium changes it by at most this fraction (the solve stops at a residual, not at the
 #: exact stationary point, and a soft mode's eigenvalue moves with it).
@@ -266,7 +274,8 @@ def scalability_section(params: Params, ns: Sequence[int] = CHECK_NS) -> CheckSe
     n_list = sorted(set(ns) | {f.n_robots}) if f.n_robots <= 200 else list(ns)
     curve = scl.spacing_curve(params.potential, f.alpha1, n_list, reference=_reference(params),
                               seed=params.scenario.seed,
-                              budget=Budget(SCALABILITY_BUDGET_S, "scalability curve"))
+                              budget=Budget(SCALABILITY_BUDGET_S, "scalability curve",
+                                            work=SCALABILITY_WORK))
     need = 2.0 * f.robot_radius
     unsafe_n = curve.first_unsafe(need)
     data = {"h_stable": h.h_stable, "verdict": h.verdict, **{

@@ -320,7 +320,8 @@ def spacing_curve(potential: PotentialParams, alpha1: float, ns: Sequence[int] =
         Called with one line per finished N (``[2/5] N = 20: converged, min spacing ...``);
         the numbers are in the returned curve's ``points``.
     budget : Budget, optional
-        Wall-clock limit for the whole curve, shared out evenly over the N still to do; a point
+        CPU-time limit, and optionally work limit (``Budget(work=...)``, the same cut on any
+        machine), for the whole curve, each shared out evenly over the N still to do; a point
         cut short is ``not_converged`` with the reason.
 
     Returns
@@ -354,17 +355,17 @@ def spacing_curve(potential: PotentialParams, alpha1: float, ns: Sequence[int] =
     curve = SpacingCurve(pull, cutoff, a1, pot.sensing_distance)
     ns = list(ns)
     for k, n in enumerate(ns):
-        share = None
-        if budget is not None:
-            share = Budget(max(budget.remaining(), 0.0) / (len(ns) - k), budget.what)
+        share = None if budget is None else budget.share(len(ns) - k)
         eq = eqm.solve_equilibrium(pot, int(n), a1, reference, seed=seed, n_starts=n_starts,
                                    spectrum=False, budget=share)
-        if not eq.success and n_starts is not None and (share is None or not share.expired()):
+        if not eq.success and n_starts is not None and (budget is None or not budget.expired()):
             # one start can drain to a point the solver cannot settle (a jammed cut-off
-            # packing): the next starts of the same search, within what is left of the share
+            # packing): the next starts of the same search, within a new even share of what
+            # is left of the whole curve's budget (this N's share is often spent by then)
             eq = eqm.solve_equilibrium(pot, int(n), a1, reference, seed=seed,
                                        n_starts=n_starts + CURVE_EXTRA_STARTS, spectrum=False,
-                                       budget=share)
+                                       budget=None if budget is None else
+                                       budget.share(len(ns) - k))
         reason = "" if eq.success else eq.message
         pt = CurvePoint(int(n), eq.status, eq.spacing.min_spacing,
                         eq.spacing.mean_nearest_spacing, eq.spacing.median_nearest_spacing,

@@ -313,8 +313,8 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
             # the others (it is recorded as not converged, with the reason); a fixed number of
             # starts shares the budget out evenly
             left = max(budget.remaining(), 0.0)
-            if fixed:
-                kw["budget"] = Budget(left / max(hi - len(out.records), 1), "start")
+            if fixed:   # the clock and any work limit of the budget, shared out evenly
+                kw["budget"] = budget.share(hi - len(out.records), "start")
             else:   # by work (the same cut on any machine), the clock only behind it
                 kw["budget"] = Budget(min(left, START_CLOCK_SHARE * budget.seconds), "start",
                                       work=START_SHARE * work_cap)

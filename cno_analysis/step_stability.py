@@ -30,6 +30,7 @@ obstacle terms are left out).
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -101,32 +102,48 @@ def step_stability(params, q_final, reference_point, reference_velocity
     ``within_limits``.
     """
     import scipy.sparse as spa
+    from scipy.sparse.linalg import ArpackError
 
     dt = float(params.scenario.dt)
     q = np.asarray(q_final, dtype=float)
     moving = bool(np.hypot(*np.asarray(reference_velocity, dtype=float)[:2]) > 0)
     lam = bound = None
     kind = None
+    trouble = ""
     if q.shape[0] >= 2:
         M = stiffness_matrix(q[:, :2], params.potential, params.formation.alpha1,
                              reference_point, None if moving else q[:, 2])
         bound = gershgorin_bound(M)
         kind = "exact"
-        if spa.issparse(M):
-            safe = rk4_limit(params, bound)["rk4_dt_limit"]
-            if safe is not None and dt <= safe:
-                kind = "bound"   # Lanczos on 1e5 robots costs seconds and cannot change this
+        try:
+            if not math.isfinite(bound):   # parameters at the ends of the float range
+                raise ValueError("Phi's Hessian there is not finite")
+            if spa.issparse(M):
+                safe = rk4_limit(params, bound)["rk4_dt_limit"]
+                if safe is not None and dt <= safe:
+                    kind = "bound"   # Lanczos on 1e5 robots costs seconds, cannot change this
+                else:
+                    lam = _largest(M)
             else:
                 lam = _largest(M)
-        else:
-            lam = _largest(M)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError, ArpackError) as exc:
+            lam = bound = kind = None
+            trouble = str(exc) or type(exc).__name__
     exact = params.tracking.feedforward == "exact"
     info = {"dt": dt, "regime": "moving" if moving else "static",
             **rk4_limit(params, lam if kind == "exact" else bound),
             "lambda_max_bound": bound, "limit_kind": kind,
             "heading_dt_limit": RK4_REAL_STABILITY / params.tracking.k if exact else None}
     info["lambda_max"] = lam
+    # a limit past the float range (k = 1e-310: 2.785 / k = inf) is no limit: null, not inf
+    for key, value in info.items():
+        if isinstance(value, float) and not math.isfinite(value):
+            info[key] = None
     warnings = []
+    if trouble:
+        warnings.append(f"the RK4 step limit of the formation at the final configuration could "
+                        f"not be computed ({trouble}); scenario.dt = {dt:g} is not checked "
+                        "against it")
     if info["rk4_dt_limit"] is not None and dt > info["rk4_dt_limit"]:
         mode = ("gamma alpha1 lambda_max(H)" if moving else
                 "gamma alpha1 lambda_max(Pi H Pi), headings held at rest")

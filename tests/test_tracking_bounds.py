@@ -86,3 +86,11 @@ def test_two_integrators_agree_on_the_adversary():
                      P0=(0.1, 0.0), n_out=201)
     b = adv.adversarial_run(tr, 1.0, 0.9, duration=10.0, n_out=201)
     np.testing.assert_allclose(a.rho, b.rho, rtol=1e-5, atol=1e-7)
+
+
+def test_the_passthrough_integration_gives_up_on_a_vanishing_heading_gain():
+    # k / gamma = 2e-41: LSODA's steps shrink without end; the work cap ends it with a reason
+    # (check then reports the tracking analysis inconclusive instead of hanging)
+    from cno_analysis.tracking import bounds
+    with pytest.raises(RuntimeError, match="did not finish within"):
+        bounds.passthrough_worst_case(1e-40, 5.0)

@@ -97,3 +97,28 @@ def test_closed_forms_kept_per_tracking_section_are_copies_of_a_fresh_computatio
     again = checks._closed_forms(tr, 1.5, True)
     fresh = checks._compute_closed_forms(tr, 1.5, True)
     assert again[:3] == fresh[:3] and "edited" not in again[1]["line"]
+
+
+def test_a_static_target_bound_of_zero_is_not_contradicted_by_round_off():
+    # reference.max_speed = 0: d = 0; the witnesses end at rho ~ 1e-14 (round-off), which is no
+    # contradiction, and the certificate's detail says the unit bound was scaled to W = 0
+    from cno_analysis.params import DEFAULT
+    from cno_analysis.tracking import check_section
+    sec = check_section(DEFAULT.replace(reference={"max_speed": 0.0}))
+    by = {c.name: c for c in sec.checks}
+    assert sec.data["d"] == 0.0
+    assert by["tracking.simulation"].status == "pass", by["tracking.simulation"].detail
+    assert "scaled to |u| <= W = 0: d = W x" in by["tracking.certificate"].detail
+
+
+def test_the_tail_contraction_tells_a_decay_from_a_cycle():
+    import numpy as np
+
+    from cno_analysis.tracking.adversary import Trajectory
+    t = np.linspace(0.0, 20.0, 2001)
+
+    def traj(rho):
+        z = np.zeros((t.size, 2))
+        return Trajectory(t, np.zeros((t.size, 3)), z, z, rho, np.zeros(t.size))
+    assert traj(np.exp(-0.5 * t)).tail_contraction() == pytest.approx(np.exp(-0.5 * 3.0), rel=0.01)
+    assert traj(1.0 + 0.1 * np.sin(7.0 * t)).tail_contraction() == pytest.approx(1.0, abs=0.01)

@@ -36,7 +36,7 @@ __all__ = ["CompiledBackend", "CasadiBackend", "make_par"]
 def make_par(params) -> np.ndarray:
     """The ``par`` vector of driver.c from a :class:`~cno_analysis.params.Params`."""
     p, tr, fo = params.potential, params.tracking, params.formation
-    return np.array([p.c_a, p.l_a, p.c_r, p.l_r, p.sensing_distance ** 2, fo.alpha1, fo.alpha2,
+    return np.array([p.c_a, p.l_a, p.c_r, p.l_r, p.sensing_distance * p.sensing_distance, fo.alpha1, fo.alpha2,
                      tr.k, tr.gamma, 1.0 if tr.feedforward == "exact" else 0.0, tr.v_max,
                      tr.w_max, 1.0 if params.obstacle_avoidance.mode == "literal" else 0.0,
                      1.0 if params.leader.enabled else 0.0], dtype=float)
@@ -81,7 +81,7 @@ class CompiledBackend:
         self.par = np.ascontiguousarray(par, dtype=float)
         self.n = n
         self.cell = float(np.sqrt(self.par[4]) if cell is None else cell)
-        if not self.cell >= np.sqrt(self.par[4]):
+        if not self.cell * self.cell >= self.par[4]:   # par[4] = s_d^2 (inf past 1e154)
             raise ValueError(f"cell {self.cell} is smaller than the sensing distance")
         self._ctx = self.lib.ctx_new(n, self.cell, tol.ROW_JACOBIAN_BUDGET_BYTES)
         if not self._ctx:

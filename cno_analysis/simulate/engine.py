@@ -181,7 +181,7 @@ def _redraw_overlaps(q: np.ndarray, gap: float, region, rng: np.random.Generator
 
     x0, x1, y0, y1 = region
     n = q.shape[0]
-    packing = n * math.pi * (0.5 * gap) ** 2 / ((x1 - x0) * (y1 - y0))
+    packing = n * math.pi * (0.5 * gap) * (0.5 * gap) / ((x1 - x0) * (y1 - y0))
     rule = (f"must hold n_robots = {n} robots of formation.robot_radius = {0.5 * gap:g} "
             f"without overlap for the random start")
     if packing > REDRAW_MAX_PACKING:
@@ -249,24 +249,32 @@ class _Recorder:
         self.count = 0
         self.sample_t: list[float] = []
         self.min_dist: list[float] = []
+        self.last_frame_k = -1
 
     def sample(self, k, t, q, Pd, ref4, smallest, near2, radius, final=False):
         self.sample_t.append(t)
         self.min_dist.append(smallest)
         if final or k % self.stride == 0:
-            i = self.count
-            self.t[i] = t
-            if self.inverse is None:
-                self.state[i] = q
-                self.desired[i] = Pd
-            else:   # straight into the frame, without a temporary
-                np.take(q, self.inverse, axis=0, out=self.state[i])
-                np.take(Pd, self.inverse, axis=0, out=self.desired[i])
-            self.reference[i] = ref4[:2]
-            near = np.sqrt(near2)
-            near = near[near < radius]
-            self.mean_nearest[i] = float(np.mean(near)) if near.size else np.nan
-            self.count += 1
+            self.frame(k, t, q, Pd, ref4, near2, radius)
+
+    def frame(self, k, t, q, Pd, ref4, near2, radius):
+        """Record a frame (without a sample); once per step k."""
+        if self.last_frame_k == k:
+            return
+        self.last_frame_k = k
+        i = self.count
+        self.t[i] = t
+        if self.inverse is None:
+            self.state[i] = q
+            self.desired[i] = Pd
+        else:   # straight into the frame, without a temporary
+            np.take(q, self.inverse, axis=0, out=self.state[i])
+            np.take(Pd, self.inverse, axis=0, out=self.desired[i])
+        self.reference[i] = ref4[:2]
+        near = np.sqrt(near2)
+        near = near[near < radius]
+        self.mean_nearest[i] = float(np.mean(near)) if near.size else np.nan
+        self.count += 1
 
     def arrays(self):
         c = self.count
@@ -443,8 +451,7 @@ def simulate(params: Params, *,
     impl = BACKENDS[backend](make_par(params), n, threads, cell=radius, collide=collide)
     enc = EncounterState(n, params.obstacles, params.obstacle_avoidance,
                          np.random.default_rng(seeds[1]))
-    metrics = Metrics(n, params.formation.robot_radius, params.obstacles,
-                      0.9 * steps * dt, radius)
+    metrics = Metrics(n, params.formation.robot_radius, params.obstacles, radius)
     rec = _Recorder(n, steps, record_every, inverse)
     bar = ProgressBar(steps, n, progress)
     status, message, failed_step, failed_robot = OK, "", -1, -1
@@ -491,8 +498,8 @@ def simulate(params: Params, *,
                     status, failed_step, failed_robot = DIVERGED, k + 1, robot
                     message = (f"diverged: the state of robot {robot} became "
                                f"{'non-finite' if not np.isfinite(q1[bad]).all() else 'unbounded'}"
-                               f" at step {k + 1} (t = {(k + 1) * dt:g}); kept the {k + 1} steps "
-                               "before it")
+                               f" at step {k + 1} (t = {(k + 1) * dt:g}); kept the states up "
+                               f"to step {k} (t = {k * dt:g})")
                     break
                 q = q1
                 k_done = k + 1
@@ -500,7 +507,11 @@ def simulate(params: Params, *,
     t_stepping = time.perf_counter() - wall0 - t_setup
     t_end = k_done * dt
     near2_final = None
-    if status == OK or integrator == "rk4":
+    if status == DIVERGED and integrator == "rk4":
+        # the last good state (step k_done) was sampled in the loop: its frame, once
+        rec.frame(k_done, t_end, q, Pd, ref4, near2, radius)
+        near2_final = near2[inverse] if inverse is not None else near2
+    elif status == OK or integrator == "rk4":
         # Final sample at the last good state.
         enc.update(q[:, :2])
         ref4 = _pack(ref, t_end)

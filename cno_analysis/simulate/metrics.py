@@ -58,20 +58,22 @@ def exact_nearest(P: np.ndarray, near2: np.ndarray | None = None,
 class Metrics:
     """Accumulates min distance, collisions, intrusions and the final-window tracking error."""
 
-    def __init__(self, n: int, robot_radius: float, obstacles, final_window_start: float,
-                 radius: float):
+    def __init__(self, n: int, robot_radius: float, obstacles, radius: float):
         self.n = n
         self.collide = 2.0 * robot_radius
-        self.collide2 = self.collide ** 2
-        self.radius2 = radius ** 2
+        # x * x, not x ** 2: a radius past 1e154 squares to inf instead of raising
+        self.collide2 = self.collide * self.collide
+        self.radius2 = radius * radius
         self.obstacles = tuple(obstacles)
-        self.window_start = final_window_start
         self.min_r2 = math.inf
         # colliding pairs as keys i n + j (i < j): arrays per sample, merged now and then
         self._pairs = np.zeros(0, dtype=np.int64)
         self._pending: list[np.ndarray] = []
         self.intrusions = 0
-        self.max_rho_final = 0.0
+        # per sample: its time and largest rho (the final window is the last 10 % of the run
+        # as kept, known only at the end: a run that diverged ends early)
+        self._sample_t: list[float] = []
+        self._sample_rho: list[float] = []
 
     def observe(self, t: float, q: np.ndarray, rho: np.ndarray, near2: np.ndarray,
                 colliding: np.ndarray | None = None) -> float:
@@ -100,9 +102,18 @@ class Metrics:
                 self._merge()
         if self.obstacles:
             self.intrusions += int(np.count_nonzero(obst.inside(q[:, :2], self.obstacles)))
-        if t >= self.window_start - 1e-12 * max(1.0, abs(t)):
-            self.max_rho_final = max(self.max_rho_final, float(np.max(rho)))
+        self._sample_t.append(float(t))
+        self._sample_rho.append(float(np.max(rho)) if rho.size else 0.0)
         return smallest
+
+    def _max_rho_final(self, duration: float) -> float | None:
+        """Largest rho over the samples in the last 10 % of the run (t >= 0.9 ``duration``,
+        the time the run reached); None when a rho there is not finite."""
+        start = 0.9 * duration
+        tail = np.array([r for t, r in zip(self._sample_t, self._sample_rho)
+                         if t >= start - 1e-12 * max(1.0, abs(t))])
+        worst = float(np.max(tail)) if tail.size else 0.0
+        return worst if math.isfinite(worst) else None   # NaN commands: undefined, null
 
     def _count_colliding(self) -> int:
         self._merge()
@@ -134,7 +145,7 @@ class Metrics:
             "min_distance": math.sqrt(self.min_r2) if math.isfinite(self.min_r2) else None,
             "final_min_spacing": float(np.min(finite)) if finite.size else None,
             "final_mean_nearest_spacing": float(np.mean(finite)) if finite.size else None,
-            "max_tracking_error_final": float(self.max_rho_final),
+            "max_tracking_error_final": self._max_rho_final(duration),
             "collisions": self._count_colliding(),
             "obstacle_intrusions": int(self.intrusions),
             "wall_time_s": None,   # the timings are filled in by the engine

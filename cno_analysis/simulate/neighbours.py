@@ -24,11 +24,15 @@ def check_all_pairs_size(n: int, radius: float) -> None:
     """Refuse all-pairs interaction (``radius = inf``) beyond :data:`tol.MAX_ALL_PAIRS` pairs:
     every robot then senses every other and each stage costs N(N-1)/2 pair evaluations."""
     pairs = n * (n - 1) // 2
-    if math.isinf(radius) and pairs > tol.MAX_ALL_PAIRS:
+    # beyond the diagonal of the square |x|, |y| <= DIVERGENCE_BOUND every pair is sensed
+    everyone = 2.0 * math.sqrt(2.0) * tol.DIVERGENCE_BOUND
+    if radius > everyone and pairs > tol.MAX_ALL_PAIRS:
         raise ParameterError(
-            "potential.sensing_distance", math.inf,
-            f"must be finite for n_robots = {n}: all-pairs interaction needs {pairs} pairs, "
-            f"more than the {tol.MAX_ALL_PAIRS} the simulator holds")
+            "potential.sensing_distance", radius,
+            f"must be at most {everyone:.4g} for n_robots = {n} (beyond it every robot senses "
+            f"every other within the simulator's bound |x|, |y| <= {tol.DIVERGENCE_BOUND:g}): "
+            f"all-pairs interaction needs {pairs} pairs, more than the {tol.MAX_ALL_PAIRS} the "
+            "simulator holds")
 
 
 def pairs_within(P: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:

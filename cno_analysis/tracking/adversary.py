@@ -60,6 +60,14 @@ class Trajectory:
     def limsup_dphi(self, tail: float = LIMSUP_TAIL) -> float:
         return float(np.max(np.abs(self.dphi[self.t >= self.t[-1] * (1 - tail)])))
 
+    def tail_contraction(self, tail: float = LIMSUP_TAIL) -> float:
+        """max rho over the last half of the tail / max over its first half: < 1 while rho is
+        still decaying (a lim sup of 0 not yet reached), ~1 at a steady state or a cycle."""
+        late = self.t >= self.t[-1] * (1 - tail / 2)
+        early = (self.t >= self.t[-1] * (1 - tail)) & ~late
+        top = float(np.max(self.rho[early])) if early.any() else 0.0
+        return float(np.max(self.rho[late])) / top if top > 0 else 0.0
+
 
 def _gains(tracking):
     return np.array([tracking.k, tracking.gamma]), feedforward_flag(tracking)
@@ -215,10 +223,15 @@ class WorstCase:
     circles: list = field(default_factory=list)       # (Omega, sim lim sup, closed form | None)
     adversary: dict = field(default_factory=dict)
     passthrough: dict = field(default_factory=dict)
+    #: of the run that gave ``limsup_rho`` (when it is a single run): its largest rho, and
+    #: :meth:`Trajectory.tail_contraction`
+    peak_rho: float | None = None
+    tail_contraction: float | None = None
 
     def to_dict(self) -> dict:
         return {"limsup_rho": self.limsup_rho, "limsup_dphi": self.limsup_dphi,
-                "where": self.where, "line": self.line,
+                "where": self.where, "line": self.line, "peak_rho": self.peak_rho,
+                "tail_contraction": self.tail_contraction,
                 "circles": [{"omega": o, "limsup_rho": r, "closed_form": c}
                             for o, r, c in self.circles],
                 "adversary": self.adversary, "passthrough": self.passthrough}
@@ -258,15 +271,18 @@ def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float
     ff = bool(feedforward_flag(tracking))
     k = tracking.k
     best = (-1.0, 0.0, "")
+    runs = {}   # where -> its trajectory
     lt = fast_run(tracking, "line", W, 0.0, duration=duration)
     line = lt.limsup_rho()
     best = max(best, (line, lt.limsup_dphi(), "line"))
+    runs["line"] = lt
     circles = []
     for om in np.linspace(0.15, 1.2, n_circles) * k * math.pi:
         tr = fast_run(tracking, "circle", W, float(om), duration=duration)
         cf = circle_steady_state(W, om, k, tracking.gamma, ff)
         circles.append((float(om), tr.limsup_rho(), cf.rho))
         best = max(best, (tr.limsup_rho(), tr.limsup_dphi(), f"circle Omega = {om:.4g}"))
+        runs[f"circle Omega = {om:.4g}"] = tr
     adv: dict = {}
     if search and ff:
         # with exact feed-forward dphi' = -k dphi whatever the target does, so no target holds
@@ -288,6 +304,7 @@ def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float
                "limsup_dphi": run.limsup_dphi()}
         best = max(best, (run.limsup_rho(), run.limsup_dphi(),
                           f"hold-angle adversary theta* = {th:.4g}"))
+        runs[f"hold-angle adversary theta* = {th:.4g}"] = run
         far = fast_run(tracking, "adversary", W, 3.0, duration=duration)
         adv["held_dphi_near_pi"] = far.limsup_dphi()
         best = (best[0], max(best[1], far.limsup_dphi()), best[2])
@@ -310,8 +327,11 @@ def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float
         best = max(best, (passing["limsup_rho"], passing["limsup_dphi"],
                           "pursuit-and-pass-through adversary"))
         best = (best[0], max(best[1], passing["limsup_dphi"]), best[2])
+    worst = runs.get(best[2])
     return WorstCase(limsup_rho=best[0], limsup_dphi=best[1], where=best[2], line=line,
-                     circles=circles, adversary=adv, passthrough=passing)
+                     circles=circles, adversary=adv, passthrough=passing,
+                     peak_rho=float(np.max(worst.rho)) if worst is not None else None,
+                     tail_contraction=worst.tail_contraction() if worst is not None else None)
 
 
 # ----------------------------------------------------------------------------- pass-through

@@ -106,6 +106,15 @@ def worst_circle(W: float, k: float, gamma: float, feedforward: bool) -> tuple[f
     return float(vals[i]), float(grid[i])
 
 
+#: Right-hand side evaluations allowed to the pass-through integration (1-2 s here; k / gamma =
+#: 2e-21 finishes in 0.5 s, below ~1e-22 LSODA's steps shrink without end).
+PASSTHROUGH_MAX_EVALUATIONS = 200_000
+
+
+class _TooStiff(Exception):
+    pass
+
+
 def passthrough_worst_case(k: float, gamma: float, W: float = 1.0, n: int = 4001
                            ) -> tuple[float, np.ndarray, np.ndarray]:
     """lim sup rho over every target with |u| <= W, exact feed-forward (proofs/tracking.md
@@ -130,8 +139,14 @@ def passthrough_worst_case(k: float, gamma: float, W: float = 1.0, n: int = 4001
     # in units of W / gamma the problem depends on r = k / gamma only; stiff for small r
     # (LSODA with the exact Jacobian; DOP853 stalls there)
     r = k / gamma
+    calls = [0]
 
     def rhs(th, y):
+        # LSODA's steps shrink without end when r is below ~1e-22 (k = 1e-25 did not finish
+        # in 120 s): a cap on the work, so the analysis ends inconclusive instead of hanging
+        calls[0] += 1
+        if calls[0] > PASSTHROUGH_MAX_EVALUATIONS:
+            raise _TooStiff
         return [(1.0 - y[0] * math.cos(th) ** 2) / (-r * th)]
 
     def jac(th, y):
@@ -139,8 +154,15 @@ def passthrough_worst_case(k: float, gamma: float, W: float = 1.0, n: int = 4001
 
     stop = 1e-6
     ths = np.linspace(math.pi, stop, n)
-    sol = solve_ivp(rhs, (math.pi, stop), [0.0], t_eval=ths, rtol=1e-11, atol=1e-14,
-                    method="LSODA", jac=jac)
+    try:
+        sol = solve_ivp(rhs, (math.pi, stop), [0.0], t_eval=ths, rtol=1e-11, atol=1e-14,
+                        method="LSODA", jac=jac)
+    except _TooStiff:
+        raise RuntimeError(
+            f"pass-through envelope integration did not finish within "
+            f"{PASSTHROUGH_MAX_EVALUATIONS} evaluations (k / gamma = {r:.3g}: too stiff; the "
+            "worst case grows without bound as k / gamma -> 0, 7.6e11 W / gamma at 2e-21)"
+        ) from None
     if not sol.success:
         raise RuntimeError(f"pass-through envelope integration failed: {sol.message}")
     rho = sol.y[0] * (W / gamma)

@@ -37,6 +37,13 @@ __all__ = ["SOUNDNESS_RTOL", "ENVELOPE_TIGHTNESS", "TrackingBound", "TrackingAna
 #: A simulated lim sup may exceed the certified d by this relative amount before it counts as
 #: a contradiction: the integrator tolerance (1e-8) and the tail estimate of the lim sup.
 SOUNDNESS_RTOL = 1e-6
+#: ... and by this absolute amount: ten times the witnesses' absolute state tolerance
+#: (adversary._ATOL = 1e-10), so rho = 9e-15 at the end of a run is no contradiction of d = 0.
+SOUNDNESS_ATOL = 1e-9
+#: With d = 0 (a static target, reference.max_speed = 0) the bound says rho -> 0; a finite run
+#: still decaying (the last half of its tail at most this fraction of the first half's max)
+#: does not contradict it, however slowly it decays.
+TAIL_CONTRACTING = 0.5
 #: Exact feed-forward: the certified d must lie within 10 % above the exact pass-through worst
 #: case (:func:`cno_analysis.certify.envelope.passthrough_envelope`); the LP reaches 1-3 %.
 ENVELOPE_TIGHTNESS = 0.10
@@ -188,8 +195,11 @@ def certified_bound(tracking, W) -> TrackingBound:
                              proof, no_pass, timings)
     d = prove_scaled(problem, proof)
     delta = (0.0 if problem.W == 0 else math.pi) if ff else math.pi
+    # the proof is of the unit problem (W = 1); the bound scales with W
+    scaled = (f"; scaled to |u| <= W = {problem.W:g}: d = W x {proof.d_unit:.6g} = {d:.6g}"
+              if problem.W != unit.W else "")
     return TrackingBound(PASS, d, delta, cert.kind, _method(problem),
-                         f"{proof.message}; delta = {delta:.6g}"
+                         f"{proof.message} (for |u| <= {unit.W:g}){scaled}; delta = {delta:.6g}"
                          + (" (a target can force rho = 0, after which dphi restarts at pi)"
                             if ff and problem.W > 0 else ""),
                          problem.W, cert, proof, no_pass, timings)
@@ -466,11 +476,23 @@ def check_section(params, *, simulate: bool = True) -> CheckSection:
                             f"holds only if no target passes through the robot"))
     if a.worst is not None and a.d is not None:
         sim = a.worst.limsup_rho
-        ok = sim <= a.d * (1 + SOUNDNESS_RTOL)
-        checks.append(Check("tracking.simulation", PASS if ok else FAIL,
-                            f"worst simulated lim sup rho = {sim:.6g} ({a.worst.where}) "
-                            f"{'<=' if ok else '>'} certified d = {a.d:.6g}; ratio "
-                            f"{a.d / sim:.3g}" if sim > 0 else f"simulated 0, d = {a.d:.6g}"))
+        ok = sim <= a.d * (1 + SOUNDNESS_RTOL) + SOUNDNESS_ATOL
+        shrink = a.worst.tail_contraction
+        if not ok and a.d == 0.0 and shrink is not None and shrink <= TAIL_CONTRACTING:
+            checks.append(Check(
+                "tracking.simulation", PASS,
+                f"worst simulated run ({a.worst.where}) still decaying at its end: rho over the "
+                f"last half of its tail is at most {shrink:.3g} x its first half's (lim sup "
+                f"estimate {sim:.3g}), consistent with the certified d = 0 (rho -> 0)"))
+        elif sim > 0:
+            checks.append(Check("tracking.simulation", PASS if ok else FAIL,
+                                f"worst simulated lim sup rho = {sim:.6g} ({a.worst.where}) "
+                                f"{'<=' if ok else '>'} certified d = {a.d:.6g}"
+                                + (f"; ratio {a.d / sim:.3g}" if a.d > 0 else
+                                   f" (+ {SOUNDNESS_ATOL:g}, the witnesses' accuracy)")))
+        else:
+            checks.append(Check("tracking.simulation", PASS,
+                                f"simulated 0, d = {a.d:.6g}"))
     # The coupled formation loop is judged by ``formation.closed_loop`` (cno_analysis/
     # closed_loop.py), which tries a local certificate first and this small-gain condition
     # second; the small-gain numbers stay in this section's data.

@@ -190,6 +190,7 @@ def _cmd_check(args) -> int:
     from . import params as params_mod
 
     params = params_mod.load(args.file)  # refuse bad input before the heavy imports
+    params_mod.hold_steps(params)        # check simulates the scenario too
     from .check import run_check
     from .status import PASS
 
@@ -217,6 +218,7 @@ def _cmd_simulate(args) -> int:
     from . import params as params_mod
 
     params = params_mod.load(args.scenario)  # refuse bad input before the heavy imports
+    params_mod.hold_steps(params)
     check_output_dir(args.out, kind="simulate")  # ... and an unusable --out before the run
     from . import step_stability
     from .outdir import OutputLock
@@ -257,6 +259,7 @@ def _cmd_report(args) -> int:
     from . import params as params_mod
 
     params = params_mod.load(args.file)  # refuse bad input before the heavy imports
+    params_mod.hold_steps(params)        # the report simulates the scenario
     out = check_output_dir(args.out, kind="report", inputs=[args.file] if args.file else [])
     _refuse_unwritable(out)   # before the work: the report is written at the end
     if args.sweep is not None:
@@ -307,6 +310,7 @@ def _cmd_repair(args) -> int:
     from . import params as params_mod
 
     params = params_mod.load(args.file)  # refuse bad input before the heavy imports
+    params_mod.hold_steps(params)        # repair's check simulates the scenario
     from .repair.cli_output import run_repair_command
 
     return run_repair_command(params, args, _progress_printer(args))

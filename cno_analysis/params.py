@@ -506,6 +506,30 @@ def from_dict(data: dict) -> Params:
     return Params(obstacles=obstacles, **sections)
 
 
+def hold_steps(params: Params) -> int:
+    """Steps of ``scenario.dt`` per sample of ``tracking.sample_period`` (0: continuous control).
+
+    The rule of every command that simulates the scenario (``simulate``, ``check``, ``report``):
+    the zero-order hold lasts whole steps, so a positive period must be a whole multiple of dt.
+    The analyses of the sampled loop alone accept any period.
+
+    Raises
+    ------
+    ParameterError
+        ``tracking.sample_period`` is positive and not a whole multiple of ``scenario.dt``.
+    """
+    period, dt = params.tracking.sample_period, params.scenario.dt
+    if period == 0:
+        return 0
+    hold = int(round(period / dt))
+    if hold < 1 or abs(hold * dt - period) > 1e-9 * period:
+        raise ParameterError("tracking.sample_period", period,
+                             f"must be 0 or a positive whole multiple of scenario.dt = {dt:g} "
+                             "when the scenario is simulated (the commands are held over whole "
+                             "steps)")
+    return hold
+
+
 def parse_toml(text: str, source: str) -> dict:
     """``tomllib.loads`` with its failures as one-line :class:`InputError` quoting ``source``
     (shared by parameter files and sweep SPECs)."""

@@ -78,3 +78,31 @@ def test_check_progress_lines_only_when_asked():
     # Through a pipe (not a terminal) stderr stays silent.
     r = run("check", "--json")
     assert r.stderr == ""
+
+
+@pytest.mark.parametrize("command", ["check", "simulate", "report", "repair"])
+def test_a_sample_period_that_is_no_multiple_of_dt_is_refused_by_every_command(tmp_path,
+                                                                                command):
+    # the zero-order hold lasts whole steps: every command that simulates the scenario
+    # refuses the set before any work, with one line
+    f = tmp_path / "p.toml"
+    f.write_text("[tracking]\nsample_period = 0.005\n[formation]\nn_robots = 2\n")
+    extra = ["--out", str(tmp_path / "out")] if command in ("simulate", "report") else []
+    p = run(command, str(f), *extra)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.strip().count("\n") == 0 and "Traceback" not in p.stderr
+    assert "tracking.sample_period: must be 0 or a positive whole multiple of scenario.dt" \
+        in p.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_solver_chatter_stays_off_stderr_through_a_pipe(tmp_path):
+    # a static target without feed-forward drives the CVODES witnesses into CV_TOO_MUCH_WORK;
+    # SUNDIALS printed "At t = ..., mxstep steps taken" on stderr (the analysis reports the
+    # failure itself)
+    f = tmp_path / "p.toml"
+    f.write_text('[reference]\nmax_speed = 0.0\n[tracking]\nfeedforward = "none"\n')
+    p = run("check", str(f), "--json")
+    assert p.returncode in (0, 1)
+    json.loads(p.stdout)
+    assert p.stderr == ""

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,7 +69,11 @@ def solve_ellipsoid(A, B, c, alpha: float, solver: str = "CLARABEL", _problem=No
     prob, Pv, alpha_par = _problem if _problem is not None else _ellipsoid_problem(A, B, c)
     alpha_par.value = float(alpha)
     try:
-        prob.solve(solver=solver)
+        with warnings.catch_warnings():
+            # "Solution may be inaccurate": the status (optimal_inaccurate) says it, and only
+            # an optimal P is used
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=solver)
     except cp.error.SolverError as exc:
         return f"solver_error: {exc}", None
     if prob.status != "optimal" or Pv.value is None:

@@ -32,12 +32,19 @@ def format_diff(result) -> str:
     return "\n".join(lines)
 
 
+def _not_a_directory(directory: Path) -> str:
+    """Why the folder of an --out file cannot hold it."""
+    if directory.exists():
+        return f"{str(directory)!r} is not a directory (the file's folder must be one)"
+    return f"no such directory {str(directory)!r}"
+
+
 def write_atomic(path: str, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary name in the same directory, then rename."""
     target = Path(path)
     directory = target.parent if str(target.parent) else Path(".")
     if not directory.is_dir():
-        raise InputError(f"--out: no such directory {str(directory)!r}")
+        raise InputError(f"--out: {_not_a_directory(directory)}")
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
@@ -56,7 +63,7 @@ def run_repair_command(params, args, progress) -> int:
     if args.out is not None:
         out_dir = Path(args.out).parent
         if str(out_dir) and not Path(out_dir).is_dir():
-            raise InputError(f"--out: no such directory {str(out_dir)!r}")
+            raise InputError(f"--out: {_not_a_directory(out_dir)}")
         if Path(args.out).is_dir():
             raise InputError(f"--out: {args.out!r} is a directory, expected a file name")
     result = repair(params, free=args.free, fix=args.fix, max_d=args.max_d, progress=progress)

@@ -19,7 +19,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError, ParameterError, SimulationError
-from ..params import Params, require_params
+from ..params import Params, hold_steps, require_params
 from ..progress import Progress, from_legacy_flag
 from . import tolerances as tol
 from .backends import CasadiBackend, CompiledBackend, make_par
@@ -420,12 +420,7 @@ def simulate(params: Params, *,
         q = q[order]
     dt = float(sc.dt)
     steps = max(1, int(round(sc.duration / dt)))
-    hold = 0
-    if tr.sample_period > 0:
-        hold = int(round(tr.sample_period / dt))
-        if hold < 1 or abs(hold * dt - tr.sample_period) > 1e-9 * tr.sample_period:
-            raise ParameterError("tracking.sample_period", tr.sample_period,
-                                 f"must be a positive multiple of scenario.dt = {dt}")
+    hold = hold_steps(params)
     if integrator == "solve_ivp" and (params.obstacles or hold):
         raise InputError("integrator \"solve_ivp\" supports runs without obstacles and with "
                          "continuous control (tracking.sample_period = 0)")

@@ -190,7 +190,10 @@ def _fast_integrator(kind: str, n_out: int, duration: float) -> ca.Function:
     grid = list(np.linspace(0.0, duration, n_out)[1:])
     return ca.integrator(f"target_{kind}", "cvodes",
                          {"x": z, "p": par, "ode": ca.vertcat(q_dot, u)}, 0.0, grid,
-                         {"abstol": _ATOL, "reltol": _RTOL, "max_num_steps": 100000})
+                         # SUNDIALS' own messages ("At t = ..., mxstep steps taken") off: a
+                         # failure is the exception CasADi raises, which the analysis reports
+                         {"abstol": _ATOL, "reltol": _RTOL, "max_num_steps": 100000,
+                          "disable_internal_warnings": True})
 
 
 def fast_run(tracking, kind: str, W: float, a1: float, kappa: float = 5.0,

@@ -155,8 +155,10 @@ def passthrough_worst_case(k: float, gamma: float, W: float = 1.0, n: int = 4001
     stop = 1e-6
     ths = np.linspace(math.pi, stop, n)
     try:
-        sol = solve_ivp(rhs, (math.pi, stop), [0.0], t_eval=ths, rtol=1e-11, atol=1e-14,
-                        method="LSODA", jac=jac)
+        # k / gamma near the float range's end overflows the slope: LSODA then fails, said below
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            sol = solve_ivp(rhs, (math.pi, stop), [0.0], t_eval=ths, rtol=1e-11, atol=1e-14,
+                            method="LSODA", jac=jac)
     except _TooStiff:
         raise RuntimeError(
             f"pass-through envelope integration did not finish within "

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from dataclasses import dataclass
 
 import casadi as ca
@@ -195,7 +196,10 @@ def linearise(tracking, V: float, omega: float = 0.0) -> LinearisedLoop:
         law = f(z, [0.0, 0.0], ut, omega, gains, ff)[1]
         return np.asarray(f(z, law, ut, omega, gains, ff)[0]).ravel()
 
-    z_star = fsolve(rates, z0, xtol=1e-14)
+    with warnings.catch_warnings():
+        # "not making good progress": the residual below decides, and says why
+        warnings.simplefilter("ignore", RuntimeWarning)
+        z_star = fsolve(rates, z0, xtol=1e-14)
     res = float(np.max(np.abs(rates(z_star))))
     if res > EQUILIBRIUM_ATOL:
         raise ValueError(f"steady motion not found: |z'| = {res:.3g} > {EQUILIBRIUM_ATOL:g}")

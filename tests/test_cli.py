@@ -106,3 +106,18 @@ def test_solver_chatter_stays_off_stderr_through_a_pipe(tmp_path):
     assert p.returncode in (0, 1)
     json.loads(p.stdout)
     assert p.stderr == ""
+
+
+def test_a_sensing_distance_past_1e154_checks_as_inf_does_and_quietly(tmp_path):
+    # s_d ** 2 raised OverflowError in the formation and scalability analyses, and starts at
+    # the cut-off scale (1e300) overflowed Phi; s_d beyond every other scale is inf in effect
+    out = {}
+    for name, s_d in (("huge", "1e300"), ("inf", "inf")):
+        f = tmp_path / f"{name}.toml"
+        f.write_text(f"[potential]\nsensing_distance = {s_d}\n[formation]\nn_robots = 5\n")
+        p = run("check", str(f), "--json")
+        assert p.stderr == "", p.stderr
+        out[name] = json.loads(p.stdout)
+    assert [c["status"] for c in out["huge"]["checks"]] == \
+        [c["status"] for c in out["inf"]["checks"]]
+    assert out["huge"]["formation"]["min_spacing"] == out["inf"]["formation"]["min_spacing"]

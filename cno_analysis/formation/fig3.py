@@ -46,7 +46,7 @@ def _force(P: np.ndarray, potential, neighbours: np.ndarray):
     m, k = P.shape[0], neighbours.shape[0]
     d = (P[:, None, :] - neighbours[None, :, :]).reshape(-1, 2)
     u, f, jac = _eval_pairs(d, num.theta(potential))
-    sensed = np.einsum("ij,ij->i", d, d) < potential.sensing_distance ** 2
+    sensed = np.einsum("ij,ij->i", d, d) < potential.sensing_distance * potential.sensing_distance
     f = f * sensed[:, None]
     jac = jac * sensed[:, None, None]
     u = u * sensed

@@ -445,7 +445,7 @@ class _NeighbourList:
 
     def __call__(self, P: np.ndarray):
         if self.ref is None or float(np.max(np.einsum("ij,ij->i", P - self.ref, P - self.ref))) \
-                > (0.5 * self.skin) ** 2:
+                > (0.5 * self.skin) * (0.5 * self.skin):   # x * x: inf, not OverflowError
             self.ref = P.copy()
             self.pairs = _candidate_pairs(P, self.s_d + self.skin, sort=False)
             self.builds += 1

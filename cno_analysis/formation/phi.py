@@ -187,7 +187,7 @@ def sensed_pairs(P: np.ndarray, sensing_distance: float) -> tuple[np.ndarray, np
     i, j = _candidate_pairs(P, sensing_distance)
     if math.isfinite(sensing_distance) and len(i):
         d = P[i] - P[j]
-        keep = np.einsum("ij,ij->i", d, d) < sensing_distance ** 2
+        keep = np.einsum("ij,ij->i", d, d) < sensing_distance * sensing_distance
         i, j = i[keep], j[keep]
     return i, j
 

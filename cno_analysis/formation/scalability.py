@@ -87,7 +87,7 @@ def lattice_sum(potential, a: float, *, cutoff: bool = False) -> float:
     weight = np.where(i == 0, 1.0, np.where((j == 0) | (j == i), 4.0, 8.0))
     d = np.column_stack([i * a, j * a])
     r2 = np.einsum("ij,ij->i", d, d)
-    keep = r2 < reach ** 2 if cutoff else r2 <= reach ** 2
+    keep = r2 < reach * reach if cutoff else r2 <= reach * reach
     return float(np.dot(weight[keep], num.pair_potential_batch(d[keep], potential)))
 
 

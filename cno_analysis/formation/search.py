@@ -94,10 +94,15 @@ def length_scales(potential, alpha1: float) -> list[float]:
         if s2:
             out.append(s2)
         out.append(math.sqrt(2.0 * alpha1 * max(potential.c_a, potential.c_r)))
+    lengths = [math.sqrt(potential.l_a), math.sqrt(potential.l_r)]
     s_d = potential.sensing_distance
-    if math.isfinite(s_d):
+    # lattices at the cut-off, unless it lies so far beyond every other scale that the potential
+    # there is 0 in floating point (s_d = 1e300: starts at 1e300 overflow, and find nothing the
+    # others miss); 1e3 x is far past any u != 0 (exp(-1e6) underflows)
+    if math.isfinite(s_d) and \
+            s_d <= 1e3 * max(a for a in out + lengths if math.isfinite(a) and a > 0):
         out += [0.95 * s_d, s_d]
-    out += [math.sqrt(potential.l_a), math.sqrt(potential.l_r)]
+    out += lengths
     scales: list[float] = []
     for a in out:
         if math.isfinite(a) and a > 0 and all(abs(a - b) > 0.05 * b for b in scales):

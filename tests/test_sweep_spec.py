@@ -215,3 +215,15 @@ def test_a_too_deeply_nested_spec_is_one_line_exit_2(tmp_path):
     assert "nested too deeply" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_a_grid_too_large_is_refused_before_its_values_are_checked(monkeypatch):
+    # two axes of 1e5 values: 1e10 points; validating the first axis's values alone took 15 s
+    from cno_analysis.sweep import spec
+    checked = []
+    monkeypatch.setattr(spec, "_check_value", lambda *a: checked.append(a))
+    text = ('[axes]\n"potential.c_a" = { range = [0.5, 2.0, 100000] }\n'
+            '"potential.c_r" = { range = [0.5, 2.0, 100000] }\n')
+    with pytest.raises(ParameterError, match=f"at most {spec.MAX_POINTS} points"):
+        loads(text)
+    assert checked == []

@@ -201,7 +201,7 @@ def _grid_values(fq: str, kind: str, raw: Any, typ: type) -> tuple:
 def _axes(raw: Any, known: dict[str, type], base) -> tuple[Axis, ...]:
     if not isinstance(raw, dict) or not raw:
         raise ParameterError("axes", raw, 'must be a non-empty table of "field" = {...}')
-    axes = []
+    parsed = []
     swept = tuple(raw)
     for field, desc in raw.items():
         fq = _axis_name(field)
@@ -210,7 +210,12 @@ def _axes(raw: Any, known: dict[str, type], base) -> tuple[Axis, ...]:
             raise ParameterError(fq, desc, "must be one of { values = [...] }, "
                                            "{ range = [lo, hi, n] }, { log_range = [lo, hi, n] }")
         kind, value = next(iter(desc.items()))
-        vals = _grid_values(f"{fq}.{kind}", kind, value, known[field])
+        parsed.append((field, fq, kind, _grid_values(f"{fq}.{kind}", kind, value, known[field])))
+    total = math.prod(len(vals) for *_, vals in parsed)
+    if total > MAX_POINTS:   # before validating every value (1e5 of them take seconds)
+        raise ParameterError("axes", f"{total} points", f"must give at most {MAX_POINTS} points")
+    axes = []
+    for field, fq, kind, vals in parsed:
         for v in vals:
             _check_value(f"{fq}.{kind}", field, v, base, swept)
         axes.append(Axis(field, kind, vals))

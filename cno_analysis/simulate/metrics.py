@@ -11,6 +11,7 @@ near2), or, for the CasADi backend, from a k-d tree among the robots with near2 
 
 from __future__ import annotations
 
+import array
 import math
 
 import numpy as np
@@ -71,9 +72,9 @@ class Metrics:
         self._pending: list[np.ndarray] = []
         self.intrusions = 0
         # per sample: its time and largest rho (the final window is the last 10 % of the run
-        # as kept, known only at the end: a run that diverged ends early)
-        self._sample_t: list[float] = []
-        self._sample_rho: list[float] = []
+        # as kept, known only at the end: a run that diverged ends early); 8 bytes each
+        self._sample_t = array.array("d")
+        self._sample_rho = array.array("d")
 
     def observe(self, t: float, q: np.ndarray, rho: np.ndarray, near2: np.ndarray,
                 colliding: np.ndarray | None = None) -> float:
@@ -110,8 +111,9 @@ class Metrics:
         """Largest rho over the samples in the last 10 % of the run (t >= 0.9 ``duration``,
         the time the run reached); None when a rho there is not finite."""
         start = 0.9 * duration
-        tail = np.array([r for t, r in zip(self._sample_t, self._sample_rho)
-                         if t >= start - 1e-12 * max(1.0, abs(t))])
+        t = np.frombuffer(self._sample_t, dtype=float)
+        rho = np.frombuffer(self._sample_rho, dtype=float)
+        tail = rho[t >= start - 1e-12 * np.maximum(1.0, np.abs(t))]
         worst = float(np.max(tail)) if tail.size else 0.0
         return worst if math.isfinite(worst) else None   # NaN commands: undefined, null
 

@@ -122,3 +122,13 @@ def test_the_tail_contraction_tells_a_decay_from_a_cycle():
         return Trajectory(t, np.zeros((t.size, 3)), z, z, rho, np.zeros(t.size))
     assert traj(np.exp(-0.5 * t)).tail_contraction() == pytest.approx(np.exp(-0.5 * 3.0), rel=0.01)
     assert traj(1.0 + 0.1 * np.sin(7.0 * t)).tail_contraction() == pytest.approx(1.0, abs=0.01)
+
+
+def test_the_simulation_check_never_passes_on_a_nan():
+    from cno_analysis.tracking.checks import simulation_check
+    assert simulation_check(float("nan"), 0.26, None, "line").status == INCONCLUSIVE
+    assert simulation_check(float("nan"), 0.0, 0.1, "line").status == INCONCLUSIVE
+    assert simulation_check(0.0, 0.26, None, "line").status == PASS
+    assert simulation_check(0.3, 0.26, None, "line").status == FAIL
+    assert simulation_check(1e-4, 0.0, 0.1, "line").status == PASS     # still decaying
+    assert simulation_check(1e-4, 0.0, 0.9, "line").status == FAIL     # a steady error

@@ -444,6 +444,29 @@ def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
                             notes, timings, notes_sim)
 
 
+def simulation_check(sim: float, d: float, shrink: float | None, where: str) -> Check:
+    """``tracking.simulation``: the worst simulated lim sup rho ``sim`` (found in ``where``)
+    against the certified ``d``; ``shrink`` is that run's tail contraction (or None). A
+    simulated value that is not a number decides nothing: inconclusive, never pass."""
+    if not sim == sim:   # NaN
+        return Check("tracking.simulation", INCONCLUSIVE,
+                     f"worst simulated lim sup rho is not a number ({where}): the witnesses "
+                     f"say nothing about d = {d:.6g}")
+    ok = sim <= d * (1 + SOUNDNESS_RTOL) + SOUNDNESS_ATOL
+    if not ok and d == 0.0 and shrink is not None and shrink <= TAIL_CONTRACTING:
+        return Check("tracking.simulation", PASS,
+                     f"worst simulated run ({where}) still decaying at its end: rho over the "
+                     f"last half of its tail is at most {shrink:.3g} x its first half's (lim sup "
+                     f"estimate {sim:.3g}), consistent with the certified d = 0 (rho -> 0)")
+    if sim > 0:
+        return Check("tracking.simulation", PASS if ok else FAIL,
+                     f"worst simulated lim sup rho = {sim:.6g} ({where}) "
+                     f"{'<=' if ok else '>'} certified d = {d:.6g}"
+                     + (f"; ratio {d / sim:.3g}" if d > 0 else
+                        f" (+ {SOUNDNESS_ATOL:g}, the witnesses' accuracy)"))
+    return Check("tracking.simulation", PASS, f"simulated 0, d = {d:.6g}")
+
+
 def check_section(params, *, simulate: bool = True) -> CheckSection:
     """The ``tracking`` section and its checks (CONTRACT.md s. 2).
 
@@ -475,24 +498,8 @@ def check_section(params, *, simulate: bool = True) -> CheckSection:
                             f"{ENVELOPE_TIGHTNESS:.0%}); W/gamma = {a.analytic['exact_feedforward_d']:.6g} "
                             f"holds only if no target passes through the robot"))
     if a.worst is not None and a.d is not None:
-        sim = a.worst.limsup_rho
-        ok = sim <= a.d * (1 + SOUNDNESS_RTOL) + SOUNDNESS_ATOL
-        shrink = a.worst.tail_contraction
-        if not ok and a.d == 0.0 and shrink is not None and shrink <= TAIL_CONTRACTING:
-            checks.append(Check(
-                "tracking.simulation", PASS,
-                f"worst simulated run ({a.worst.where}) still decaying at its end: rho over the "
-                f"last half of its tail is at most {shrink:.3g} x its first half's (lim sup "
-                f"estimate {sim:.3g}), consistent with the certified d = 0 (rho -> 0)"))
-        elif sim > 0:
-            checks.append(Check("tracking.simulation", PASS if ok else FAIL,
-                                f"worst simulated lim sup rho = {sim:.6g} ({a.worst.where}) "
-                                f"{'<=' if ok else '>'} certified d = {a.d:.6g}"
-                                + (f"; ratio {a.d / sim:.3g}" if a.d > 0 else
-                                   f" (+ {SOUNDNESS_ATOL:g}, the witnesses' accuracy)")))
-        else:
-            checks.append(Check("tracking.simulation", PASS,
-                                f"simulated 0, d = {a.d:.6g}"))
+        checks.append(simulation_check(a.worst.limsup_rho, a.d, a.worst.tail_contraction,
+                                       a.worst.where))
     # The coupled formation loop is judged by ``formation.closed_loop`` (cno_analysis/
     # closed_loop.py), which tries a local certificate first and this small-gain condition
     # second; the small-gain numbers stay in this section's data.

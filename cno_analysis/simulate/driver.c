@@ -219,12 +219,17 @@ typedef struct {
   long long* cellof;         /* the counting sort's slot of each key */
   long long nslots;          /* strips spanned that the counting sort handles: 4 n + 64 */
   double *sx, *sy; int* sj;  /* positions and index of the robots in sorted order */
+  int* pos;                  /* pos[i]: robot i's sorted entry (sj's inverse) */
   long long *run0, *runrow, *runnext;  /* strips present: first sorted entry, strip, next strip */
   long long *runpar;         /* the strips, even ones first (npar0 of them), then odd ones */
   long long nruns, npar0;
   long long *rowstart, *rowJ; int *rowlen, *rowthr;  /* per sorted entry: its forward row */
-  double *F, *G, *near;      /* per robot: force sum, dF/dt sum, nearest squared distance */
-  double *Pdot, *lin, *Pdtmp, *outtmp, *qs, *k;  /* qs: two stage states (3 n each) */
+  /* per sorted entry (robot sj[p] at p), so that the pair loops, which run in sorted order,
+   * read and write neighbouring memory and the two threads' strips share no cache lines
+   * (indexed by robot, a line held robots of several strips): force sum, dF/dt sum, nearest
+   * squared distance, velocity */
+  double *F, *G, *near, *Pdot;
+  double *lin, *Pdtmp, *outtmp, *qs, *k;  /* per robot; qs: two stage states (3 n each) */
   row_buffer* tb; int ntb;
   long long builds, pairs_last;  /* neighbour builds; directed sensed pairs of the last one */
   int want_near;             /* this evaluation returns the nearest distances (near2) */
@@ -238,7 +243,7 @@ CASADI_SYMBOL_EXPORT void cno_ctx_free(cno_ctx* c) {
   int t;
   if (!c) return;
   for (t = 0; t < c->ntb; ++t) { free(c->tb[t].j); free(c->tb[t].J); free(c->tb[t].col); }
-  free(c->tb); free(c->key); free(c->keytmp); free(c->slot); free(c->cellof); free(c->sx); free(c->sy); free(c->sj); free(c->run0);
+  free(c->tb); free(c->key); free(c->keytmp); free(c->slot); free(c->cellof); free(c->sx); free(c->sy); free(c->sj); free(c->pos); free(c->run0);
   free(c->runrow); free(c->runnext); free(c->runpar); free(c->rowstart); free(c->rowJ);
   free(c->rowlen); free(c->rowthr); free(c->F); free(c->G); free(c->near); free(c->Pdot);
   free(c->lin); free(c->Pdtmp); free(c->outtmp); free(c->qs); free(c->k); free(c);
@@ -261,6 +266,7 @@ CASADI_SYMBOL_EXPORT cno_ctx* cno_ctx_new(long long n, double cell, long long J_
   c->sx = (double*) malloc(m * sizeof(double));
   c->sy = (double*) malloc(m * sizeof(double));
   c->sj = (int*) malloc(m * sizeof(int));
+  c->pos = (int*) malloc(m * sizeof(int));
   c->run0 = (long long*) malloc((m + 1) * sizeof(long long));
   c->runrow = (long long*) malloc(m * sizeof(long long));
   c->runnext = (long long*) malloc(m * sizeof(long long));
@@ -278,7 +284,7 @@ CASADI_SYMBOL_EXPORT cno_ctx* cno_ctx_new(long long n, double cell, long long J_
   c->outtmp = (double*) malloc(4 * m * sizeof(double));
   c->qs = (double*) malloc(6 * m * sizeof(double));
   c->k = (double*) malloc(12 * m * sizeof(double));
-  if (!c->key || !c->keytmp || !c->slot || !c->cellof || !c->sx || !c->sy || !c->sj || !c->run0 || !c->runrow || !c->runnext
+  if (!c->key || !c->keytmp || !c->slot || !c->cellof || !c->sx || !c->sy || !c->sj || !c->pos || !c->run0 || !c->runrow || !c->runnext
       || !c->runpar || !c->rowstart || !c->rowJ || !c->rowlen || !c->rowthr || !c->F || !c->G
       || !c->near || !c->Pdot || !c->lin || !c->Pdtmp || !c->outtmp || !c->qs || !c->k) {
     cno_ctx_free(c);
@@ -507,7 +513,7 @@ static void build_strips(cno_ctx* c, const double* q, int want_near, int count_r
     sort_keys(c);
     for (p = 0; p < n; ++p) {
       const int i = c->key[p].i;
-      c->sx[p] = q[3 * i]; c->sy[p] = q[3 * i + 1]; c->sj[p] = i;
+      c->sx[p] = q[3 * i]; c->sy[p] = q[3 * i + 1]; c->sj[p] = i; c->pos[i] = (int) p;
       if (p == 0 || c->key[p].r != c->key[p - 1].r) {
         c->run0[g] = p; c->runrow[g] = c->key[p].r; ++g;
       }
@@ -538,7 +544,7 @@ static void build_strips(cno_ctx* c, const double* q, int want_near, int count_r
 /* A chunk of pairs: d and the kernel's outputs (see PAD), with the neighbours' indices. */
 typedef struct {
   double dx[CHUNK + PAD], dy[CHUNK + PAD], out[FJ_W][CHUNK + PAD];
-  int j[CHUNK];
+  int j[CHUNK];               /* the neighbours' sorted entries */
 } pair_chunk;
 
 /* The rows of a chunk: the chunk holds the pairs of consecutive sorted entries of one strip
@@ -594,8 +600,7 @@ static void flush_rows(cno_ctx* c, row_buffer* b, pair_chunk* ch, chunk_rows* cr
       js[e] = j;
     }
     if (r + 1 < cr->n || last) {
-      const int i = c->sj[p];
-      F[2 * i] += s0; F[2 * i + 1] += s1;
+      F[2 * p] += s0; F[2 * p + 1] += s1;
       s0 = 0.0; s1 = 0.0;
       if (c->rowJ[p] == -2) c->rowJ[p] = b->used_J + 4LL * cnt;  /* no pairs: any index */
     }
@@ -628,15 +633,15 @@ static void flush_rows(cno_ctx* c, row_buffer* b, pair_chunk* ch, chunk_rows* cr
   for (k = (K0); k < (K1) && sx[k] <= (XHI); ++k) {                                     \
     const double ex = xi - sx[k], ey = yi - sy[k];                                      \
     const double rr = ex * ex + ey * ey;                                                \
-    const int j = sj[k];                                                                \
     if (NEAR) {                                                                         \
+      const int j = sj[k];                                                              \
       m = rr < m ? rr : m;                                                              \
-      near[j] = rr < near[j] ? rr : near[j];                                            \
+      near[k] = rr < near[k] ? rr : near[k];                                            \
       if (rr < col2 && push_collision(b, i < j ? (long long) i * c->n + j               \
                                                 : (long long) j * c->n + i))            \
         c->err = ERR_MEMORY;                                                            \
     }                                                                                   \
-    ch.dx[cnt] = ex; ch.dy[cnt] = ey; ch.j[cnt] = j;                                    \
+    ch.dx[cnt] = ex; ch.dy[cnt] = ey; ch.j[cnt] = (int) k;                              \
     cnt += rr < sd2;                                                                    \
     if (cnt == CHUNK) {                                                                 \
       flush_rows(c, b, &ch, &cr, cnt, theta, 0);                                        \
@@ -706,7 +711,7 @@ static void forces_of_strip(cno_ctx* c, long long g, const double* par, row_buff
       }
     }
     c->rowlen[p] = (int) (b->used_j + cnt - len0);
-    if (c->want_near) near[i] = m < near[i] ? m : near[i];
+    if (c->want_near) near[p] = m < near[p] ? m : near[p];
   }
   if (!c->err) flush_rows(c, b, &ch, &cr, cnt, theta, 1);
 }
@@ -721,9 +726,11 @@ static void rates_of_strip(cno_ctx* c, long long g, const double* q, const doubl
   pair_chunk ch;
   double* fo[FJ_W] = {ch.out[0], ch.out[1], ch.out[2], ch.out[3], ch.out[4], ch.out[5]};
   long long p, e;
+  const double* restrict sx = c->sx;
+  const double* restrict sy = c->sy;
+  (void) q;
   for (p = p0; p < p1 && !c->err; ++p) {
-    const int i = c->sj[p];
-    const double px = Pdot[2 * i], py = Pdot[2 * i + 1];
+    const double px = Pdot[2 * p], py = Pdot[2 * p + 1];
     const row_buffer* b = c->tb + c->rowthr[p];
     const int* js = b->j + c->rowstart[p];
     const long long len = c->rowlen[p];
@@ -744,7 +751,7 @@ static void rates_of_strip(cno_ctx* c, long long g, const double* q, const doubl
         const long long cnt = len - e0 < CHUNK ? len - e0 : CHUNK;
         for (e = 0; e < cnt; ++e) {
           const int o = js[e0 + e];
-          ch.dx[e] = q[3 * i] - q[3 * o]; ch.dy[e] = q[3 * i + 1] - q[3 * o + 1];
+          ch.dx[e] = sx[p] - sx[o]; ch.dy[e] = sy[p] - sy[o];  /* copies of q: the same d */
         }
         if (eval_pairs(ch.dx, ch.dy, cnt, theta, fo)) { c->err = ERR_PAIR; break; }
         for (e = 0; e < cnt; ++e) {
@@ -757,7 +764,7 @@ static void rates_of_strip(cno_ctx* c, long long g, const double* q, const doubl
         }
       }
     }
-    G[2 * i] += a0; G[2 * i + 1] += a1;
+    G[2 * p] += a0; G[2 * p + 1] += a1;
   }
 }
 
@@ -807,8 +814,8 @@ static CNO_AVX2 void stage_group_v4(cno_ctx* c, long long g, const double* q,
     for (k = 0; k < 3; ++k) x[CNO_SI_q + k][l] = q[3 * i + k];
     x[CNO_SI_P_r][l] = leader && i > 0 ? q[0] : ref[0];
     x[CNO_SI_P_r + 1][l] = leader && i > 0 ? q[1] : ref[1];
-    x[CNO_SI_F][l] = own ? 0.0 : c->F[2 * i];
-    x[CNO_SI_F + 1][l] = own ? 0.0 : c->F[2 * i + 1];
+    x[CNO_SI_F][l] = own ? 0.0 : c->F[2 * c->pos[i]];
+    x[CNO_SI_F + 1][l] = own ? 0.0 : c->F[2 * c->pos[i] + 1];
     x[CNO_SI_s_o][l] = so[i];
     x[CNO_SI_rot_o][l] = rot[2 * i]; x[CNO_SI_rot_o + 1][l] = rot[2 * i + 1];
   }
@@ -822,7 +829,7 @@ static CNO_AVX2 void stage_group_v4(cno_ctx* c, long long g, const double* q,
     const long long i = 4 * g + l;
     double* L = c->lin + LIN_W * i;
     Pd[2 * i] = y[CNO_SO_P_d][l]; Pd[2 * i + 1] = y[CNO_SO_P_d + 1][l];
-    c->Pdot[2 * i] = y[CNO_SO_P_dot][l]; c->Pdot[2 * i + 1] = y[CNO_SO_P_dot + 1][l];
+    c->Pdot[2 * c->pos[i]] = y[CNO_SO_P_dot][l]; c->Pdot[2 * c->pos[i] + 1] = y[CNO_SO_P_dot + 1][l];
     L[0] = y[CNO_SO_w0][l];
     for (k = 0; k < 4; ++k) L[1 + k] = y[CNO_SO_dw_drates + k][l];
     for (k = 0; k < 3; ++k) L[5 + k] = y[CNO_SO_q_dot0 + k][l];
@@ -892,7 +899,8 @@ static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const
       long long e;
       if (c->err) continue;
       for (e = 4 * i; e < 4 * i + 4 && e < n; ++e) {
-        if (near2) near2[e] = c->near[e] < cell2 ? c->near[e] : INFINITY;  /* want_near */
+        const double ne = c->near[c->pos[e]];
+        if (near2) near2[e] = ne < cell2 ? ne : INFINITY;  /* want_near */
         c->G[2 * e] = 0.0; c->G[2 * e + 1] = 0.0;
       }
       stage_group_v4(c, i, q, ref, par, so, rot, out, Pd);
@@ -903,18 +911,19 @@ static void phase_robots_a(cno_ctx* c, const double* q, const double* ref, const
 #pragma omp for schedule(static)
   for (i = 0; i < n; ++i) {
     double* L = c->lin + LIN_W * i;
+    const double ne = c->near[c->pos[i]];
     if (c->err) continue;
-    if (near2) near2[i] = c->near[i] < cell2 ? c->near[i] : INFINITY;  /* want_near */
+    if (near2) near2[i] = ne < cell2 ? ne : INFINITY;  /* want_near */
     c->G[2 * i] = 0.0; c->G[2 * i + 1] = 0.0;
     /* The leader (robot 0) ignores the formation and tracks P_r; the others track it. */
     if (leader && i == 0) { F[0] = 0.0; F[1] = 0.0; }
-    else { F[0] = c->F[2 * i]; F[1] = c->F[2 * i + 1]; }
+    else { F[0] = c->F[2 * c->pos[i]]; F[1] = c->F[2 * c->pos[i] + 1]; }
     if (leader && i > 0) { Pr[0] = q[0]; Pr[1] = q[1]; }
     else { Pr[0] = ref[0]; Pr[1] = ref[1]; }
     arg[0] = q + 3 * i; arg[1] = Pr; arg[2] = F; arg[3] = so + i;
     arg[4] = rot + 2 * i; arg[5] = par + 12; arg[6] = par + 5; arg[7] = par + 7;
     arg[8] = par + 9; arg[9] = par + 10;
-    res[0] = Pd + 2 * i; res[1] = c->Pdot + 2 * i; res[2] = L; res[3] = L + 1; res[4] = L + 5;
+    res[0] = Pd + 2 * i; res[1] = c->Pdot + 2 * c->pos[i]; res[2] = L; res[3] = L + 1; res[4] = L + 5;
     res[5] = L + 8; res[6] = out + 4 * i + 2; res[7] = out + 4 * i + 3; res[8] = out + 4 * i;
     if (cno_stage_lin(arg, res, iw, w, 0)) c->err = ERR_STAGE_A;
   }
@@ -941,10 +950,10 @@ static void phase_robots_c(cno_ctx* c, const double* ref, const double* par, dou
 #pragma omp for schedule(static)
   for (i = 0; i < n; ++i) {
     const double* L = c->lin + LIN_W * i;
-    double a0 = c->G[2 * i], a1 = c->G[2 * i + 1], prx, pry, wi;
+    double a0 = c->G[2 * c->pos[i]], a1 = c->G[2 * c->pos[i] + 1], prx, pry, wi;
     if (c->err) continue;
     if (leader && i == 0) { a0 = 0.0; a1 = 0.0; }
-    if (leader && i > 0) { prx = Pdot[0]; pry = Pdot[1]; }
+    if (leader && i > 0) { prx = Pdot[2 * c->pos[0]]; pry = Pdot[2 * c->pos[0] + 1]; }
     else { prx = ref[2]; pry = ref[3]; }
     wi = L[0] + L[1] * prx + L[2] * pry + L[3] * a0 + L[4] * a1;
     wi = fmin(fmax(wi, -wmax), wmax);

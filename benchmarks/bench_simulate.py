@@ -17,9 +17,13 @@ cost grew with speed would show here):
 - ``short-range``: c_r = 12, l_r = 0.1, s_d = 1 on the Fig. 5 density square, 40 steps;
 - ``h_stable``: ``reports/sources/h_stable.toml`` (s_d = 4) on the Fig. 5 density square.
 
-Each row times one whole ``simulate()`` call (set-up, stepping and the final metrics; no files
-written) and also reports the rate of its stepping alone (``summary.json`` ``stepping_time_s``)
-and per CPU-second of this process (other jobs on a shared machine take wall time, not CPU).
+Each row times whole ``simulate()`` calls (set-up, stepping and the final metrics; no files
+written): ``--repeat`` runs (default 5) up to N = 2e4, one at N = 1e5, each followed by its own
+baseline, so that both see the same phase of this virtual machine, whose speed drifts by tens
+of per cent within minutes. The row shows the median run (by whole-run rate), the range of
+the runs, the rate of the median run's stepping alone (``summary.json`` ``stepping_time_s``)
+and per CPU-second of this process (other jobs on a shared machine take wall time, not CPU);
+its ratio is the median of the runs' ratios.
 
 Baseline ``numpy+cKDTree``: on the same run's states (ten frames spread over it, so at the
 same growing neighbour counts), what a numpy simulator would pay for the forces alone: per RK4
@@ -181,6 +185,9 @@ ROWS = [  # (scenario, N, steps); --quick keeps N <= 1e4
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="N up to 1e4 only")
+    ap.add_argument("--repeat", type=int, default=5,
+                    help="whole runs per row up to N = 2e4, each beside its own baseline; the "
+                         "row prints the median run and the range (default 5; N = 1e5: 1)")
     ap.add_argument("--threads", type=int, default=None,
                     help="OpenMP threads (default: the simulator's, 2 from N = 4096 "
                          "on an idle machine)")
@@ -191,21 +198,30 @@ def main(argv=None) -> int:
           f"{load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} on {os.cpu_count()} cores")
     head = (f"{'scenario':>11} {'N':>7} {'steps':>5} {'sensed/robot':>13} {'s/step':>9} "
             f"{'robot-steps/s':>13} {'stepping r-s/s':>14} {'r-s per CPU-s':>13} "
-            f"{'numpy+cKDTree':>13} {'ratio':>7}")
+            f"{'numpy+cKDTree':>13} {'ratio':>7}  {'runs: robot-steps/s min..max':>28}")
     print(head)
     results = {}
     for name, n, steps in ROWS:
         if args.quick and n > 10_000:
             continue
         p = scenario(name, n, steps)
-        m = time_compiled(p, args.threads)
-        base = time_numpy_ckdtree(p, m.pop("frames"))
+        # the machine's speed drifts between runs: each run beside its own baseline, the row
+        # the median run (by whole-run rate), the ratio the median of the runs' ratios
+        runs = []
+        for _ in range(max(1, args.repeat) if n <= 20_000 else 1):
+            m = time_compiled(p, args.threads)
+            m["base"] = time_numpy_ckdtree(p, m.pop("frames"))
+            runs.append(m)
+        rates = sorted(n * m["steps"] / m["wall"] for m in runs)
+        m = sorted(runs, key=lambda r: r["wall"])[len(runs) // 2]
+        m["ratio"] = float(np.median([r["base"] / (r["wall"] / r["steps"]) for r in runs]))
         results[name, n] = m
         per = m["wall"] / m["steps"]
+        spread = f"{len(runs)}: {rates[0]:.3g}..{rates[-1]:.3g}" if len(runs) > 1 else "1"
         print(f"{name:>11} {n:>7} {steps:>5} {m['sensed0']:>6.1f}->{m['sensed1']:<6.1f} "
               f"{per:>9.4g} {n / per:>13.4g} {n * m['steps'] / m['stepping']:>14.4g} "
-              f"{n * m['steps'] / m['cpu']:>13.4g} {n / base:>13.4g} {base / per:>6.1f}x",
-              flush=True)
+              f"{n * m['steps'] / m['cpu']:>13.4g} {n / m['base']:>13.4g} "
+              f"{m['ratio']:>6.1f}x  {spread:>28}", flush=True)
     print("\nthe compiled RK4 step alone at the initial state (best of 5):")
     for name in ("fig5", "spread"):
         p = scenario(name, 10_000, 1)
@@ -224,8 +240,10 @@ def main(argv=None) -> int:
     for name in ("fig5", "spread"):
         if (name, 10_000) in results:
             m = results[name, 10_000]
-            print(f"robot-steps/s at N = 1e4, {name}: {1e4 * m['steps'] / m['wall']:.3g} whole "
-                  f"run, {1e4 * m['steps'] / m['stepping']:.3g} stepping  (goal >= 5e5)")
+            print(f"robot-steps/s at N = 1e4, {name} (median run): "
+                  f"{1e4 * m['steps'] / m['wall']:.3g} whole run, "
+                  f"{1e4 * m['steps'] / m['stepping']:.3g} stepping  (goal >= 5e5); "
+                  f"{m['ratio']:.1f}x its numpy + cKDTree baseline")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     load1 = os.getloadavg()
     print(f"peak resident memory: {peak:.0f} MiB (goal at N = 1e5: < 2048); load average at "

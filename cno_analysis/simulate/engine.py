@@ -10,6 +10,7 @@ right-hand side, with its neighbour search, is one of the backends of
 
 from __future__ import annotations
 
+import array
 import math
 import os
 import time
@@ -247,13 +248,14 @@ class _Recorder:
         self.reference = np.zeros((frames, 2))
         self.mean_nearest = np.zeros(frames)
         self.count = 0
-        self.sample_t: list[float] = []
-        self.min_dist: list[float] = []
+        # 8 bytes a sample (a list of Python floats took ~32): runs may have 1e8 steps
+        self.sample_t = array.array("d")
+        self.min_dist = array.array("d")
         self.last_frame_k = -1
 
     def sample(self, k, t, q, Pd, ref4, smallest, near2, radius, final=False):
-        self.sample_t.append(t)
-        self.min_dist.append(smallest)
+        self.sample_t.append(float(t))
+        self.min_dist.append(float(smallest))
         if final or k % self.stride == 0:
             self.frame(k, t, q, Pd, ref4, near2, radius)
 
@@ -530,8 +532,8 @@ def simulate(params: Params, *,
     summary.update(timings(t_setup, t_stepping, t_output))
     return SimulationResult(
         t=t_arr, state=state, desired=desired, reference=reference_arr, summary=summary,
-        status=status, message=message, params=params, sample_t=np.array(rec.sample_t),
-        min_distance_t=np.array(rec.min_dist), mean_nearest_t=mean_near,
+        status=status, message=message, params=params, sample_t=np.array(rec.sample_t, dtype=float),
+        min_distance_t=np.array(rec.min_dist, dtype=float), mean_nearest_t=mean_near,
         failed_step=failed_step, failed_robot=failed_robot, backend=backend,
         integrator=integrator, neighbour_builds=impl.builds, encounters=enc.encounters,
         warnings=warnings, final_reference=_pack(ref, t_end))

@@ -22,6 +22,7 @@ import collections
 import dataclasses
 import functools
 import math
+import sys
 import threading
 from dataclasses import dataclass
 
@@ -50,6 +51,19 @@ __all__ = [
 SPACING_RTOL = 1e-9
 #: Newton stops at a rescaled |u'(r)/r| below this times max(c/l): ~100 ulps of the terms' size.
 ROOT_ABSTOL = 1e-14
+
+
+def _normal(x: float) -> bool:
+    return sys.float_info.min <= abs(x) < math.inf
+
+
+def _log_ratio(c_a: float, l_a: float, c_r: float, l_r: float) -> float:
+    """ln(c_r l_a / (c_a l_r)); as a sum of logarithms where a product or the quotient would
+    overflow or underflow (parameters near the ends of the float range)."""
+    num, den = c_r * l_a, c_a * l_r
+    if _normal(num) and _normal(den) and _normal(num / den):
+        return math.log(num / den)
+    return (math.log(c_r) - math.log(c_a)) + (math.log(l_a) - math.log(l_r))
 
 
 def closed_form_spacing(potential: PotentialParams) -> float | None:
@@ -84,8 +98,21 @@ def closed_form_spacing(potential: PotentialParams) -> float | None:
     """
     require_section(potential, "potential")
     c_a, l_a, c_r, l_r = sym.potential_vector(potential)
-    r2 = l_a * l_r * math.log(c_r * l_a / (c_a * l_r)) / (l_a - l_r)
-    return math.sqrt(r2) if r2 > 0 else None
+    log_ratio = _log_ratio(c_a, l_a, c_r, l_r)
+    scale = l_a * l_r
+    if _normal(scale):
+        r2 = scale * log_ratio / (l_a - l_r)
+        if _normal(r2) or r2 <= 0:
+            return math.sqrt(r2) if r2 > 0 else None
+    # l_a l_r or r*^2 overflows or underflows: r* = sqrt(|K|) sqrt(|L|) with
+    # K = l_a l_r / (l_a - l_r) = 1 / (1/l_r - 1/l_a) formed as a ratio
+    if l_a >= l_r:
+        k = l_r / (1.0 - l_r / l_a)
+    else:
+        k = l_a / (l_a / l_r - 1.0)
+    if k == 0 or log_ratio == 0 or (k > 0) != (log_ratio > 0):
+        return None
+    return math.sqrt(abs(k)) * math.sqrt(abs(log_ratio))
 
 
 @dataclass(frozen=True)
@@ -460,7 +487,8 @@ def theorem1(potential: PotentialParams, pair: PairAnalysis | None = None) -> Th
     """
     require_section(potential, "potential")
     c_a, l_a, c_r, l_r = sym.potential_vector(potential)
-    printed = l_a > l_r and (l_a / l_r) * math.log(c_r * l_a / (c_a * l_r)) > 0
+    # (l_a / l_r) ln(c_r l_a / (c_a l_r)) > 0 with l_a / l_r > 0: the sign of the logarithm
+    printed = l_a > l_r and _log_ratio(c_a, l_a, c_r, l_r) > 0
     pair = pair or analyse_pair(potential)
     return Theorem1Result(printed=printed, derived=pair.exists and pair.stable,
                           sensed=pair.sensed_at_equilibrium)

@@ -66,6 +66,38 @@ def test_closed_form_rootfinder_and_brentq_agree(pot):
     assert a.spacing == pytest.approx(ref, rel=BRENTQ_RTOL)
 
 
+def test_closed_form_spacing_over_the_whole_float_range_matches_60_digit_decimal():
+    """Parameters from 1e-300 to 1e300, where c_r l_a, c_a l_r or l_a l_r overflow or underflow
+    (these raised ZeroDivisionError, or gave inf or None, before): r* against the closed form in
+    60-digit decimal arithmetic. The bound: ln's argument or the sum of the four logarithms
+    carries an absolute error <= eps (sum |ln theta| + 4); ln amplifies it by 1 / |L| near a
+    ratio of 1, the square root halves it; K and the root add a few eps; factor 4 for safety."""
+    from decimal import Decimal, localcontext
+    eps = np.finfo(float).eps
+    rng = np.random.default_rng(20261217)
+    checked = 0
+    for it in range(4000):
+        e = rng.uniform(-300, 300, 4) if it % 2 else rng.uniform(-4, 4, 4)
+        c_a, l_a, c_r, l_r = (float(v) for v in 10.0 ** e)
+        if l_a == l_r:
+            continue
+        pot = PotentialParams(c_a=c_a, l_a=l_a, c_r=c_r, l_r=l_r, sensing_distance=math.inf)
+        got = pair.closed_form_spacing(pot)
+        with localcontext() as ctx:
+            ctx.prec = 60
+            D = Decimal
+            L = (D(c_r) * D(l_a) / (D(c_a) * D(l_r))).ln()
+            r2 = D(l_a) * D(l_r) / (D(l_a) - D(l_r)) * L
+            want = float(r2.sqrt()) if r2 > 0 else None
+        assert (got is None) == (want is None), (c_a, l_a, c_r, l_r, got, want)
+        if want is not None:
+            logs = sum(abs(math.log(v)) for v in (c_a, l_a, c_r, l_r))
+            tol = 4 * eps * (4 + (logs + 4) / (2 * abs(float(L))))
+            assert abs(got - want) <= tol * want, (c_a, l_a, c_r, l_r, got, want)
+            checked += 1
+    assert checked > 1000
+
+
 @given(potentials())
 def test_hessian_eigenvalues_match_closed_form_and_matrix_spectrum(pot):
     a = pair.analyse_pair(pot)
@@ -124,3 +156,13 @@ def test_cutoff_below_spacing_is_not_sensed_and_jump_is_force_at_cutoff():
     assert a.cutoff_force_jump == pytest.approx(abs(du_reference(0.4, 1.0, 1.0, 1.0, 0.1)), rel=1e-12)
     t = pair.theorem1(pot)
     assert t.printed and not t.claim_holds_for_pair
+
+
+def test_theorem1_printed_condition_where_the_products_underflow():
+    """c_a l_r = 1e-400 underflows to 0 (ZeroDivisionError before): the printed condition
+    l_a > l_r and c_r l_a > c_a l_r holds (1 > 1e-400), as in exact arithmetic."""
+    pot = PotentialParams(c_a=1e-200, l_a=1.0, c_r=1.0, l_r=1e-200, sensing_distance=math.inf)
+    assert pair.theorem1(pot).printed is True
+    flipped = PotentialParams(c_a=1.0, l_a=1e-200, c_r=1e-200, l_r=1e-201,
+                              sensing_distance=math.inf)  # c_r l_a = 1e-400 < c_a l_r = 1e-201
+    assert pair.theorem1(flipped).printed is False

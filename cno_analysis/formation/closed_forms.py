@@ -59,8 +59,10 @@ def dA(s, potential):
     """dA/ds, by hand."""
     s = np.asarray(s, dtype=float)
     p = potential
-    return (-2 * s * p.c_r / p.l_r ** 2 * np.exp(-s * s / p.l_r)
-            + 2 * s * p.c_a / p.l_a ** 2 * np.exp(-s * s / p.l_a))
+    # l * l, not l ** 2: a float power raises OverflowError past 1.3e154 (inf is what A gives)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return (-2 * s * p.c_r / (p.l_r * p.l_r) * np.exp(-s * s / p.l_r)
+                + 2 * s * p.c_a / (p.l_a * p.l_a) * np.exp(-s * s / p.l_a))
 
 
 def _roots(potential, level: float) -> list[float]:

@@ -71,15 +71,31 @@ def fourier_transform(k, potential):
                           - p.c_a * p.l_a * np.exp(-p.l_a * k * k / 4))
 
 
+#: Lattice sites (of the symmetry wedge) a lattice sum may evaluate: about 0.1 s of work. A
+#: spacing a this far below the reach (length scales 1e6 apart) has no lattice witness.
+LATTICE_MAX_SITES = 2_000_000
+
+
+def _wedge_size(potential, a: float, cutoff: bool) -> tuple[float, float]:
+    """(reach, number of wedge sites) of :func:`lattice_sum` at spacing ``a``."""
+    reach = 10.0 * math.sqrt(max(potential.l_a, potential.l_r))
+    if cutoff and math.isfinite(potential.sensing_distance):
+        reach = min(reach, potential.sensing_distance)
+    m = math.floor(reach / a)
+    return reach, (m + 1) * (m + 2) / 2
+
+
 def lattice_sum(potential, a: float, *, cutoff: bool = False) -> float:
     """S(a) = sum over the square lattice a Z^2 of u(|x|), the origin included.
 
     Evaluated with the CasADi pair potential on every site with |x| <= 10 sqrt(max(l_a, l_r))
     (beyond it both Gaussians are below e^{-100}); with ``cutoff`` only sites with |x| < s_d.
+    ValueError when that is more than :data:`LATTICE_MAX_SITES` sites.
     """
-    reach = 10.0 * math.sqrt(max(potential.l_a, potential.l_r))
-    if cutoff and math.isfinite(potential.sensing_distance):
-        reach = min(reach, potential.sensing_distance)
+    reach, sites = _wedge_size(potential, a, cutoff)
+    if not sites <= LATTICE_MAX_SITES:
+        raise ValueError(f"the lattice sum at spacing {a:.4g} within {reach:.4g} has {sites:.3g} "
+                         f"sites (at most {LATTICE_MAX_SITES})")
     m = int(math.floor(reach / a))
     # The lattice and the disc are symmetric under the 8 symmetries of the square: u is
     # evaluated on the wedge 0 <= j <= i only, each site weighted by the size of its orbit.
@@ -141,6 +157,8 @@ def _catastrophic_witness(potential, cutoff: bool) -> dict | None:
                 "energy": "N (N - 1) u(0) / 2", "energy_per_robot_at_N_100": 99 * u0 / 2}
     a = 0.5 * math.sqrt(min(potential.l_a, potential.l_r))
     for _ in range(12):
+        if not _wedge_size(potential, a, cutoff)[1] <= LATTICE_MAX_SITES:
+            return None  # length scales too far apart for a lattice (smaller a: more sites)
         S = lattice_sum(potential, a, cutoff=cutoff)
         if S < 0:
             return {"kind": "k robots on every site of a large patch of the lattice a Z^2",

@@ -132,3 +132,53 @@ def test_the_simulation_check_never_passes_on_a_nan():
     assert simulation_check(0.3, 0.26, None, "line").status == FAIL
     assert simulation_check(1e-4, 0.0, 0.1, "line").status == PASS     # still decaying
     assert simulation_check(1e-4, 0.0, 0.9, "line").status == FAIL     # a steady error
+
+
+def test_a_run_still_settling_above_d_is_inconclusive_a_settled_one_fails():
+    from cno_analysis.tracking.checks import TAIL_SETTLED, simulation_check
+    assert simulation_check(0.3, 0.26, 0.9, "circle").status == INCONCLUSIVE   # transient
+    assert simulation_check(0.3, 0.26, 1.0, "circle").status == FAIL           # steady, above d
+    assert simulation_check(0.3, 0.26, 1.0 - TAIL_SETTLED / 2, "line").status == FAIL
+    assert simulation_check(0.2, 0.26, 0.9, "circle").status == PASS
+
+
+SLOW_LOOP = {"k": 0.001582, "gamma": 0.10526, "feedforward": "exact"}   # 1/k = 632 s
+
+
+def test_the_witnesses_of_a_slow_loop_settle_before_their_lim_sup_is_read():
+    """k = 0.0016, gamma = 0.105 (an independent audit's case): 20-s witnesses read the start-up
+    transient as a lim sup (207.65 on a circle, twice the exact worst case over every target,
+    99.61), and the check failed a sound d = 101.71. The witnesses now run 20 slowest time
+    constants: every circle's lim sup equals its closed-form steady state (rigid rotation, the
+    circle closed form of docs/simulator.md) to 1e-4 relative, the tail has settled, and the
+    worst stays at or below the pass-through worst case."""
+    from cno_analysis.tracking import adversary
+    from cno_analysis.tracking.checks import TAIL_SETTLED
+    p = DEFAULT.replace(tracking=SLOW_LOOP, reference={"max_speed": 0.48788})
+    tr, W = p.tracking, p.reference.max_speed
+    assert adversary.witness_duration(tr) == pytest.approx(adversary.WITNESS_SETTLE / tr.k)
+    wc = adversary.worst_case_search(tr, W, n_circles=3)
+    for omega, sim, closed in wc.circles:
+        assert closed is not None and sim == pytest.approx(closed, rel=1e-4), omega
+        assert sim <= W / tr.gamma * (1 + 1e-6)
+    sec = check_section(p)
+    by = {c.name: c for c in sec.checks}
+    assert by["tracking.simulation"].status == PASS, by["tracking.simulation"].detail
+    worst_d = sec.data["analytic"]["passthrough_worst_d"]
+    assert wc.limsup_rho <= worst_d * (1 + 1e-6)
+    line = adversary.fast_run(tr, "line", W, 0.0, duration=adversary.witness_duration(tr))
+    assert abs(line.tail_contraction() - 1.0) <= TAIL_SETTLED
+
+
+def test_a_witness_the_integrator_cannot_finish_leaves_the_certificate_and_says_why():
+    """W = 0, k = 0.196 < gamma = 4.62 (audit case): the robot reaches the static target while
+    its heading error decays more slowly, the exact feed-forward's bearing rate grows without
+    bound and CVODES gives up (CV_TOO_MUCH_WORK). That ended the whole tracking section before;
+    now d = 0 stands and the reason is in simulation_skipped."""
+    p = DEFAULT.replace(tracking={"k": 0.19564646960610912, "gamma": 4.618591613293277},
+                        reference={"max_speed": 0.0})
+    sec = check_section(p)
+    by = {c.name: c for c in sec.checks}
+    assert sec.data["d"] == 0.0 and by["tracking.certificate"].status == PASS
+    assert "tracking.simulation" not in by
+    assert "did not finish" in sec.data["simulation_skipped"]

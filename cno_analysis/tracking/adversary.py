@@ -36,6 +36,8 @@ __all__ = [
     "passthrough_run",
     "PASS_SWITCH_DPHI",
     "simulation_out_of_budget",
+    "witness_duration",
+    "WITNESS_SETTLE",
 ]
 
 #: lim sup is estimated as the max over the last LIMSUP_TAIL fraction of a run.
@@ -240,10 +242,27 @@ class WorstCase:
                 "adversary": self.adversary, "passthrough": self.passthrough}
 
 
-#: The simulated witnesses run 20 time units at rtol 1e-8: beyond these gains the runs are too
-#: stiff (steps ~ max(k, gamma) t) or too short to settle (1 / min(k, gamma)) for check's budget.
+#: The simulated witnesses run at rtol 1e-8: beyond these gains the runs are too stiff
+#: (steps ~ max(k, gamma) t) for check's budget, or the fast and slow time scales too far apart.
 SIM_MAX_GAIN = 200.0
 SIM_MAX_RATIO = 1e3
+#: A witness runs WITNESS_SETTLE slowest time constants 1 / min(k, gamma) (an initial transient
+#: decays to e^-20 of itself), and at least WITNESS_MIN_DURATION time units: its tail (the last
+#: LIMSUP_TAIL of the run) then shows the steady regime, not the start-up. A fixed 20 time units
+#: reported transients of loops with gains ~1e-3 (200 x the true lim sup) as lim sups.
+WITNESS_SETTLE = 20.0
+WITNESS_MIN_DURATION = 20.0
+
+
+#: The hold-angle search (about 40 runs) locates theta* on runs of at most this many fast time
+#: constants 1 / max(k, gamma) (and at least WITNESS_MIN_DURATION), a slow loop's long witness
+#: costing seconds a run; the runs it reports (theta*, and near pi) take the full duration.
+SEARCH_TIME_CONSTANTS = 100.0
+
+
+def witness_duration(tracking) -> float:
+    """How long each simulated witness runs (see :data:`WITNESS_SETTLE`)."""
+    return max(WITNESS_MIN_DURATION, WITNESS_SETTLE / min(tracking.k, tracking.gamma))
 
 
 def simulation_out_of_budget(tracking) -> str | None:
@@ -258,11 +277,12 @@ def simulation_out_of_budget(tracking) -> str | None:
     return None
 
 
-def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float = 20.0,
+def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float | None = None,
                       search: bool = True) -> WorstCase:
     """Worst lim sup rho over a line at speed W, circles at speed W for Omega across
     (0, 1.2 k pi], the hold-angle adversary (theta* searched on (0, pi)) and the
-    pursuit-and-pass-through adversary (:func:`passthrough_run`).
+    pursuit-and-pass-through adversary (:func:`passthrough_run`); each run lasts ``duration``
+    (default :func:`witness_duration`).
 
     Examples
     --------
@@ -273,6 +293,7 @@ def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float
     """
     ff = bool(feedforward_flag(tracking))
     k = tracking.k
+    duration = witness_duration(tracking) if duration is None else duration
     best = (-1.0, 0.0, "")
     runs = {}   # where -> its trajectory
     lt = fast_run(tracking, "line", W, 0.0, duration=duration)
@@ -294,15 +315,18 @@ def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float
         adv = {"skipped": "exact feed-forward: dphi' = -k dphi ignores the target, so the "
                           "hold-angle family cannot hold an angle"}
     elif search:
+        short = min(duration, max(WITNESS_MIN_DURATION,
+                                  SEARCH_TIME_CONSTANTS / max(tracking.k, tracking.gamma)))
+
         def neg(th):
-            return -fast_run(tracking, "adversary", W, th, duration=duration).limsup_rho()
+            return -fast_run(tracking, "adversary", W, th, duration=short).limsup_rho()
         grid = np.linspace(0.2, 2.8, 14)
         vals = [neg(th) for th in grid]
         i = int(np.argmin(vals))
         res = minimize_scalar(neg, bounds=(grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]),
                               method="bounded", options={"xatol": 1e-4, "maxiter": 25})
         th = float(res.x) if res.fun < vals[i] else float(grid[i])
-        run = fast_run(tracking, "adversary", W, th, duration=duration)
+        run = fast_run(tracking, "adversary", W, th, duration=duration)  # the full duration
         adv = {"theta_star": th, "limsup_rho": run.limsup_rho(),
                "limsup_dphi": run.limsup_dphi()}
         best = max(best, (run.limsup_rho(), run.limsup_dphi(),

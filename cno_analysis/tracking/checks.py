@@ -44,6 +44,10 @@ SOUNDNESS_ATOL = 1e-9
 #: still decaying (the last half of its tail at most this fraction of the first half's max)
 #: does not contradict it, however slowly it decays.
 TAIL_CONTRACTING = 0.5
+#: A witness whose tail maximum exceeds d > 0 contradicts d only if the run has settled: rho's
+#: maximum over the last half of its tail at least 1 - TAIL_SETTLED of the first half's (a run
+#: in its steady state or on a cycle gives 1 to the sampling; one still decaying gives less).
+TAIL_SETTLED = 1e-3
 #: Exact feed-forward: the certified d must lie within 10 % above the exact pass-through worst
 #: case (:func:`cno_analysis.certify.envelope.passthrough_envelope`); the LP reaches 1-3 %.
 ENVELOPE_TIGHTNESS = 0.10
@@ -431,7 +435,13 @@ def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
         worst = None
     else:
         notes_sim = None
-        worst = adversary.worst_case_search(tr, W) if simulate else None
+        try:
+            worst = adversary.worst_case_search(tr, W) if simulate else None
+        except RuntimeError as exc:  # CVODES gave up (too much work, error test failures)
+            worst = None
+            first = str(exc).strip().splitlines()
+            notes_sim = ("a simulated witness did not finish (the integrator: "
+                         f"{first[-1].strip() if first else type(exc).__name__})")
     timings["simulation"] = time.perf_counter() - t0
     kappa = (cert.d / W) if (cert.status == PASS and W > 0) else None
     sg = coupled.small_gain(params, kappa) if kappa is not None else None
@@ -453,6 +463,13 @@ def simulation_check(sim: float, d: float, shrink: float | None, where: str) -> 
                      f"worst simulated lim sup rho is not a number ({where}): the witnesses "
                      f"say nothing about d = {d:.6g}")
     ok = sim <= d * (1 + SOUNDNESS_RTOL) + SOUNDNESS_ATOL
+    if not ok and d > 0.0 and shrink is not None and shrink < 1.0 - TAIL_SETTLED:
+        # the tail still shrinks: its maximum is a transient, an upper estimate of the lim sup
+        # that cannot contradict d (a run that settled above d would)
+        return Check("tracking.simulation", INCONCLUSIVE,
+                     f"worst simulated run ({where}) had not settled: rho over the last half of "
+                     f"its tail is {shrink:.3g} x its first half's, so its tail maximum "
+                     f"{sim:.6g} > d = {d:.6g} is a transient, not a lim sup")
     if not ok and d == 0.0 and shrink is not None and shrink <= TAIL_CONTRACTING:
         return Check("tracking.simulation", PASS,
                      f"worst simulated run ({where}) still decaying at its end: rho over the "

@@ -117,6 +117,19 @@ def test_envelope_never_below_the_exact_worst_case(ratio, gamma):
     assert proof.d <= worst * (1 + ENVELOPE_RTOL)
 
 
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(log_ratio=st.floats(-3.2, -2.0), gamma=st.floats(0.01, 400.0))
+def test_slow_heading_loops_get_a_certificate_within_the_tightness_check(log_ratio, gamma):
+    """k / gamma from 6e-4 to 1e-2 (an independent audit found sound certificates 13-22 %
+    above the exact worst case there, failing tracking.analytic's 10 %): aimed at the exact
+    worst case, the search proves one within it, and never below it."""
+    k = 10.0 ** log_ratio * gamma
+    worst = bounds.passthrough_worst_case(k, gamma, 1.0)[0]
+    cert, proof, _ = certify_envelope(unit(k, gamma), target=worst)
+    assert proof is not None and proof.status == PASS, proof.message if proof else None
+    assert worst <= proof.d <= worst * (1 + checks.ENVELOPE_TIGHTNESS)
+
+
 @settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(ratio=st.floats(0.05, 20.0))
 def test_certified_d_never_below_the_adversary(ratio):

@@ -8,7 +8,8 @@ series f = sum_n a_n T_2n(dphi / pi), by a linear program on Chebyshev nodes of 
 :func:`scipy.optimize.linprog`) that minimises max f with E1 >= 1 + margin; the grid answer is
 only a proposal, :func:`~cno_analysis.certify.verify.prove` decides. The smallest possible
 d is the exact pass-through worst case (:func:`cno_analysis.tracking.bounds.passthrough_worst_case`,
-computed without any Lyapunov function); the LP comes within ~1-3 % of it.
+computed without any Lyapunov function); the LP comes within ~1-3 % of it for k / gamma >= 0.01
+and, with the higher degrees of :data:`ATTEMPTS`, within 2-7 % down to k / gamma = 6e-4.
 """
 
 from __future__ import annotations
@@ -21,13 +22,21 @@ import numpy as np
 from .problem import TrackingProblem
 from .verify import EnvelopeCertificate, TrackingProof, prove
 
-__all__ = ["DEGREE", "MARGIN", "build_envelope", "certify_envelope"]
+__all__ = ["DEGREE", "MARGIN", "AIM", "build_envelope", "certify_envelope"]
 
 #: Number of Chebyshev terms beyond the constant (f has degree 2 DEGREE in dphi).
 DEGREE = 16
 #: Relative slack demanded on the grid so that E1 stays > 0 between grid points and in balls.
 MARGIN = 5e-3
 _GRID = 2001
+#: (degree, margin) tried in turn. The first suits most k / gamma; at k / gamma ~ 1e-3 the
+#: optimal envelope has a sharp shoulder that degree 16 fits only 13-22 % above the exact worst
+#: case, degree 24-32 within 2-10 %, but a degree-32 series needs a larger margin to be proved.
+ATTEMPTS = ((DEGREE, MARGIN), (24, 2 * MARGIN), (2 * DEGREE, MARGIN), (2 * DEGREE, 2 * MARGIN),
+            (2 * DEGREE, 4 * MARGIN), (2 * DEGREE, 8 * MARGIN))
+#: With a target (the exact worst case), a proved d within this much of it ends the search
+#: (clear of tracking.analytic's 10 %).
+AIM = 0.075
 
 
 def _basis(theta: np.ndarray, n_terms: int):
@@ -77,14 +86,16 @@ def build_envelope(problem: TrackingProblem, *, degree: int = DEGREE, margin: fl
     return EnvelopeCertificate(problem.k, problem.gamma, problem.feedforward, a, d)
 
 
-def certify_envelope(problem: TrackingProblem) -> tuple[EnvelopeCertificate | None,
-                                                        TrackingProof | None, dict]:
-    """Build and prove; on a failed proof retry with a larger margin and degree. Returns the
-    certificate, its proof (against the unit problem scaled to ``problem.W``) and timings."""
+def certify_envelope(problem: TrackingProblem, target: float | None = None
+                     ) -> tuple[EnvelopeCertificate | None, TrackingProof | None, dict]:
+    """Build and prove, trying :data:`ATTEMPTS` in turn. Without ``target`` the first proved
+    certificate is returned; with ``target`` (the exact worst-case unit bound, which no
+    certificate can beat) the first proved within :data:`AIM` of it, else the smallest proved
+    d. Returns the certificate, its proof (against the unit problem scaled to ``problem.W``)
+    and timings; the last attempt's when none is proved."""
     timings = {}
-    attempts = ((DEGREE, MARGIN), (2 * DEGREE, MARGIN), (2 * DEGREE, 4 * MARGIN))
-    last = (None, None)
-    for degree, margin in attempts:
+    best = last = (None, None)
+    for degree, margin in ATTEMPTS:
         t0 = time.perf_counter()
         cert = build_envelope(problem, degree=degree, margin=margin)
         timings[f"build[{degree},{margin:g}]"] = time.perf_counter() - t0
@@ -93,6 +104,11 @@ def certify_envelope(problem: TrackingProblem) -> tuple[EnvelopeCertificate | No
         proof = prove(problem, cert)
         timings[f"prove[{degree},{margin:g}]"] = proof.seconds
         last = (cert, proof)
-        if proof.status == "pass":
-            return cert, proof, timings
-    return last[0], last[1], timings
+        if proof.status != "pass":
+            continue
+        if best[0] is None or cert.d_unit < best[0].d_unit:
+            best = (cert, proof)
+        if target is None or cert.d_unit <= target * (1 + AIM):
+            break
+    chosen = best if best[0] is not None else last
+    return chosen[0], chosen[1], timings

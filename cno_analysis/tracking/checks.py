@@ -49,7 +49,7 @@ TAIL_CONTRACTING = 0.5
 #: in its steady state or on a cycle gives 1 to the sampling; one still decaying gives less).
 TAIL_SETTLED = 1e-3
 #: Exact feed-forward: the certified d must lie within 10 % above the exact pass-through worst
-#: case (:func:`cno_analysis.certify.envelope.passthrough_envelope`); the LP reaches 1-3 %.
+#: case (:func:`cno_analysis.certify.envelope.passthrough_envelope`); the LP reaches 1-7 % (certify.envelope.ATTEMPTS).
 ENVELOPE_TIGHTNESS = 0.10
 
 
@@ -132,7 +132,9 @@ def _stored_or_new(problem: TrackingProblem):
     if problem.feedforward == "exact":
         from ..certify.envelope import certify_envelope
 
-        cert, proof, timings = certify_envelope(problem)
+        # aim at the exact worst case (tracking.analytic asks for d within 10 % of it)
+        target = bounds.passthrough_worst_case(problem.k, problem.gamma, 1.0)[0]
+        cert, proof, timings = certify_envelope(problem, target=target)
     else:
         from ..certify.sos import certify_ultimate_bound
 

@@ -49,7 +49,8 @@ TAIL_CONTRACTING = 0.5
 #: in its steady state or on a cycle gives 1 to the sampling; one still decaying gives less).
 TAIL_SETTLED = 1e-3
 #: Exact feed-forward: the certified d must lie within 10 % above the exact pass-through worst
-#: case (:func:`cno_analysis.certify.envelope.passthrough_envelope`); the LP reaches 1-7 % (certify.envelope.ATTEMPTS).
+#: case (:func:`cno_analysis.certify.envelope.passthrough_envelope`); the LP reaches 1-7 %
+#: (``certify.envelope.ATTEMPTS``).
 ENVELOPE_TIGHTNESS = 0.10
 
 

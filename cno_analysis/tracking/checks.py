@@ -133,8 +133,12 @@ def _stored_or_new(problem: TrackingProblem):
     if problem.feedforward == "exact":
         from ..certify.envelope import certify_envelope
 
-        # aim at the exact worst case (tracking.analytic asks for d within 10 % of it)
-        target = bounds.passthrough_worst_case(problem.k, problem.gamma, 1.0)[0]
+        # aim at the exact worst case (tracking.analytic asks for d within 10 % of it); when
+        # its integration gives up (k / gamma ~ 1e-22), the first proved certificate
+        try:
+            target = bounds.passthrough_worst_case(problem.k, problem.gamma, 1.0)[0]
+        except RuntimeError:
+            target = None
         cert, proof, timings = certify_envelope(problem, target=target)
     else:
         from ..certify.sos import certify_ultimate_bound

@@ -75,3 +75,40 @@ def test_a_repulsion_length_below_the_normal_range_diverges_with_one_line(tmp_pa
     assert "diverged" in p.stderr and "could not be computed" in p.stderr
     s = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert s["max_tracking_error_final"] is None and s["step_stability"]["lambda_max"] is None
+
+
+def test_the_divergence_test_flags_exactly_the_first_unbounded_or_non_finite_robot():
+    """``_bad_robot`` (after every step): its fast path (every component within the bound) and
+    its exact path against the definition, on random states with headings past the bound
+    (not divergence: only positions are bounded), NaN, inf and positions on the bound."""
+    from cno_analysis.simulate import tolerances as tol
+    from cno_analysis.simulate.engine import _bad_robot
+
+    bound = tol.DIVERGENCE_BOUND
+    rng = np.random.default_rng(5)
+    specials = [np.nan, np.inf, -np.inf, bound, -bound, np.nextafter(bound, np.inf),
+                -np.nextafter(bound, np.inf), 1e300]
+    for trial in range(400):
+        n = int(rng.integers(1, 40))
+        q = rng.normal(0.0, 10.0, (n, 3))
+        for _ in range(int(rng.integers(0, 4))):
+            q[rng.integers(n), rng.integers(3)] = specials[rng.integers(len(specials))]
+        bad = ~np.isfinite(q).all(axis=1) | (np.abs(q[:, :2]) > bound).any(axis=1)
+        want = int(np.flatnonzero(bad)[0]) if bad.any() else -1
+        assert _bad_robot(q) == want, q
+    assert _bad_robot(np.zeros((0, 3))) == -1
+
+
+def test_the_collision_keys_are_merged_as_np_unique_merges_them():
+    """``unique_sorted`` (the colliding pairs' merge) against ``np.unique`` on random
+    concatenations of sorted key arrays, duplicates, empty ones and one key."""
+    from cno_analysis.simulate.metrics import unique_sorted
+
+    rng = np.random.default_rng(8)
+    for trial in range(300):
+        parts = [np.sort(rng.integers(0, int(rng.integers(1, 10**6)), int(rng.integers(0, 50))))
+                 for _ in range(int(rng.integers(0, 6)))]
+        keys = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+        got = unique_sorted(keys.astype(np.int64))
+        assert got.dtype == np.int64 and np.array_equal(got, np.unique(keys))
+    assert unique_sorted(np.array([7], dtype=np.int64)).tolist() == [7]

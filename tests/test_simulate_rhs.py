@@ -443,6 +443,42 @@ def test_rk4_step_is_bitwise_the_same_for_any_thread_count_cell_and_memory_budge
     assert _rel(got[5][0], got[0][0]) < tol.NEIGHBOUR_VS_ALL_PAIRS
 
 
+def test_streamed_jacobian_stores_change_no_bit_of_successive_rk4_steps(monkeypatch):
+    """Phase A writes the stored Jacobians with streaming stores once they are large
+    (``STREAM_J_MIN_BYTES`` in driver.c; the tests' swarms are below it): forced on, forced off
+    and by size, on one to three threads and with a budget that stores only some rows, five
+    successive steps (other threads read the streamed values in phase C after the fence and the
+    barrier) are bitwise the same."""
+    from cno_analysis.simulate import compiled
+
+    lib = compiled.load()
+    p = DEFAULT
+    n = 401
+    q0 = random_state(n, 6.0, seed=21)
+    so, rot = no_obstacle(n)
+    ref3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
+    runs = []
+    previous = lib.set_stream_j(-1)
+    try:
+        for mode, threads, budget in ((0, 1, None), (1, 1, None), (1, 2, None), (1, 3, None),
+                                      (-1, 2, None), (1, 2, 6000), (0, 2, 6000)):
+            lib.set_stream_j(mode)
+            if budget is not None:
+                monkeypatch.setattr(tol, "ROW_JACOBIAN_BUDGET_BYTES", budget)
+            be = CompiledBackend(make_par(p), n, threads=threads)
+            monkeypatch.undo()
+            q, states = q0, []
+            for _ in range(5):
+                q = be.rk4(q, 0.01, ref3, so, rot)[0].copy()
+                states.append(q)
+            runs.append(np.array(states))
+    finally:
+        lib.set_stream_j(previous)
+    assert previous == -1   # the default: by size
+    for other in runs[1:]:
+        assert np.array_equal(other, runs[0])
+
+
 def test_fallback_builds_without_libmvec_or_openmp_agree_with_the_default_build(monkeypatch):
     """The library as built without glibc's libmvec (scalar pair kernel) and without OpenMP
     (serial loops): the same RK4 step as the default build, to the last bits of exp."""

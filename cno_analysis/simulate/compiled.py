@@ -265,6 +265,9 @@ class CompiledKernels:
         lib.cno_stage_values.argtypes = [_ll, _dbl, _dbl]
         lib.cno_stage_values.restype = ctypes.c_int
         self._stage_values = lib.cno_stage_values
+        lib.cno_set_stream_j.argtypes = [ctypes.c_int]
+        lib.cno_set_stream_j.restype = ctypes.c_int
+        self._set_stream_j = lib.cno_set_stream_j
         try:
             lib.cno_set_stage_lanes.argtypes = [ctypes.c_int]
             lib.cno_set_stage_lanes.restype = ctypes.c_int
@@ -282,6 +285,12 @@ class CompiledKernels:
         """Test hook: use the four-lane AVX2 pair kernel (where the CPU has AVX2) or the
         two-lane one; returns the lanes now in use (1 for the scalar build)."""
         return self._set_lanes(1 if four else 0) if self._set_lanes else 1
+
+    def set_stream_j(self, mode: int) -> int:
+        """Test hook: phase A stores the pair Jacobians with streaming (non-temporal) stores
+        always (1), never (0), or when they are large (-1, the default; see
+        ``STREAM_J_MIN_BYTES`` in driver.c); returns the previous mode."""
+        return int(self._set_stream_j(int(mode)))
 
     def set_stage_lanes(self, four: bool) -> int:
         """Test hook: evaluate stage_lin four robots at a time (AVX2, where the CPU has it) or

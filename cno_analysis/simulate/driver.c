@@ -52,6 +52,10 @@
 
 #include <stdlib.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>  /* _mm_stream_pd: see STREAM_J_MIN_BYTES */
+#include <stdint.h>
+#endif
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -65,6 +69,13 @@
 #define LIN_W 11
 /* neighbours evaluated per kernel batch (a robot's row is processed in chunks of this size) */
 #define CHUNK 64
+/* Phase A writes the stored Jacobians with non-temporal (streaming) stores when each thread
+ * stores at least this many bytes of them per evaluation (judged from the last counted pairs):
+ * a store that misses the cache then costs no read of the line first, and the buffer no longer
+ * evicts the sums and positions the loops reuse. Below it the Jacobians stay in the cache for
+ * phase C. Measured (fig5, N = 1e4, two threads, A/B in one process): 1.03x at 3.3 MB a stage,
+ * 1.10x at 5.6 MB, 1.06x at 13 MB; at 2.4 MB (the start) 0.99x, hence the threshold. */
+#define STREAM_J_MIN_BYTES (1LL << 21)
 
 /* Error codes (returned; the Python side names them). */
 #define ERR_PAIR 11
@@ -233,6 +244,7 @@ typedef struct {
   row_buffer* tb; int ntb;
   long long builds, pairs_last;  /* neighbour builds; directed sensed pairs of the last one */
   int want_near;             /* this evaluation returns the nearest distances (near2) */
+  int stream_J;              /* this call stores J with streaming stores (STREAM_J_MIN_BYTES) */
   double collide2;           /* pairs closer than sqrt(collide2) are listed with near2 (the
                               * robots' collisions); < 0: none listed */
   /* flags, written only inside a work-shared loop and read after its barrier */
@@ -607,6 +619,14 @@ static void flush_rows(cno_ctx* c, row_buffer* b, pair_chunk* ch, chunk_rows* cr
   }
   if (store && cnt) {
     double* restrict Js = b->J + b->used_J;
+#if defined(__SSE2__)
+    if (c->stream_J && ((uintptr_t) Js & 15) == 0) {  /* malloc's 16-byte alignment */
+      for (e = 0; e < cnt; ++e) {
+        _mm_stream_pd(Js + 4 * e, _mm_set_pd(ch->out[3][e], ch->out[2][e]));
+        _mm_stream_pd(Js + 4 * e + 2, _mm_set_pd(ch->out[5][e], ch->out[4][e]));
+      }
+    } else
+#endif
     for (e = 0; e < cnt; ++e) {
       Js[4 * e] = ch->out[2][e]; Js[4 * e + 1] = ch->out[3][e];
       Js[4 * e + 2] = ch->out[4][e]; Js[4 * e + 3] = ch->out[5][e];
@@ -714,6 +734,10 @@ static void forces_of_strip(cno_ctx* c, long long g, const double* par, row_buff
     if (c->want_near) near[p] = m < near[p] ? m : near[p];
   }
   if (!c->err) flush_rows(c, b, &ch, &cr, cnt, theta, 1);
+#if defined(__SSE2__)
+  if (c->stream_J) _mm_sfence();  /* streamed stores are weakly ordered: fence them before
+                                   * the barrier after which other threads read them */
+#endif
 }
 
 /* Phase C, one strip g: for each entry's forward row, c = J (Pdot_i - Pdot_j) (J even in d),
@@ -982,6 +1006,16 @@ static void count_pairs(cno_ctx* c) {
   c->pairs_last = 2 * s;
 }
 
+/* Streaming stores of J: -1 by size (STREAM_J_MIN_BYTES), 0 never, 1 always. */
+static int g_stream_J = -1;
+
+/* Test hook: set g_stream_J (the results do not depend on it); returns the previous mode. */
+CASADI_SYMBOL_EXPORT int cno_set_stream_j(int mode) {
+  const int old = g_stream_J;
+  g_stream_J = mode < 0 ? -1 : mode > 0;
+  return old;
+}
+
 static int prepare(cno_ctx* c) {
 #ifdef _OPENMP
   const int nt = omp_get_max_threads();
@@ -990,6 +1024,9 @@ static int prepare(cno_ctx* c) {
 #endif
   c->err = 0;
   c->J_thread = c->J_budget / nt;
+  /* pairs_last: directed pairs, 2 per stored J of 4 doubles */
+  c->stream_J = g_stream_J >= 0 ? g_stream_J
+              : c->pairs_last / 2 * 4 * (long long) sizeof(double) / nt >= STREAM_J_MIN_BYTES;
 #if CNO_PAIR_V2 && CNO_STAGE_V4
   if (g_stage4 < 0) g_stage4 = __builtin_cpu_supports("avx2");  /* before the threads start */
 #endif

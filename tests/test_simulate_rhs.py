@@ -479,6 +479,42 @@ def test_streamed_jacobian_stores_change_no_bit_of_successive_rk4_steps(monkeypa
         assert np.array_equal(other, runs[0])
 
 
+@pytest.mark.parametrize("layout", ["square", "clusters", "wide", "one_nan"])
+def test_the_parallel_neighbour_build_gives_the_serial_one_bit_for_bit(layout):
+    """From ``PARALLEL_BUILD_MIN_N`` robots on, every thread takes part in the neighbour build
+    (driver.c, build_strips_parallel): by fine cells while they fit, else one thread sorts
+    (strips or qsort, here the wide and the non-finite layouts). Two successive RK4 steps (the
+    second build starts from the first one's order) on one, two and three threads: the same
+    bits, NaN included."""
+    n = 2600          # > PARALLEL_BUILD_MIN_N (2048)
+    rng = np.random.default_rng(31)
+    if layout == "square":
+        q = random_state(n, 25.0, seed=30)
+    elif layout == "clusters":  # a few dense clusters: many robots a cell, long insertions
+        centres = rng.uniform(-30.0, 30.0, (6, 2))
+        P = centres[rng.integers(0, 6, n)] + rng.normal(0.0, 0.6, (n, 2))
+        q = np.column_stack([P, rng.uniform(-math.pi, math.pi, n)])
+    elif layout == "wide":      # strips x columns beyond 4 n + 64 cells: the serial sort
+        q = random_state(n, 25.0, seed=32)
+        q[::50, 0] *= 4000.0
+    else:                       # a diverging robot: its NaN sorts last
+        q = random_state(n, 25.0, seed=33)
+        q[17, 0] = np.nan
+    so, rot = no_obstacle(n)
+    ref3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
+    got = []
+    for threads in (1, 2, 3):
+        be = CompiledBackend(make_par(DEFAULT), n, threads=threads, collide=0.1)
+        with np.errstate(invalid="ignore"):
+            q1, out, Pd, near2 = (a.copy() for a in be.rk4(q, 0.01, ref3, so, rot))
+            q2 = be.rk4(q1, 0.01, ref3, so, rot)[0].copy()
+        got.append((q1, out, Pd, near2, q2, be.collisions()))
+    for other in got[1:]:
+        for x, y in zip(got[0], other):
+            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f")
+    assert np.isfinite(got[0][0]).all() == (layout != "one_nan")
+
+
 def test_fallback_builds_without_libmvec_or_openmp_agree_with_the_default_build(monkeypatch):
     """The library as built without glibc's libmvec (scalar pair kernel) and without OpenMP
     (serial loops): the same RK4 step as the default build, to the last bits of exp."""

@@ -50,6 +50,7 @@
  *   7-8 k, gamma, 9 feedforward (1/0), 10 v_max, 11 w_max, 12 literal (1/0), 13 leader (1/0).
  */
 
+#include <limits.h>
 #include <stdlib.h>
 #include <string.h>
 #if defined(__SSE2__)
@@ -76,6 +77,11 @@
  * phase C. Measured (fig5, N = 1e4, two threads, A/B in one process): 1.03x at 3.3 MB a stage,
  * 1.10x at 5.6 MB, 1.06x at 13 MB; at 2.4 MB (the start) 0.99x, hence the threshold. */
 #define STREAM_J_MIN_BYTES (1LL << 21)
+/* The neighbour build runs on every thread from this many robots on (build_strips_parallel),
+ * on one below (its barriers would cost more than its O(n) work), and on one past
+ * MAX_BUILD_THREADS threads (gsplit's size). */
+#define PARALLEL_BUILD_MIN_N 2048
+#define MAX_BUILD_THREADS 64
 
 /* Error codes (returned; the Python side names them). */
 #define ERR_PAIR 11
@@ -212,6 +218,9 @@ typedef struct {
   long long* col; long long cap_col, used_col;  /* colliding pairs found by this thread */
 } row_buffer;
 
+/* One thread's share of the keys in the parallel build: the bounds of its strips and x. */
+struct build_share { long long r0, r1; double x0, x1; int finite; };
+
 /* A robot's sort key: its strip (floor(y / cell)), then x, then its index: a strict total
  * order, so the sorted order is a function of the positions alone, whatever sort made it. */
 typedef struct { long long r; double x; int i; } strip_key;
@@ -242,6 +251,11 @@ typedef struct {
   double *F, *G, *near, *Pdot;
   double *lin, *Pdtmp, *outtmp, *qs, *k;  /* per robot; qs: two stage states (3 n each) */
   row_buffer* tb; int ntb;
+  /* the parallel build (build_strips_parallel): per thread, its share's key bounds and its
+   * histogram of the fine cells (nslots + 1 entries each); the cells each thread sorts */
+  struct build_share* share; long long* hist; long long gsplit[65];
+  int bpath;                 /* 1: this build sorts by fine cells in parallel; 0: serially */
+  long long b_r0, b_nc, b_ns; double b_x0, b_w;
   long long builds, pairs_last;  /* neighbour builds; directed sensed pairs of the last one */
   int want_near;             /* this evaluation returns the nearest distances (near2) */
   int stream_J;              /* this call stores J with streaming stores (STREAM_J_MIN_BYTES) */
@@ -255,6 +269,7 @@ CASADI_SYMBOL_EXPORT void cno_ctx_free(cno_ctx* c) {
   int t;
   if (!c) return;
   for (t = 0; t < c->ntb; ++t) { free(c->tb[t].j); free(c->tb[t].J); free(c->tb[t].col); }
+  free(c->share); free(c->hist);
   free(c->tb); free(c->key); free(c->keytmp); free(c->slot); free(c->cellof); free(c->sx); free(c->sy); free(c->sj); free(c->pos); free(c->run0);
   free(c->runrow); free(c->runnext); free(c->runpar); free(c->rowstart); free(c->rowJ);
   free(c->rowlen); free(c->rowthr); free(c->F); free(c->G); free(c->near); free(c->Pdot);
@@ -337,7 +352,15 @@ static int ensure_buffers(cno_ctx* c, int nt) {
   tb = (row_buffer*) realloc(c->tb, nt * sizeof(row_buffer));
   if (!tb) return ERR_MEMORY;
   for (t = c->ntb; t < nt; ++t) memset(tb + t, 0, sizeof(row_buffer));
-  c->tb = tb; c->ntb = nt;
+  c->tb = tb;
+  if (nt > 1 && nt <= MAX_BUILD_THREADS) {
+    struct build_share* sh = (struct build_share*) malloc(nt * sizeof(struct build_share));
+    long long* h = (long long*) malloc((size_t) nt * (c->nslots + 1) * sizeof(long long));
+    if (!sh || !h) { free(sh); free(h); return ERR_MEMORY; }
+    free(c->share); free(c->hist);
+    c->share = sh; c->hist = h;
+  }
+  c->ntb = nt;
   return 0;
 }
 
@@ -500,6 +523,7 @@ static void largest_strips_first(long long* t, long long m, const long long* run
  * up, and the strips listed by parity. Also zeroes F and `near`, sets want_near, and with
  * count_rows first counts the previous evaluation's directed pairs. */
 static void count_pairs(cno_ctx* c);
+static void list_strips(cno_ctx* c);
 
 static void build_strips(cno_ctx* c, const double* q, int want_near, int count_rows) {
   const long long n = c->n;
@@ -520,38 +544,164 @@ static void build_strips(cno_ctx* c, const double* q, int want_near, int count_r
       k->x = x == x ? x : INFINITY;  /* NaN sorts last (a diverging step) */
       c->F[2 * p] = 0.0; c->F[2 * p + 1] = 0.0; c->near[p] = INFINITY;
     }
-    {
-    long long g = 0, e0 = 0, e1;
     sort_keys(c);
     for (p = 0; p < n; ++p) {
       const int i = c->key[p].i;
       c->sx[p] = q[3 * i]; c->sy[p] = q[3 * i + 1]; c->sj[p] = i; c->pos[i] = (int) p;
-      if (p == 0 || c->key[p].r != c->key[p - 1].r) {
-        c->run0[g] = p; c->runrow[g] = c->key[p].r; ++g;
-      }
     }
-    c->nruns = g; c->run0[g] = n;
-    for (g = 0; g < c->nruns; ++g)
-      c->runnext[g] = g + 1 < c->nruns && c->runrow[g + 1] == c->runrow[g] + 1 ? g + 1 : -1;
-    /* strips of one parity never touch each other's robots' sums (a pair spans at most two
-     * consecutive strips), so each parity class is processed in parallel, one strip per task */
-    e1 = 0;
-    for (g = 0; g < c->nruns; ++g) e1 += (c->runrow[g] & 1) == 0;
-    c->npar0 = e1;
-    for (g = 0; g < c->nruns; ++g) {
-      if ((c->runrow[g] & 1) == 0) c->runpar[e0++] = g;
-      else c->runpar[e1++] = g;
-    }
-    /* largest strips first, so the dynamic schedule ends with small tasks (the order of the
-     * tasks changes no sum: a class's tasks write disjoint robots) */
-    if (c->nruns <= 512) {  /* O(m^2) worst case; many strips balance well unsorted */
-      largest_strips_first(c->runpar, c->npar0, c->run0);
-      largest_strips_first(c->runpar + c->npar0, c->nruns - c->npar0, c->run0);
-    }
-    c->builds++;
-    }
+    list_strips(c);
   }
 }
+
+/* The strips of the sorted keys: each one's first entry and row, its successor when that is
+ * the next strip up, and the strips listed by parity (largest first); counts the build. */
+static void list_strips(cno_ctx* c) {
+  const long long n = c->n;
+  long long p, g = 0, e0 = 0, e1;
+  for (p = 0; p < n; ++p) {
+    if (p == 0 || c->key[p].r != c->key[p - 1].r) {
+      c->run0[g] = p; c->runrow[g] = c->key[p].r; ++g;
+    }
+  }
+  c->nruns = g; c->run0[g] = n;
+  for (g = 0; g < c->nruns; ++g)
+    c->runnext[g] = g + 1 < c->nruns && c->runrow[g + 1] == c->runrow[g] + 1 ? g + 1 : -1;
+  /* strips of one parity never touch each other's robots' sums (a pair spans at most two
+   * consecutive strips), so each parity class is processed in parallel, one strip per task */
+  e1 = 0;
+  for (g = 0; g < c->nruns; ++g) e1 += (c->runrow[g] & 1) == 0;
+  c->npar0 = e1;
+  for (g = 0; g < c->nruns; ++g) {
+    if ((c->runrow[g] & 1) == 0) c->runpar[e0++] = g;
+    else c->runpar[e1++] = g;
+  }
+  /* largest strips first, so the dynamic schedule ends with small tasks (the order of the
+   * tasks changes no sum: a class's tasks write disjoint robots) */
+  if (c->nruns <= 512) {  /* O(m^2) worst case; many strips balance well unsorted */
+    largest_strips_first(c->runpar, c->npar0, c->run0);
+    largest_strips_first(c->runpar + c->npar0, c->nruns - c->npar0, c->run0);
+  }
+  c->builds++;
+}
+
+/* build_strips on every thread of the team (n >= PARALLEL_BUILD_MIN_N, 2..MAX_BUILD_THREADS
+ * threads), the same result: the sorted order is the unique (strip, x, index) order, whichever
+ * sort made it. Each thread makes the keys of a contiguous share of the previous order; one
+ * thread joins their bounds; while the fine cells fit (as in sort_keys), each thread counts its
+ * share's cells, one thread turns the counts into each share's first slot in each cell (shares
+ * in order, so the scatter is stable as the serial counting sort), each thread scatters its
+ * share, then sorts the cells holding about 1 / nt of the keys and fills their sorted positions;
+ * otherwise one thread runs sort_keys and the fill is shared. The strips are listed by one
+ * thread. Six barriers instead of one. */
+#ifdef _OPENMP
+static void build_strips_parallel(cno_ctx* c, const double* q, int want_near, int count_rows) {
+  const long long n = c->n;
+  const int nt = omp_get_num_threads(), t = omp_get_thread_num();
+  const long long lo = n * t / nt, hi = n * (t + 1) / nt;
+  long long p;
+  {
+    struct build_share me;  /* an empty share joins as nothing */
+    me.r0 = LLONG_MAX; me.r1 = LLONG_MIN; me.x0 = INFINITY; me.x1 = -INFINITY; me.finite = 1;
+    for (p = lo; p < hi; ++p) {
+      strip_key* k = c->key + p;
+      const double x = q[3 * k->i];
+      k->r = strip_of(q[3 * k->i + 1], c->strip);
+      k->x = x == x ? x : INFINITY;  /* NaN sorts last (a diverging step) */
+      c->F[2 * p] = 0.0; c->F[2 * p + 1] = 0.0; c->near[p] = INFINITY;
+      me.r0 = k->r < me.r0 ? k->r : me.r0; me.r1 = k->r > me.r1 ? k->r : me.r1;
+      me.x0 = k->x < me.x0 ? k->x : me.x0; me.x1 = k->x > me.x1 ? k->x : me.x1;
+      me.finite &= k->x - k->x == 0.0;
+    }
+    c->share[t] = me;
+  }
+#pragma omp barrier
+#pragma omp single
+  {
+    long long r0 = LLONG_MAX, r1 = LLONG_MIN;
+    double x0 = INFINITY, x1 = -INFINITY;
+    int finite = 1, s;
+    if (count_rows) count_pairs(c);  /* the previous evaluation's rows, before they change */
+    c->want_near = want_near;
+    if (want_near) {  /* the collision list is that of the last near2 evaluation */
+      for (s = 0; s < c->ntb; ++s) c->tb[s].used_col = 0;
+    }
+    for (s = 0; s < nt; ++s) {
+      const struct build_share* sh = c->share + s;
+      r0 = sh->r0 < r0 ? sh->r0 : r0; r1 = sh->r1 > r1 ? sh->r1 : r1;
+      x0 = sh->x0 < x0 ? sh->x0 : x0; x1 = sh->x1 > x1 ? sh->x1 : x1;
+      finite &= sh->finite;
+    }
+    c->bpath = 0;
+    if (finite && r1 - r0 >= 0 && r1 - r0 < c->nslots) {  /* also catches an overflow */
+      const double w = c->cell / 8.0;
+      const double cols = floor((x1 - x0) / w) + 1.0;
+      if (cols * (double) (r1 - r0 + 1) <= (double) c->nslots) {
+        c->bpath = 1;
+        c->b_r0 = r0; c->b_x0 = x0; c->b_w = w;
+        c->b_nc = (long long) cols; c->b_ns = c->b_nc * (r1 - r0 + 1);
+      }
+    }
+    if (!c->bpath) sort_keys(c);  /* strips or qsort: one thread, as build_strips */
+  }
+  if (c->bpath) {
+    const long long nc = c->b_nc, ns = c->b_ns, r0 = c->b_r0;
+    const double x0 = c->b_x0, w = c->b_w;
+    long long* h = c->hist + (long long) t * (c->nslots + 1);
+    long long g;
+    for (g = 0; g < ns; ++g) h[g] = 0;
+    for (p = lo; p < hi; ++p) {
+      long long col = (long long) floor((c->key[p].x - x0) / w);
+      col = col < 0 ? 0 : col >= nc ? nc - 1 : col;  /* monotone in x: the order holds */
+      c->cellof[p] = (c->key[p].r - r0) * nc + col;
+      h[c->cellof[p]]++;
+    }
+#pragma omp barrier
+#pragma omp single
+    {
+      /* slot[g]: cell g's first entry; each share's counts become its first entry in g */
+      long long run = 0, e = 1;
+      int s;
+      c->gsplit[0] = 0;
+      for (g = 0; g < ns; ++g) {
+        c->slot[g] = run;
+        while (e < nt && run >= n * e / nt) c->gsplit[e++] = g;
+        for (s = 0; s < nt; ++s) {
+          long long* hs = c->hist + (long long) s * (c->nslots + 1);
+          const long long v = hs[g];
+          hs[g] = run; run += v;
+        }
+      }
+      while (e <= nt) c->gsplit[e++] = ns;
+      c->slot[ns] = n;
+    }
+    for (p = lo; p < hi; ++p) c->keytmp[h[c->cellof[p]]++] = c->key[p];
+#pragma omp barrier
+    {
+      strip_key* key = c->keytmp;
+      const long long g0 = c->gsplit[t], g1 = c->gsplit[t + 1];
+      for (g = g0; g < g1; ++g) {
+        const long long a = c->slot[g], b = c->slot[g + 1];
+        if (b - a > 1) sort_strip(key + a, b - a);
+      }
+      for (p = c->slot[g0]; p < c->slot[g1]; ++p) {
+        const int i = key[p].i;
+        c->sx[p] = q[3 * i]; c->sy[p] = q[3 * i + 1]; c->sj[p] = i; c->pos[i] = (int) p;
+      }
+    }
+  } else {
+    for (p = lo; p < hi; ++p) {
+      const int i = c->key[p].i;
+      c->sx[p] = q[3 * i]; c->sy[p] = q[3 * i + 1]; c->sj[p] = i; c->pos[i] = (int) p;
+    }
+  }
+#pragma omp barrier
+#pragma omp single
+  {
+    if (c->bpath) { strip_key* k = c->key; c->key = c->keytmp; c->keytmp = k; }
+    list_strips(c);
+  }
+}
+#endif
 
 /* A chunk of pairs: d and the kernel's outputs (see PAD), with the neighbours' indices. */
 typedef struct {
@@ -1041,6 +1191,12 @@ static void evaluate(cno_ctx* c, const double* q, const double* ref, const doubl
                      const double* ks, double* qs, int count_rows) {
   /* No early return on an error: every thread passes every barrier (a thread that left while
    * another still works would deadlock it); the phases skip their work once err is set. */
+#ifdef _OPENMP
+  if (c->n >= PARALLEL_BUILD_MIN_N && c->share && omp_get_num_threads() > 1
+      && omp_get_num_threads() <= MAX_BUILD_THREADS)
+    build_strips_parallel(c, q, near2 != 0, count_rows);
+  else
+#endif
   build_strips(c, q, near2 != 0, count_rows);
   over_strips(c, 0, q, par);
   phase_robots_a(c, q, ref, par, so, rot, out, Pd, near2);

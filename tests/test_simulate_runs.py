@@ -474,3 +474,48 @@ def test_default_thread_count_is_two_for_large_swarms_unless_the_other_core_is_b
     monkeypatch.undo()
     running = engine.runnable_processes()   # this process is running: at least 1 on Linux
     assert running is None or running >= 1
+
+
+def test_the_loop_collects_young_cyclic_garbage_and_restores_the_collector():
+    """The RK4 loop runs without the cyclic collector's full passes (engine.
+    _young_collections_only) but still frees cyclic garbage made during the run (here by the
+    reference callable, 3 cycles a step over 1000 steps: at most GC_YOUNG_OBJECTS of them alive
+    at once, not all 3000), and leaves the collector enabled or disabled as it found it."""
+    import gc
+    import weakref
+
+    from cno_analysis.simulate import engine
+
+    alive = []
+
+    class Node:
+        pass
+
+    def reference(t):
+        a, b = Node(), Node()
+        a.other, b.other = b, a           # a reference cycle, garbage once returned
+        alive.append(weakref.ref(a))
+        return np.zeros(2), np.zeros(2)
+
+    p = DEFAULT.replace(formation={"n_robots": 3}, scenario={"duration": 10.0, "dt": 0.01})
+    peak = 0
+    original = engine.young_collection
+
+    def watched():
+        nonlocal peak
+        peak = max(peak, sum(r() is not None for r in alive))
+        original()
+
+    for enabled in (True, False):
+        alive.clear()
+        peak = 0
+        (gc.enable if enabled else gc.disable)()
+        try:
+            engine.young_collection = watched
+            r = simulate(p, reference=reference)
+            assert gc.isenabled() == enabled
+        finally:
+            engine.young_collection = original
+            gc.enable()
+        assert r.status == "ok" and len(alive) >= 3000
+        assert 0 < peak <= engine.GC_YOUNG_OBJECTS + 10

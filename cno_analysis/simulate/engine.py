@@ -11,6 +11,8 @@ right-hand side, with its neighbour search, is one of the backends of
 from __future__ import annotations
 
 import array
+import contextlib
+import gc
 import math
 import os
 import time
@@ -230,6 +232,37 @@ def _redraw_overlaps(q: np.ndarray, gap: float, region, rng: np.random.Generator
                          f"(packing fraction {packing:.3g}; enlarge the region)")
 
 
+#: Objects the young generations of Python's cyclic collector may hold during the loop before it
+#: runs them (see :func:`_young_collections_only`); gc's own first threshold.
+GC_YOUNG_OBJECTS = 700
+
+
+@contextlib.contextmanager
+def _young_collections_only():
+    """A run without the cyclic collector's full passes: automatic collection off, and
+    :func:`young_collection` (after every step, and here at the end) runs the two young
+    generations instead. A full pass visits every object of the interpreter (45 000 after the
+    imports: 16-22 ms, against 0.5 s for a whole fig5 run at N = 1e4) and a run makes no
+    reference cycles, so a full pass inside it finds nothing to free: it is deferred to after
+    the run, not avoided (``timeit`` disables the collector for the same reason). Cyclic
+    garbage a reference callable might make is still collected while young. The collector's
+    state is restored."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        young_collection()
+        if enabled:
+            gc.enable()
+
+
+def young_collection() -> None:
+    """Collect generations 0 and 1 once generation 0 holds :data:`GC_YOUNG_OBJECTS`."""
+    if gc.get_count()[0] > GC_YOUNG_OBJECTS:
+        gc.collect(1)
+
+
 def _pack(ref: Callable, t: float) -> np.ndarray:
     p, v = ref(t)
     return np.concatenate([p, v])
@@ -402,6 +435,13 @@ def simulate(params: Params, *,
     >>> lines[-1]                                    # doctest: +ELLIPSIS
     'simulate [##############################] 100.0% (10/10 steps) ...done'
     """
+    with _young_collections_only():
+        return _simulate(params, reference=reference, progress=progress, backend=backend,
+                         integrator=integrator, record_every=record_every, threads=threads)
+
+
+def _simulate(params, *, reference, progress, backend, integrator, record_every, threads):
+    """:func:`simulate`'s run, under :func:`_young_collections_only`."""
     params = require_params(params)
     progress = from_legacy_flag(progress, "simulate")
     if backend not in BACKENDS:
@@ -507,6 +547,7 @@ def simulate(params: Params, *,
                 q = q1
                 k_done = k + 1
                 bar.update(k_done)
+                young_collection()
     t_stepping = time.perf_counter() - wall0 - t_setup
     t_end = k_done * dt
     near2_final = None

@@ -135,8 +135,17 @@ _EARLY = textwrap.dedent("""
 def test_ctrl_c_before_the_cli_handler_is_one_line_and_exit_130(where, tmp_path):
     script = tmp_path / "early.py"
     script.write_text(_EARLY)
-    r = subprocess.run([sys.executable, str(script), where], capture_output=True, text=True,
-                       timeout=120)
+    # A shell starts a background job (`pytest ... &`) with SIGINT ignored, and an ignored
+    # signal stays ignored across exec: the child would never see its Ctrl-C (before the CLI
+    # installs its handler, which replaces the disposition). A user's Ctrl-C presupposes it is
+    # not ignored, so the child starts with the default: a Python handler in this process
+    # becomes SIG_DFL in the exec'd child.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        r = subprocess.run([sys.executable, str(script), where], capture_output=True, text=True,
+                           timeout=120)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert r.returncode == 130, (r.returncode, r.stderr)
     assert r.stderr.splitlines() == [LINE], r.stderr
     assert r.stdout == ""

@@ -308,3 +308,22 @@ def test_journal_keeps_non_finite_numbers_and_reads_the_earlier_spelling(tmp_pat
     store_mod.write_parquet(tmp_path / store_mod.RESULTS, list(got.values()), {})
     back = {r["point_key"]: r for r in store_mod.read_rows_file(tmp_path / store_mod.RESULTS)}
     assert back["a"]["pair.spacing"] == math.inf and back["c"]["verdict"] is None
+
+
+def test_the_code_version_covers_the_simulators_c_driver(monkeypatch):
+    """A sweep's rows are reused by --resume only under the same code_version: it must change
+    when the C the compiled simulator is built from changes, not only the Python."""
+    from pathlib import Path
+
+    from cno_analysis.sweep import points
+
+    compute = points.code_version.__wrapped__   # the uncached function
+    base = compute()
+    real = Path.read_bytes
+
+    def edited(self):
+        data = real(self)
+        return data + b"/* edited */" if self.name == "driver.c" else data
+
+    monkeypatch.setattr(Path, "read_bytes", edited)
+    assert compute() != base

@@ -34,7 +34,8 @@ class Point:
 
 @functools.cache
 def code_version() -> str:
-    """Package version and a hash of every Python source file of ``cno_analysis``.
+    """Package version and a hash of every source file of ``cno_analysis`` (Python, and the C
+    of the simulator's driver, which the compiled kernels are built from).
 
     Any change to the code that computes a row changes this, so ``--resume`` never reuses a row
     computed by other code (a worker whose version differs is refused, see ``runner``).
@@ -47,7 +48,7 @@ def code_version() -> str:
         ver = "unknown"
     root = Path(__file__).resolve().parent.parent
     h = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
+    for path in sorted([*root.rglob("*.py"), *root.rglob("*.c")]):
         if path.relative_to(root).as_posix() == "sweep/figures.py":
             continue   # draws rows, never computes them
         h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")

@@ -32,6 +32,10 @@ def random_state(n, side, seed):
                             rng.uniform(-math.pi, math.pi, n)])
 
 
+#: The reference at t, t + dt/2 and t + dt (P_r, P_r_dot) of the whole-step tests: moving at 0.2.
+MOVING_REF3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
+
+
 def no_obstacle(n):
     return np.zeros(n), np.ascontiguousarray(np.column_stack([np.ones(n), np.zeros(n)]))
 
@@ -401,7 +405,7 @@ def test_rk4_step_with_the_four_lane_stage_kernel_agrees_with_the_scalar_one():
     so, rot = no_obstacle(n)
     so[::7] = 1.0
     rot[::7] = [np.cos(0.3), np.sin(0.3)]
-    ref3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
+    ref3 = MOVING_REF3
     got = []
     try:
         for four in (False, True):
@@ -423,7 +427,7 @@ def test_rk4_step_is_bitwise_the_same_for_any_thread_count_cell_and_memory_budge
     n = 301
     q = random_state(n, 6.0, seed=10)
     so, rot = no_obstacle(n)
-    ref3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
+    ref3 = MOVING_REF3
     got = []
     # budget 0: no row stores its J; 6000 bytes: the first rows of each thread do, later ones
     # (and a row that does not fit) evaluate J again
@@ -456,7 +460,7 @@ def test_streamed_jacobian_stores_change_no_bit_of_successive_rk4_steps(monkeypa
     n = 401
     q0 = random_state(n, 6.0, seed=21)
     so, rot = no_obstacle(n)
-    ref3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
+    ref3 = MOVING_REF3
     runs = []
     previous = lib.set_stream_j(-1)
     try:
@@ -501,7 +505,7 @@ def test_the_parallel_neighbour_build_gives_the_serial_one_bit_for_bit(layout):
         q = random_state(n, 25.0, seed=33)
         q[17, 0] = np.nan
     so, rot = no_obstacle(n)
-    ref3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
+    ref3 = MOVING_REF3
     got = []
     for threads in (1, 2, 3):
         be = CompiledBackend(make_par(DEFAULT), n, threads=threads, collide=0.1)
@@ -524,7 +528,7 @@ def test_fallback_builds_without_libmvec_or_openmp_agree_with_the_default_build(
     n = 300
     q = random_state(n, 6.0, seed=12)
     so, rot = no_obstacle(n)
-    ref3 = np.array([[0.1, 0.0, 0.2, 0.0], [0.2, 0.0, 0.2, 0.0], [0.3, 0.0, 0.2, 0.0]])
+    ref3 = MOVING_REF3
     want = CompiledBackend(make_par(p), n, threads=2).rk4(q, 0.01, ref3, so, rot)[0].copy()
     scalar = compiled.generate_source().replace("#define CNO_PAIR_V2 1", "#define CNO_PAIR_V2 0")
     for flags in (compiled.CFLAGS + compiled.OPENMP, compiled.CFLAGS):

@@ -452,6 +452,37 @@ static void counting_sort(cno_ctx* c, const long long* slot_of, long long ns) {
   c->key = c->keytmp; c->keytmp = key;
 }
 
+/* The fine cells of the counting sort: strips x columns of width cell / 8 over the keys' bounds
+ * (strips r0..r1, x in [x0, x1], all x finite); 0 when they span more than nslots cells, else
+ * 1 with the grid in c->b_r0, b_x0, b_w, b_nc (columns) and b_ns (cells). */
+static int fine_cells(cno_ctx* c, long long r0, long long r1, double x0, double x1, int finite) {
+  const double w = c->cell / 8.0;
+  double cols;
+  if (!(finite && r1 - r0 >= 0 && r1 - r0 < c->nslots)) return 0;  /* also an overflow */
+  cols = floor((x1 - x0) / w) + 1.0;
+  if (!(cols * (double) (r1 - r0 + 1) <= (double) c->nslots)) return 0;
+  c->b_r0 = r0; c->b_x0 = x0; c->b_w = w;
+  c->b_nc = (long long) cols; c->b_ns = c->b_nc * (r1 - r0 + 1);
+  return 1;
+}
+
+/* A key's fine cell (fine_cells' grid), row-major by strip: monotone in (strip, x). */
+static inline long long cell_of(const cno_ctx* c, const strip_key* k) {
+  long long col = (long long) floor((k->x - c->b_x0) / c->b_w);
+  col = col < 0 ? 0 : col >= c->b_nc ? c->b_nc - 1 : col;  /* monotone in x: the order holds */
+  return (k->r - c->b_r0) * c->b_nc + col;
+}
+
+/* The sorted entries [p0, p1) of key: positions, robot and its entry. */
+static void fill_sorted(cno_ctx* c, const double* q, const strip_key* key, long long p0,
+                        long long p1) {
+  long long p;
+  for (p = p0; p < p1; ++p) {
+    const int i = key[p].i;
+    c->sx[p] = q[3 * i]; c->sy[p] = q[3 * i + 1]; c->sj[p] = i; c->pos[i] = (int) p;
+  }
+}
+
 /* Sort the keys by (strip, x, index), a strict total order, so the result is the same whatever
  * path sorts them. While the strips and x-columns of width cell / 8 span at most nslots cells,
  * a stable counting sort by cell from the previous order, then an insertion sort inside each
@@ -475,24 +506,16 @@ static void sort_keys(cno_ctx* c) {
     qsort(key, (size_t) n, sizeof(strip_key), key_cmp);
     return;
   }
-  {
-    const double w = c->cell / 8.0;
-    const double cols = finite ? floor((x1 - x0) / w) + 1.0 : INFINITY;
-    if (cols * (double) (r1 - r0 + 1) <= (double) c->nslots) {
-      const long long nc = (long long) cols, ns = nc * (r1 - r0 + 1);
-      for (p = 0; p < n; ++p) {
-        long long col = (long long) floor((key[p].x - x0) / w);
-        col = col < 0 ? 0 : col >= nc ? nc - 1 : col;  /* monotone in x: the order holds */
-        c->cellof[p] = (key[p].r - r0) * nc + col;
-      }
-      counting_sort(c, c->cellof, ns);
-      key = c->key;
-      for (g = 0; g < ns; ++g) {  /* slot[g] is now the end of cell g */
-        const long long lo = g ? c->slot[g - 1] : 0, hi = c->slot[g];
-        if (hi - lo > 1) sort_strip(key + lo, hi - lo);
-      }
-      return;
+  if (fine_cells(c, r0, r1, x0, x1, finite)) {
+    const long long ns = c->b_ns;
+    for (p = 0; p < n; ++p) c->cellof[p] = cell_of(c, key + p);
+    counting_sort(c, c->cellof, ns);
+    key = c->key;
+    for (g = 0; g < ns; ++g) {  /* slot[g] is now the end of cell g */
+      const long long lo = g ? c->slot[g - 1] : 0, hi = c->slot[g];
+      if (hi - lo > 1) sort_strip(key + lo, hi - lo);
     }
+    return;
   }
   for (p = 0; p < n; ++p) c->cellof[p] = key[p].r - r0;
   counting_sort(c, c->cellof, r1 - r0 + 1);
@@ -545,10 +568,7 @@ static void build_strips(cno_ctx* c, const double* q, int want_near, int count_r
       c->F[2 * p] = 0.0; c->F[2 * p + 1] = 0.0; c->near[p] = INFINITY;
     }
     sort_keys(c);
-    for (p = 0; p < n; ++p) {
-      const int i = c->key[p].i;
-      c->sx[p] = q[3 * i]; c->sy[p] = q[3 * i + 1]; c->sj[p] = i; c->pos[i] = (int) p;
-    }
+    fill_sorted(c, q, c->key, 0, n);
     list_strips(c);
   }
 }
@@ -631,28 +651,16 @@ static void build_strips_parallel(cno_ctx* c, const double* q, int want_near, in
       x0 = sh->x0 < x0 ? sh->x0 : x0; x1 = sh->x1 > x1 ? sh->x1 : x1;
       finite &= sh->finite;
     }
-    c->bpath = 0;
-    if (finite && r1 - r0 >= 0 && r1 - r0 < c->nslots) {  /* also catches an overflow */
-      const double w = c->cell / 8.0;
-      const double cols = floor((x1 - x0) / w) + 1.0;
-      if (cols * (double) (r1 - r0 + 1) <= (double) c->nslots) {
-        c->bpath = 1;
-        c->b_r0 = r0; c->b_x0 = x0; c->b_w = w;
-        c->b_nc = (long long) cols; c->b_ns = c->b_nc * (r1 - r0 + 1);
-      }
-    }
+    c->bpath = fine_cells(c, r0, r1, x0, x1, finite);
     if (!c->bpath) sort_keys(c);  /* strips or qsort: one thread, as build_strips */
   }
   if (c->bpath) {
-    const long long nc = c->b_nc, ns = c->b_ns, r0 = c->b_r0;
-    const double x0 = c->b_x0, w = c->b_w;
+    const long long ns = c->b_ns;
     long long* h = c->hist + (long long) t * (c->nslots + 1);
     long long g;
     for (g = 0; g < ns; ++g) h[g] = 0;
     for (p = lo; p < hi; ++p) {
-      long long col = (long long) floor((c->key[p].x - x0) / w);
-      col = col < 0 ? 0 : col >= nc ? nc - 1 : col;  /* monotone in x: the order holds */
-      c->cellof[p] = (c->key[p].r - r0) * nc + col;
+      c->cellof[p] = cell_of(c, c->key + p);
       h[c->cellof[p]]++;
     }
 #pragma omp barrier
@@ -683,16 +691,10 @@ static void build_strips_parallel(cno_ctx* c, const double* q, int want_near, in
         const long long a = c->slot[g], b = c->slot[g + 1];
         if (b - a > 1) sort_strip(key + a, b - a);
       }
-      for (p = c->slot[g0]; p < c->slot[g1]; ++p) {
-        const int i = key[p].i;
-        c->sx[p] = q[3 * i]; c->sy[p] = q[3 * i + 1]; c->sj[p] = i; c->pos[i] = (int) p;
-      }
+      fill_sorted(c, q, key, c->slot[g0], c->slot[g1]);
     }
   } else {
-    for (p = lo; p < hi; ++p) {
-      const int i = c->key[p].i;
-      c->sx[p] = q[3 * i]; c->sy[p] = q[3 * i + 1]; c->sj[p] = i; c->pos[i] = (int) p;
-    }
+    fill_sorted(c, q, c->key, lo, hi);
   }
 #pragma omp barrier
 #pragma omp single

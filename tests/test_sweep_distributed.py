@@ -6,6 +6,7 @@ LocalCluster's, and one worker killed mid-sweep (CONTRACT.md s. 5, issue 14 item
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import socket
@@ -20,7 +21,9 @@ import pytest
 from cno_analysis.cli import main
 from cno_analysis.sweep import generate_points, loads
 from cno_analysis.sweep import store as store_mod
+from cno_analysis.sweep.points import point_params_dict
 from cno_analysis.sweep.runner import run_sweep
+from cno_analysis.sweep.task import evaluate_batch
 
 pytestmark = pytest.mark.slow
 
@@ -32,14 +35,19 @@ analyses = ["pair", "theorem1"]
 "potential.l_r" = { values = [0.05, 0.3] }
 """
 
-#: 60 cheap points (about 50 ms each) in 8 tasks: the first rows arrive while most tasks are
-#: still queued or in flight, which is when a worker is killed.
+#: 12 points whose formation analysis takes 0.2-1.7 s each (a search from many starts, ten
+#: robots): not a fast analysis, so each point is its own task and a worker with one thread
+#: holds one at a time. When the first row is stored, the worker to be killed is computing a
+#: point and most points are still queued, however fast the machine; cheap analyses
+#: (pair, theorem1: about 1 ms a point on a warm worker) let the whole sweep end within the
+#: killer's polling interval.
 KILL_SPEC = """
 [sweep]
-analyses = ["pair", "theorem1"]
+analyses = ["pair", "formation"]
 [axes]
-"potential.c_r" = { log_range = [0.5, 4.0, 6] }
-"potential.l_r" = { range = [0.05, 0.5, 10] }
+"potential.c_r" = { log_range = [0.5, 4.0, 4] }
+"potential.l_r" = { values = [0.05, 0.3, 2.0] }
+"formation.n_robots" = { values = [10] }
 """
 
 
@@ -99,6 +107,13 @@ def _comparable(row):
     return {k: v for k, v in row.items() if not (k == "seconds" or k.startswith("seconds."))}
 
 
+def _filled(row):
+    """:func:`_comparable` with the columns a row lacks (None in results.parquet, whose schema
+    is the union of the rows') left out, and NaN equal to NaN."""
+    return {k: ("nan" if isinstance(v, float) and math.isnan(v) else v)
+            for k, v in _comparable(row).items() if v is not None}
+
+
 def test_scheduler_run_equals_the_local_cluster_run(deployment, tmp_path, capsys):
     address, _ = deployment
     spec = tmp_path / "s.toml"
@@ -112,7 +127,7 @@ def test_scheduler_run_equals_the_local_cluster_run(deployment, tmp_path, capsys
     run_sweep(loads(SPEC), local, workers=2)
     assert json.loads((local / "summary.json").read_text())["scheduler"] == "local"
     # same code, same points: every column but the timings equal, bit for bit
-    assert [_comparable(r) for r in _rows(remote)] == [_comparable(r) for r in _rows(local)]
+    assert [_filled(r) for r in _rows(remote)] == [_filled(r) for r in _rows(local)]
 
 
 def test_killing_a_worker_mid_sweep_loses_no_point(deployment, tmp_path):
@@ -131,7 +146,7 @@ def test_killing_a_worker_mid_sweep_loses_no_point(deployment, tmp_path):
                 lines = journal.read_text().count("\n") if journal.exists() else 0
             except OSError:
                 lines = 0
-            if lines >= 1:   # rows are arriving: tasks are in flight on both workers
+            if lines >= 1:   # the first row: each worker holds a point
                 os.killpg(workers[0].pid, signal.SIGKILL)
                 stored_at_kill.append(len(store_mod.read_rows(out)))
                 killed.set()
@@ -143,12 +158,17 @@ def test_killing_a_worker_mid_sweep_loses_no_point(deployment, tmp_path):
     result = run_sweep(spec, out, scheduler=address, workers=2)
     killer.join(5)
     assert killed.is_set(), "the sweep ended before a worker could be killed"
-    assert stored_at_kill[0] < len(points) // 2, "the kill came too late to test anything"
+    assert stored_at_kill[0] < len(points) // 2, (
+        f"the kill came too late to test anything: {stored_at_kill[0]} rows stored")
     assert workers[0].wait(10) is not None
     rows = _rows(out)
     assert sorted(r["point_index"] for r in rows) == list(range(len(points)))
     assert sorted(r["point_key"] for r in rows) == sorted(p.key for p in points)
     assert result.summary["done"] == result.summary["points"] == len(points)
-    # the killed worker's tasks were rerun on the other one, not given up
-    assert not any("died" in (r["error"] or "") for r in rows)
-    assert all(r["verdict"] in ("pass", "fail") for r in rows)
+    # the killed worker's tasks were rerun on the other one, not given up: each row is the one
+    # an undisturbed evaluation of its point gives (an inconclusive formation search included)
+    assert not any(r["error"] for r in rows)
+    undisturbed = evaluate_batch([(p.index, p.key, point_params_dict(spec.base, p.values))
+                                  for p in points], spec.analyses, spec.timeout)
+    by_index = {r["point_index"]: _filled(r) for r in rows}
+    assert [by_index[r["point_index"]] for r in undisturbed] == [_filled(r) for r in undisturbed]

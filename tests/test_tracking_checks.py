@@ -54,11 +54,24 @@ def test_run_check_includes_tracking():
     assert names.count("tracking") == 1
 
 
-@pytest.mark.parametrize("update", [{"sample_period": 0.05}, {"v_max": 2.0}])
-def test_no_certificate_claimed_outside_its_scope(update):
+@pytest.mark.parametrize("update", [{"sample_period": 0.05}, {"v_max": 2.0}, {"w_max": 3.0}])
+def test_no_certificate_claimed_outside_its_scope(update, default_section):
     a = analyse_tracking(DEFAULT.replace(tracking=update), simulate=False)
     assert a.d is None and a.delta is None
     assert a.applicable
+    # no key of the section reads as a certificate of this loop: the unsaturated, continuous
+    # law's proof (a saturated loop exceeds its d) is kept under a labelled key only
+    data = a.to_dict()
+    assert data["certificate"]["status"] == INCONCLUSIVE
+    assert data["certificate"]["d"] is None and data["certificate"]["delta"] is None
+    assert "assuming_unsaturated_continuous" in data["certificate"]["message"]
+    assert data["assuming_no_pass_through"] is None
+    assert data["formation_small_gain"] is None
+    unsat = data["assuming_unsaturated_continuous"]
+    assert unsat["status"] == PASS and unsat["d"] == default_section.data["d"]
+    assert all(reason in unsat["assumption"] for reason in a.applicable)
+    assert default_section.data["assuming_unsaturated_continuous"] is None
+    json.dumps(data)
 
 
 def test_sampled_linear_check_flags_an_unstable_period():

@@ -292,6 +292,11 @@ def lmi_bounds(tracking, W: float) -> dict:
             "A_eigenvalues": [[float(e.real), float(e.imag)] for e in np.linalg.eigvals(A)]}
 
 
+#: The label of ``assuming_unsaturated_continuous`` (the reasons follow it).
+UNSATURATED_CONTINUOUS_ASSUMPTION = ("proved for the unsaturated law (eq. 4) under continuous "
+                                     "control, which this parameter set does not have: ")
+
+
 @dataclass
 class TrackingAnalysis:
     """Everything the tracking section reports."""
@@ -314,6 +319,18 @@ class TrackingAnalysis:
         cert = self.certificate
         sim = self.worst.limsup_rho if self.worst is not None else None
         cert_dict = cert.to_dict() if cert is not None else None
+        unsaturated = None
+        if self.applicable and cert_dict is not None:
+            # the proof is of the unsaturated, continuous law (eq. 4), not of this loop: it is
+            # kept under a labelled key, and ``certificate`` says nothing is certified
+            reasons = "; ".join(self.applicable)
+            unsaturated = {"assumption": UNSATURATED_CONTINUOUS_ASSUMPTION + reasons,
+                           **cert_dict}
+            cert_dict = {"status": INCONCLUSIVE, "d": None, "delta": None, "kind": cert.kind,
+                         "method": cert.method, "W": self.analytic["W"],
+                         "message": f"no certificate for this loop: {reasons} (the proof for "
+                                    f"the unsaturated, continuous law is under "
+                                    f"assuming_unsaturated_continuous)"}
         return {
             "d": self.d, "delta": self.delta, "method": self.method,
             "feedforward": self.analytic["feedforward"],
@@ -322,7 +339,8 @@ class TrackingAnalysis:
             "sos": cert_dict if cert is not None and cert.kind == "rho_p" else None,
             "assuming_no_pass_through": (dict(cert.assuming_no_pass_through)
                                          if cert is not None and cert.assuming_no_pass_through
-                                         else None),
+                                         and not self.applicable else None),
+            "assuming_unsaturated_continuous": unsaturated,
             "analytic": self.analytic,
             "linearisation": self.linearisation,
             "lmi": self.lmi,
@@ -450,7 +468,8 @@ def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
             notes_sim = ("a simulated witness did not finish (the integrator: "
                          f"{first[-1].strip() if first else type(exc).__name__})")
     timings["simulation"] = time.perf_counter() - t0
-    kappa = (cert.d / W) if (cert.status == PASS and W > 0) else None
+    # the small-gain condition needs this loop's own gain: none under saturation or sampling
+    kappa = (cert.d / W) if (cert.status == PASS and W > 0 and not notes) else None
     sg = coupled.small_gain(params, kappa) if kappa is not None else None
     T = 10.0
     horizon = {"T": T, "W_T": coupled.chirp_speed_bound(T),

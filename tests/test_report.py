@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cno_analysis import params as params_mod
@@ -223,3 +224,30 @@ def test_committed_h_stable_report_regenerates():
 
 def test_reports_index_is_up_to_date():
     assert (ROOT / "reports" / "README.md").read_text() == regenerate.render_index()
+
+
+@pytest.mark.parametrize("tracking", [{"v_max": 2.0}, {"w_max": 3.0}, {"sample_period": 0.05}])
+def test_a_loop_without_a_certificate_gets_no_proved_bound_drawn(tracking):
+    # saturation or sampling: the unsaturated law's certificate is no bound of this loop, so
+    # no Lyapunov level set is drawn as proved, and W/gamma (no pass-through) is never "pass"
+    from types import SimpleNamespace
+
+    from cno_analysis.check import PROVIDERS
+
+    p = params_mod.DEFAULT.replace(tracking=tracking)
+    result = run_check(p, providers=[e for e in PROVIDERS if e[0] == "tracking"])
+    ctx = build._Context(p, result, None)
+    t = np.linspace(0.0, 1.0, 11)
+    state = np.stack([np.column_stack([t, 0 * t, 0 * t])] * 3, axis=1)   # (steps, robots, 3)
+    ctx.cache["scenario_run"] = SimpleNamespace(state=state, desired=state[:, :, :2] + 0.1)
+    assert build._lyapunov_figure(ctx) is None
+    methods = build._section_tracking(ctx).data["methods"]
+    assert all(m["status"] != "pass" for m in methods)
+    # the positive control: the same context with the default loop draws the level sets
+    ctx_default = build._Context(params_mod.DEFAULT, run_check(
+        params_mod.DEFAULT, providers=[e for e in PROVIDERS if e[0] == "tracking"]), None)
+    ctx_default.cache["scenario_run"] = ctx.cache["scenario_run"]
+    assert build._lyapunov_figure(ctx_default) == "lyapunov_levels"
+    default_methods = build._section_tracking(ctx_default).data["methods"]
+    assert [m["status"] == "pass" for m in default_methods] == [True, False, False]
+    assert default_methods[0]["d"] == ctx_default.checks["tracking"]["d"]

@@ -477,24 +477,28 @@ def _section_tracking(ctx: _Context) -> Section:
         s.available = False
         s.reason = "the tracking section of check is not available"
         return s
-    an, lmi, sos = sec.get("analytic") or {}, sec.get("lmi") or {}, sec.get("sos") or {}
+    an, lmi, cert = sec.get("analytic") or {}, sec.get("lmi") or {}, sec.get("certificate") or {}
     worst = sec.get("simulated_worst") or {}
+    ff = sec.get("feedforward") == "exact"
+    # Only the interval-proved certificate of this loop is a bound ("pass", drawn in colour);
+    # W/gamma holds only while no target passes through the robot, the LMI bounds only the
+    # linearisation at rho = 0.
     methods = [
-        {"method": "analytic W/gamma", "d": an.get("exact_feedforward_d")
-         if sec.get("feedforward") == "exact" else None,
-         "delta": an.get("exact_feedforward_delta") if sec.get("feedforward") == "exact"
-         else None, "status": "pass" if sec.get("feedforward") == "exact" else "n/a"},
-        {"method": "LMI (linearised)", "d": lmi.get("d"), "delta": lmi.get("delta"),
-         "status": lmi.get("status")},
-        {"method": "SOS (nonlinear)", "d": sos.get("d"), "delta": sos.get("delta"),
-         "status": sos.get("status")},
+        {"method": f"certificate ({cert.get('kind') or 'none'}, interval proof)",
+         "d": cert.get("d"), "delta": cert.get("delta"), "status": cert.get("status") or "n/a"},
+        {"method": "analytic W/gamma (no pass-through)",
+         "d": an.get("exact_feedforward_d") if ff else None,
+         "delta": an.get("exact_feedforward_delta") if ff else None,
+         "status": "assumes no pass-through" if ff else "n/a"},
+        {"method": "LMI (linearisation)", "d": lmi.get("d"), "delta": lmi.get("delta"),
+         "status": f"linearisation only, {lmi.get('status') or 'n/a'}"},
     ]
     s.figures.append(ctx.figure(
         "tracking_bounds",
         figs.bounds_comparison(methods, simulated_rho=worst.get("limsup_rho"),
                                simulated_dphi=worst.get("limsup_dphi")),
-        "Ultimate bounds d (on rho) and delta (on |dphi|) of (eq. 5) by each method (grey: not "
-        "validated), beside the worst lim sup found by simulation (lines, circles of every "
+        "Ultimate bounds d (on rho) and delta (on |dphi|) of (eq. 5) by each method (in colour: "
+        "the proved bound of this loop; grey: a number that needs an assumption), beside the worst lim sup found by simulation (lines, circles of every "
         "Omega, an adversarial target with |u| <= W)."))
     s.table = [("certified d (method)", f"{_fmt(sec.get('d'))} ({sec.get('method')})"),
                ("certified delta", _fmt(sec.get("delta"))),
@@ -532,8 +536,8 @@ def _lyapunov_figure(ctx: _Context) -> str | None:
 
     fns, _ = _optional("cno_analysis.tracking.checks", "certified_bound")
     run = ctx.cache.get("scenario_run")
-    if fns is None or run is None:
-        return None
+    if fns is None or run is None or (ctx.checks.get("tracking") or {}).get("d") is None:
+        return None   # no certificate of this loop (saturation, sampling): nothing to draw
     bound = fns[0](ctx.params.tracking, ctx.params.reference.max_speed)
     if bound.status != PASS or not bound.W > 0:
         return None

@@ -7,16 +7,22 @@ catastrophic) and from the equilibrium spacing at N = 20 (0.1491, tests/test_for
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from cno_analysis.check import run_check
 from cno_analysis.formation import checks as C
 from cno_analysis.formation import equilibrium as E
+from cno_analysis.formation.search import collapse_curvature
 from cno_analysis import params
 from cno_analysis.params import DEFAULT
 from cno_analysis.status import FAIL, INCONCLUSIVE
+
+from .strategies import potentials
 
 SCALABLE = DEFAULT.replace(potential={"c_a": 1.0, "l_a": 0.2, "c_r": 10.0, "l_r": 0.05})
 
@@ -231,3 +237,32 @@ def test_an_undetermined_sparse_spectrum_leaves_the_stability_unresolved(monkeyp
     sec = formation_section(p)
     assert sec.data["spectrum"] is None and sec.data["stability"] == "unresolved"
     assert {c.name: c.status for c in sec.checks}["formation.equilibrium"] == INCONCLUSIVE
+
+
+@settings(max_examples=20)
+@given(pot=potentials(), n=st.integers(3, 24),
+       s_d=st.sampled_from([math.inf, 0.5, 1.0, 2.0, 4.0]))
+def test_the_lowest_minimum_is_never_above_a_stable_collapse(pot, n, s_d):
+    # All robots stacked on P_r is a rest point by symmetry. Its Hessian (closed form: the pull
+    # I / alpha1 plus the complete graph's Laplacian times u''(0) = 2 (c_a / l_a - c_r / l_r))
+    # has eigenvalues 1 / alpha1 and 1 / alpha1 + 2 N (c_a / l_a - c_r / l_r): a strict
+    # minimum, so the lowest minimum lies at or below its Phi_c = N (N - 1) / 2 (u(0) - u(s_d)).
+    # The search used to stop on its work cap before its pile start (found by an audit: a
+    # lowest minimum of 167.2 against the collapse's -126.75 at N = 20).
+    assume(pot.c_a / pot.l_a > pot.c_r / pot.l_r)
+    p = DEFAULT.replace(potential={"c_a": pot.c_a, "l_a": pot.l_a, "c_r": pot.c_r,
+                                   "l_r": pot.l_r, "sensing_distance": s_d},
+                        formation={"n_robots": n})
+    alpha1 = p.formation.alpha1
+    curvature = 1 / alpha1 + 2 * n * (pot.c_a / pot.l_a - pot.c_r / pot.l_r)
+    assert curvature > 0
+    assert collapse_curvature(n, p.potential, alpha1) == pytest.approx(curvature, rel=1e-12)
+
+    def u(r):
+        return pot.c_r * math.exp(-r * r / pot.l_r) - pot.c_a * math.exp(-r * r / pot.l_a)
+
+    pile = n * (n - 1) / 2 * (u(0.0) - (u(s_d) if math.isfinite(s_d) else 0.0))
+    data = C.formation_section(p).data
+    lowest = data["lowest_minimum"]["phi_continuous"]
+    # solves stop at relative residual 1e-8: Phi_c is then exact to ~1e-16 relative
+    assert lowest <= pile + 1e-9 * max(1.0, abs(pile)), (lowest, pile, data["search_stopped"])

@@ -11,7 +11,9 @@ smallest spacing (safe separation). Starts, in this order (:func:`diverse_starts
    sqrt(l_r) -- a hexagonal patch, a regular polygon (N >= 3), a polygon around one robot and a
    random cloud of that density;
 2. stacked subsets: the robots split into k = 1, 2, 3 piles on a polygon (a pile is a rest
-   point by symmetry; the piles split when that is not stable);
+   point by symmetry; the piles split when that is not stable); the single pile, the collapse,
+   comes before every other structured start (second in the search, after the compact hex
+   patch) when it is a minimum (:func:`collapse_curvature` >= 0), often the lowest one;
 3. seeded random clouds at the scales above;
 4. basin hopping: random kicks of 1/3 of the nearest spacing from the lowest minimum found.
 
@@ -37,8 +39,8 @@ from .closed_forms import ring_spacing
 from .local import LocalMinimum, minimize_phi, reference_spacing
 from .stats import spacing_stats
 
-__all__ = ["SMALL_N", "SMALL_N_STARTS", "length_scales", "diverse_starts", "initial_configurations",
-           "compact_starts",
+__all__ = ["SMALL_N", "SMALL_N_STARTS", "collapse_curvature", "length_scales", "diverse_starts",
+           "initial_configurations", "compact_starts",
            "Minimum", "SearchResult", "search_minima", "search_limits"]
 
 #: Swarms up to this size get the full search and each distinct minimum its spectrum.
@@ -132,6 +134,18 @@ def _cloud(rng, n: int, spacing: float) -> np.ndarray:
     return np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
 
 
+def collapse_curvature(n: int, potential, alpha1: float) -> float:
+    """The smallest curvature of Phi at the collapse (all N robots on P_r, a rest point by
+    symmetry) off its zero modes: its Hessian is I / alpha1 plus the complete graph's Laplacian
+    times u''(0) I, with eigenvalues 1 / alpha1 and 1 / alpha1 + N u''(0) (u''(0) =
+    2 (c_a / l_a - c_r / l_r), from the model). > 0: a strict minimum; < 0: the piles split."""
+    from ..model.numeric import radial
+
+    curv = float(radial(np.zeros(1), potential)[2][0])
+    pull = 1.0 / alpha1 if math.isfinite(alpha1) else 0.0
+    return pull + n * curv if math.isfinite(alpha1) else curv
+
+
 def diverse_starts(n: int, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,
                    seed: int = 0):
     """Yield ``(label, start)``: the structured starts of the module docstring alternating with
@@ -156,7 +170,14 @@ def _structured_starts(n: int, potential, alpha1: float = math.inf, reference=(0
     def jit(a):
         return 1e-3 * a * rng.standard_normal((n, 2))
 
-    # lattices and clouds first at every scale (a swarm starts as a cloud; the rare unsafe
+    # the collapse first when it is a minimum (then often the lowest one, and a cheap solve:
+    # the jittered pile contracts); its own generator, so the starts after it are unchanged
+    collapse_first = n >= 2 and collapse_curvature(n, potential, alpha1) >= 0.0
+    if collapse_first:
+        a = 1e-3 * scales[0]
+        yield (f"1 pile of stacked robots (the collapse, a minimum), jitter {a:.3g}",
+               pr + a * np.random.default_rng(seed + 2).standard_normal((n, 2)))
+    # lattices and clouds at every scale (a swarm starts as a cloud; the rare unsafe
     # minima of the Fig. 5 set at N = 24 are reached from clouds), then the symmetric shapes
     for a in scales:
         yield f"hex lattice, spacing {a:.4g}", pr + _hex_lattice(n, a) + jit(a)
@@ -167,7 +188,7 @@ def _structured_starts(n: int, potential, alpha1: float = math.inf, reference=(0
         if n >= 5:
             yield (f"{n - 1}-gon around one robot, side {a:.4g}",
                    pr + np.vstack([np.zeros((1, 2)), _polygon(n - 1, a)]) + jit(a))
-    for k in (1, 2, 3):
+    for k in ((2, 3) if collapse_first else (1, 2, 3)):
         if k >= n:
             break
         a = scales[0]

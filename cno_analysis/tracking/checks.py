@@ -115,11 +115,19 @@ class TrackingBound:
                 "timings_s": dict(self.timings)}
 
 
+#: Tag of the no-feed-forward builder in the store's inputs (a new tag leaves older proposals).
+NO_FEEDFORWARD_BUILDER = "cosine-lp-12, then sos-4"
+
+
 def _stored_or_new(problem: TrackingProblem):
     """(certificate, proof, timings) for the unit problem: a stored proposal is only a
-    candidate, proved again here; otherwise build (envelope LP or SOS) and prove."""
+    candidate, proved again here; otherwise build (exact feed-forward: the envelope LP; none:
+    the cosine-series LP, then the SOS program) and prove."""
     inputs = {"k": problem.k.hex(), "gamma": problem.gamma.hex(),
               "feedforward": problem.feedforward}
+    if problem.feedforward == "none":
+        # proposals of the SOS-only builder are not reused: the cosine LP is tighter
+        inputs["builder"] = NO_FEEDFORWARD_BUILDER
     data = store.load("tracking", inputs)
     if data is not None:
         try:
@@ -141,12 +149,19 @@ def _stored_or_new(problem: TrackingProblem):
             target = None
         cert, proof, timings = certify_envelope(problem, target=target)
     else:
+        from ..certify.cosine_lp import certify_cosine_lp
         from ..certify.sos import certify_ultimate_bound
 
-        res = certify_ultimate_bound(problem)
-        cert, proof, timings = res.certificate, res.proof, dict(res.timings)
-        if cert is None:
-            timings["message"] = res.message
+        # the cosine-series LP first (tighter, and it reaches small k / gamma); the degree-4
+        # SOS program when its proposal is not proved
+        cert, proof, timings = certify_cosine_lp(problem)
+        timings = {f"cosine_lp.{name}": v for name, v in timings.items()}
+        if proof is None or proof.status != PASS:
+            res = certify_ultimate_bound(problem)
+            cert, proof = res.certificate, res.proof
+            timings.update(res.timings)
+            if cert is None:
+                timings["message"] = res.message
     if cert is not None and proof is not None and proof.status == PASS:
         store.save("tracking", inputs, cert.to_json())
     return cert, proof, timings
@@ -226,8 +241,9 @@ def _method(problem: TrackingProblem) -> str:
         return ("envelope: V = rho / (W f(dphi)), f an even Chebyshev series from a grid LP, "
                 "over the whole heading range (targets passing through the robot included); "
                 "proved in interval arithmetic")
-    return ("sos: V = rho p(dphi), p of degree 4, S-procedure over |u| <= W on the whole "
-            "heading range; proved in interval arithmetic")
+    return ("rho p: V = rho p(dphi), p a cosine series from a grid LP (else of degree 4 from "
+            "an SOS program), over |u| <= W on the whole heading range; proved in interval "
+            "arithmetic")
 
 
 def _ellipsoid(A, B, c):

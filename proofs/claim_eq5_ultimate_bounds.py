@@ -5,8 +5,8 @@ Evidence (proofs/tracking.md s. 2, 6): for exact feed-forward at several gamma (
 the envelope certificate proved in interval arithmetic for every target with |u| <= W,
 targets that pass through the robot included, against the exact worst case (the pass-through
 envelope, an ODE integration with no Lyapunov function) and the pursuit-and-pass-through
-adversary simulated on the full unicycle; without feed-forward the SOS certificate at the
-default gains. delta: a target can always force rho = 0 and pass, after which dphi restarts at
+adversary simulated on the full unicycle; without feed-forward the rho p certificate (the
+cosine-series LP of proofs/tracking.md s. 6a, else the SOS program) at the default gains. delta: a target can always force rho = 0 and pass, after which dphi restarts at
 pi, so no delta < pi holds for W > 0; delta -> 0 only if no target passes through the robot.
 """
 

@@ -43,7 +43,7 @@ def test_tighter_than_the_sos_program(k, g):
     lp = cosine_lp.certify_cosine_lp(unit(k, g))[1]
     so = sos.certify_ultimate_bound(unit(k, g)).proof
     assert lp.status == PASS and so.status == PASS
-    # measured: 0.604 vs 0.677 (k = gamma = 5), 2.635 vs 3.014, 1.171 vs 1.203
+    # measured: 0.604 vs 0.677 (k = gamma = 5), 2.662 vs 3.014, 1.171 vs 1.203
     assert lp.d_unit < so.d_unit
 
 
@@ -52,7 +52,7 @@ def test_small_k_over_gamma_is_proved_and_sound_against_the_adversaries(k, g):
     # the SOS program proves nothing here (its rate search stops at 0.02 gamma; these need
     # ~0.02 gamma and less); the simulated worst case (lines, circles, hold-angle and
     # pass-through adversaries, another integrator) must stay below the proved d (measured:
-    # d = 5.83 and 66.8)
+    # d = 5.80 and 64.6)
     by_sos = sos.certify_ultimate_bound(unit(k, g))
     assert by_sos.proof is None or by_sos.proof.status == INCONCLUSIVE
     cert, proof, _ = cosine_lp.certify_cosine_lp(unit(k, g))

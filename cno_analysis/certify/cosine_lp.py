@@ -40,10 +40,10 @@ __all__ = ["ATTEMPTS", "MARGIN", "DIRECTIONS", "build_cosine_lp", "certify_cosin
 MARGIN = 2e-3
 #: Directions of the input polygon for (C2).
 DIRECTIONS = 16
-#: (degree of the cosine series, grid points on [0, pi]) tried in turn: (12, 400) proves
-#: k / gamma from 0.03 to 100 in ~3 s; degree 20 on 1200 points took 23 s and still failed
-#: at 0.01, so it is not tried.
-ATTEMPTS = ((12, 400),)
+#: (degree of the cosine series, grid points on [0, pi]) tried in turn: (12, 200) proves
+#: k / gamma from 0.05 to 100 in ~1 s, (12, 400) down to 0.03 in ~3 s; degree 20 on 1200
+#: points took 23 s and still failed at 0.01, so it is not tried.
+ATTEMPTS = ((12, 200), (12, 400))
 #: The rate lam / gamma is scanned on [LAM_FLOOR min(1, (k / gamma)^2), 1] in log scale.
 LAM_FLOOR = 1e-4
 _SCAN = 9

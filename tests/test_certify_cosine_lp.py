@@ -88,3 +88,14 @@ def test_check_certifies_a_formerly_inconclusive_set():
     assert sec.data["certificate"]["kind"] == "rho_p"
     assert sec.data["d"] >= sec.data["simulated_worst"]["limsup_rho"]
     assert sec.data["method"].startswith("rho p: V = rho p(dphi), p a cosine series")
+
+
+@pytest.mark.parametrize("k,g", [(1e6, 1.0), (1.0, 1e5)])
+def test_gains_beyond_both_builders_are_inconclusive_not_an_error(k, g):
+    # the LP proposal fails its proof and the SOS program's polynomial fit of the model fails
+    # at these gains (it raised ValueError out of check's tracking section before)
+    from cno_analysis.tracking.checks import certified_bound
+
+    tr = dataclasses.replace(DEFAULT.tracking, k=k, gamma=g, feedforward="none")
+    b = certified_bound(tr, 1.0)
+    assert b.status == INCONCLUSIVE and b.d is None

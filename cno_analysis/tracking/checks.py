@@ -157,7 +157,11 @@ def _stored_or_new(problem: TrackingProblem):
         cert, proof, timings = certify_cosine_lp(problem)
         timings = {f"cosine_lp.{name}": v for name, v in timings.items()}
         if proof is None or proof.status != PASS:
-            res = certify_ultimate_bound(problem)
+            try:
+                res = certify_ultimate_bound(problem)
+            except ValueError as exc:   # gains where the model's polynomial fit fails
+                return None, None, {**timings, "message": f"no certificate could be built: "
+                                                          f"{exc}"}
             cert, proof = res.certificate, res.proof
             timings.update(res.timings)
             if cert is None:

@@ -99,3 +99,4 @@ def test_gains_beyond_both_builders_are_inconclusive_not_an_error(k, g):
     tr = dataclasses.replace(DEFAULT.tracking, k=k, gamma=g, feedforward="none")
     b = certified_bound(tr, 1.0)
     assert b.status == INCONCLUSIVE and b.d is None
+    assert "cosine LP" in b.message and "SOS program" in b.message   # why, for each builder

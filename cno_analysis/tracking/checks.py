@@ -157,15 +157,17 @@ def _stored_or_new(problem: TrackingProblem):
         cert, proof, timings = certify_cosine_lp(problem)
         timings = {f"cosine_lp.{name}": v for name, v in timings.items()}
         if proof is None or proof.status != PASS:
+            lp_why = (f"the cosine LP's proposal: {proof.message}" if proof is not None else
+                      "no feasible cosine LP")
             try:
                 res = certify_ultimate_bound(problem)
             except ValueError as exc:   # gains where the model's polynomial fit fails
-                return None, None, {**timings, "message": f"no certificate could be built: "
-                                                          f"{exc}"}
+                return None, None, {**timings, "message": f"no certificate could be built "
+                                                          f"({lp_why}; the SOS program: {exc})"}
             cert, proof = res.certificate, res.proof
             timings.update(res.timings)
             if cert is None:
-                timings["message"] = res.message
+                timings["message"] = f"{lp_why}; the SOS program: {res.message}"
     if cert is not None and proof is not None and proof.status == PASS:
         store.save("tracking", inputs, cert.to_json())
     return cert, proof, timings
@@ -177,8 +179,9 @@ def _unit_bound(problem: TrackingProblem):
     cert, proof, timings = _stored_or_new(problem)
     timings = dict(timings)
     timings["total"] = time.perf_counter() - t0
+    why = timings.get("message")   # why no certificate was built (the timings are numbers)
     return cert, proof, tuple(sorted((k, v) for k, v in timings.items()
-                                     if isinstance(v, (int, float, bool))))
+                                     if isinstance(v, (int, float, bool)))), why
 
 
 def certified_bound(tracking, W) -> TrackingBound:
@@ -211,15 +214,15 @@ def certified_bound(tracking, W) -> TrackingBound:
     """
     problem = tracking_problem(tracking, W)
     unit = problem.unit()
-    cert, proof, timings = _unit_bound(unit)
+    cert, proof, timings, unbuilt = _unit_bound(unit)
     ff = problem.feedforward == "exact"
     no_pass = ((("d", problem.W / problem.gamma), ("delta", 0.0),
                 ("assumption", "rho(t) > 0 for every t after some time (no target passes "
                                "through the robot): then dphi = dphi(t0) e^{-k t} -> 0")) if ff
                else None)
     if proof is None or proof.status != PASS:
-        why = proof.message if proof is not None else dict(timings).get(
-            "message", "no certificate could be built")
+        why = proof.message if proof is not None else (unbuilt or
+                                                       "no certificate could be built")
         return TrackingBound(INCONCLUSIVE, None, None, getattr(cert, "kind", None),
                              _method(problem), f"no proved bound: {why}", problem.W, cert,
                              proof, no_pass, timings)

@@ -65,16 +65,20 @@ def _grid(n: int) -> np.ndarray:
     return math.pi * (1.0 - np.cos(np.linspace(0.0, math.pi, n))) / 2.0
 
 
-def _solve_lp(B, D, f1, g1, lam: float):
+def _input_rows(B, D) -> np.ndarray:
+    """(C2)'s rows, independent of the rate: (1 + MARGIN) sec(pi / m) (p cos t_j + p' sin t_j)."""
+    t = 2 * math.pi * np.arange(DIRECTIONS) / DIRECTIONS
+    sec = (1.0 + MARGIN) / math.cos(math.pi / DIRECTIONS)
+    return np.vstack([(B * math.cos(tj) + D * math.sin(tj)) * sec for tj in t])
+
+
+def _solve_lp(B, D, A2, f1, g1, lam: float):
     """min z over (a, z) at the unit rate ``lam``; (beta = z / lam, a) or (inf, None)."""
     from scipy.optimize import linprog
 
     m, n = B.shape
     # (C1): -(p f1 + p' g1 + lam p) >= MARGIN p
     C1 = -(B * (f1 + lam + MARGIN)[:, None] + D * g1[:, None])
-    t = 2 * math.pi * np.arange(DIRECTIONS) / DIRECTIONS
-    sec = (1.0 + MARGIN) / math.cos(math.pi / DIRECTIONS)
-    A2 = np.vstack([(B * math.cos(tj) + D * math.sin(tj)) * sec for tj in t])
     zeros = np.zeros((m, 1))
     A_ub = np.vstack([np.hstack([-C1, zeros]),
                       np.hstack([A2, -np.ones((A2.shape[0], 1))]),
@@ -103,12 +107,13 @@ def build_cosine_lp(problem: TrackingProblem, *, degree: int = ATTEMPTS[0][0],
     B = np.cos(np.outer(th, n))
     D = -n * np.sin(np.outer(th, n))
     f1, g1 = _model_rates(problem, th)
+    A2 = _input_rows(B, D)
     r = problem.k / problem.gamma
     memo: dict = {}
 
     def beta(log_lam):
         if log_lam not in memo:
-            memo[log_lam] = _solve_lp(B, D, f1, g1, math.exp(log_lam))
+            memo[log_lam] = _solve_lp(B, D, A2, f1, g1, math.exp(log_lam))
         return memo[log_lam][0]
 
     lo, hi = math.log(LAM_FLOOR * min(1.0, r * r)), 0.0

@@ -142,8 +142,7 @@ def collapse_curvature(n: int, potential, alpha1: float) -> float:
     from ..model.numeric import radial
 
     curv = float(radial(np.zeros(1), potential)[2][0])
-    pull = 1.0 / alpha1 if math.isfinite(alpha1) else 0.0
-    return pull + n * curv if math.isfinite(alpha1) else curv
+    return (1.0 / alpha1 if math.isfinite(alpha1) else 0.0) + n * curv
 
 
 def diverse_starts(n: int, potential, alpha1: float = math.inf, reference=(0.0, 0.0), *,

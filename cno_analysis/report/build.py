@@ -498,7 +498,8 @@ def _section_tracking(ctx: _Context) -> Section:
         figs.bounds_comparison(methods, simulated_rho=worst.get("limsup_rho"),
                                simulated_dphi=worst.get("limsup_dphi")),
         "Ultimate bounds d (on rho) and delta (on |dphi|) of (eq. 5) by each method (in colour: "
-        "the proved bound of this loop; grey: a number that needs an assumption), beside the worst lim sup found by simulation (lines, circles of every "
+        "the proved bound of this loop; grey: a number that needs an assumption), beside the "
+        "worst lim sup found by simulation (lines, circles of every "
         "Omega, an adversarial target with |u| <= W)."))
     s.table = [("certified d (method)", f"{_fmt(sec.get('d'))} ({sec.get('method')})"),
                ("certified delta", _fmt(sec.get("delta"))),

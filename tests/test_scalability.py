@@ -106,12 +106,13 @@ def test_catastrophic_spacing_collapses_scalable_does_not():
 def test_length_scales_too_far_apart_for_a_lattice_give_no_witness_not_an_error():
     """l_a = 1e200 against l_r = 0.1: a lattice witness would need ~1e203 sites. The verdict
     still follows from the theorem (c_r l_r = 1e199 < c_a l_a = 1e200: catastrophic); the
-    witness is absent (it raised ValueError from numpy before) and the truncated potential is
-    undetermined rather than guessed."""
+    witness is absent (it raised ValueError from numpy before). With the cut-off at s_d = 2,
+    far inside u's zero (r_0 ~ 6.8), u is >= 0 and decreasing below s_d: both cut-off
+    potentials are >= 0, H-stable (proved in closed form, no lattice needed)."""
     from cno_analysis.formation import scalability as sc
     pot = PotentialParams(c_a=1.0, l_a=1e200, c_r=1e200, l_r=0.1, sensing_distance=2.0)
     h = sc.h_stability(pot)
     assert h.verdict == "catastrophic" and h.witness is None
-    assert h.with_cutoff == "undetermined"
+    assert (h.with_cutoff, h.controller) == ("scalable", "scalable")
     with pytest.raises(ValueError, match="sites"):
         sc.lattice_sum(pot, 0.5 * math.sqrt(0.1))

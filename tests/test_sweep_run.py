@@ -241,10 +241,12 @@ def test_scalability_verdict_has_check_s_status_and_numbers():
 
 
 def test_a_timed_out_point_ends_its_worker_and_the_sweep_goes_on(client, tmp_path):
-    # check's scalability section takes about 100 s at this point (its spacing curve), so a
-    # 1 s limit times it out; pair still gives its numbers
-    spec = loads('[sweep]\nanalyses = ["pair", "scalability"]\ntimeout = 1.0\n[axes]\n'
-                 '"potential.c_r" = { values = [2.0] }\n"potential.l_r" = { values = [0.3] }\n')
+    # check's scalability section takes 2.4 s at this point here (its spacing curve to
+    # N = 200, stopped by a count of work, so not faster on a faster machine by much), so a
+    # 0.3 s limit times it out; pair still gives its numbers
+    spec = loads('[sweep]\nanalyses = ["pair", "scalability"]\ntimeout = 0.3\n[axes]\n'
+                 '"potential.c_r" = { values = [2.0] }\n"potential.l_r" = { values = [0.3] }\n'
+                 '"formation.n_robots" = { values = [200] }\n')
     before = set(client.scheduler_info()["workers"])
     result = run_sweep(spec, tmp_path / "t", client=client, figures=False)
     (row,) = pq.read_table(tmp_path / "t" / "results.parquet").to_pylist()

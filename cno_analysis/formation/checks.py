@@ -293,16 +293,20 @@ def scalability_section(params: Params, ns: Sequence[int] = CHECK_NS) -> CheckSe
     unsafe = (f"; the first sampled N (of {', '.join(map(str, n_list))}) whose equilibrium is "
               f"below 2 robot_radius = {need:.3g}: N = {unsafe_n} (unsafe minima may exist at "
               f"smaller N)" if unsafe_n else "")
-    if h.h_stable:
+    status, verdict = scl.h_stability_status(h, params.potential.sensing_distance)
+    if status == PASS:
         vacuous = (" (H-stability bounds the energy per robot from below; it does not keep "
                    "robots apart, and here they are too close from the smallest N on: see "
                    "formation.safe_separation)" if unsafe_n == min(n_list) else "")
         checks = [Check("scalability.h_stability", PASS,
-                        f"H-stable ({h.case}): {h.reason}{shrink}{unsafe}{vacuous}")]
-    else:
+                        f"H-stable: {verdict}{shrink}{unsafe}{vacuous}")]
+    elif status == FAIL:
         checks = [Check("scalability.h_stability", FAIL,
-                        f"catastrophic ({h.case}): {h.reason}; the energy per robot is "
-                        f"unbounded below, so spacing collapses as N grows{shrink}{unsafe}")]
+                        f"catastrophic: {verdict}; the energy per robot is unbounded below, so "
+                        f"spacing collapses as N grows{shrink}{unsafe}")]
+    else:
+        checks = [Check("scalability.h_stability", INCONCLUSIVE,
+                        f"undetermined: {verdict}{shrink}{unsafe}")]
     bad = [p for p in curve.points if p.status != eqm.CONVERGED]
     if bad:
         why = "; ".join(f"N = {p.n_robots}: {p.reason}" for p in bad[:3] if p.reason)

@@ -34,6 +34,7 @@ from ..model import numeric as num
 from ..params import PotentialParams, require_section
 from ..progress import Progress, checked
 from . import equilibrium as eqm
+from . import truncated as trc
 from .budget import Budget
 
 __all__ = [
@@ -43,6 +44,7 @@ __all__ = [
     "lattice_sum",
     "HStability",
     "h_stability",
+    "h_stability_status",
     "CurvePoint",
     "SpacingCurve",
     "spacing_curve",
@@ -81,8 +83,11 @@ def _wedge_size(potential, a: float, cutoff: bool) -> tuple[float, float]:
     reach = 10.0 * math.sqrt(max(potential.l_a, potential.l_r))
     if cutoff and math.isfinite(potential.sensing_distance):
         reach = min(reach, potential.sensing_distance)
-    m = math.floor(reach / a)
-    return reach, (m + 1) * (m + 2) / 2
+    m = reach / a   # in floats: an int m of 1e156 overflowed in the division below
+    if not math.isfinite(m):
+        return reach, math.inf
+    m = float(math.floor(m))
+    return reach, (m + 1.0) * (m + 2.0) / 2.0
 
 
 def lattice_sum(potential, a: float, *, cutoff: bool = False) -> float:
@@ -130,8 +135,18 @@ class HStability:
     witness : dict or None
         A configuration family whose energy per robot -> -inf, when catastrophic.
     with_cutoff : str
-        ``"scalable"``, ``"catastrophic"`` or ``"undetermined"`` for u truncated at s_d.
+        ``"scalable"``, ``"catastrophic"`` or ``"undetermined"`` for u truncated at s_d,
+        u 1{r < s_d}.
     with_cutoff_reason : str
+    controller : str
+        The same for the continuous potential (u - u(s_d)) 1{r < s_d} whose negative gradient
+        is the cut-off force of (eq. 6-7): the energy the swarm decreases, so the verdict on
+        scalability for a finite s_d (:mod:`.truncated`).
+    controller_reason : str
+    controller_B : float or None
+        B with E >= -B N for that potential, when proved H-stable.
+    controller_witness : dict or None
+        Its collapsing family, when catastrophic.
     """
 
     h_stable: bool
@@ -145,6 +160,10 @@ class HStability:
     witness: dict | None
     with_cutoff: str
     with_cutoff_reason: str
+    controller: str
+    controller_reason: str
+    controller_B: float | None
+    controller_witness: dict | None
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -175,8 +194,10 @@ def h_stability(potential: PotentialParams) -> HStability:
     The pair energy u of (eq. 6-7) (repulsive sign of eq. 7) is H-stable, E >= -B N for every
     N-robot configuration, iff (l_r < l_a) c_r l_r >= c_a l_a (u positive definite: its
     Fourier transform u_hat >= 0), or (l_r > l_a) c_r >= c_a (u >= 0); otherwise the energy
-    per robot of a collapsing family goes to -inf (the ``witness``). The truncated potential
-    (cut-off at s_d) is classified separately in ``with_cutoff``.
+    per robot of a collapsing family goes to -inf (the ``witness``). With a finite s_d the
+    controller's potential is cut off: ``with_cutoff`` classifies u 1{r < s_d} and
+    ``controller`` the continuous (u - u(s_d)) 1{r < s_d}, the energy the swarm decreases, which
+    decides scalability (:mod:`.truncated`).
 
     Parameters
     ----------
@@ -223,35 +244,37 @@ def h_stability(potential: PotentialParams) -> HStability:
         B = u0 / 2 if p.l_r < p.l_a else 0.0
     else:
         witness = _catastrophic_witness(p, cutoff=False)
-    # Truncation at s_d.
+    # The cut-off at s_d (eq. 6): the truncated u and the continuous u - u(s_d) the
+    # controller's forces derive from (formation/truncated.py).
     s_d = p.sensing_distance
     if not math.isfinite(s_d):
-        cut, cut_reason = (SCALABLE if stable else CATASTROPHIC), "no cut-off (s_d = inf)"
-    elif stable:
-        # u_trunc >= u wherever u <= 0 beyond s_d, so E_trunc >= E >= -B N; and u >= 0 on
-        # [0, s_d) makes u_trunc >= 0 outright.
-        r = np.linspace(s_d, s_d + 10.0 * math.sqrt(max(p.l_a, p.l_r)), 4000)
-        u_tail, _, _ = num.radial(r, p)
-        u_in, _, _ = num.radial(np.linspace(0.0, s_d, 4000), p)
-        if np.all(u_in >= 0):
-            cut, cut_reason = SCALABLE, "u >= 0 below s_d, so the truncated u is >= 0"
-        elif np.all(u_tail <= 0):
-            cut, cut_reason = SCALABLE, ("u <= 0 beyond s_d, so truncation only raises the "
-                                         "energy: still H-stable")
-        else:
-            w = _catastrophic_witness(p, cutoff=True)
-            cut = CATASTROPHIC if w else UNDETERMINED
-            cut_reason = ("truncation removes a repulsive tail; " +
-                          ("a lattice witness shows collapse" if w else
-                           "neither the comparison nor a lattice witness decides"))
+        same = SCALABLE if stable else CATASTROPHIC
+        cut = cont = trc.CutoffClass(same, "no cut-off (s_d = inf): the untruncated verdict",
+                                     0.0, B, None, witness)
     else:
-        w = _catastrophic_witness(p, cutoff=True)
-        cut = CATASTROPHIC if w else UNDETERMINED
-        cut_reason = (f"truncated lattice sum S = {w['lattice_sum']:.6g} < 0 at spacing "
-                      f"{w['lattice_spacing']:.4g}" if w and "lattice_sum" in w else
-                      ("u(0) < 0" if w else "no witness found for the truncated potential"))
+        cut = trc.classify(p, continuous=False)
+        cont = trc.classify(p, continuous=True)
     return HStability(stable, SCALABLE if stable else CATASTROPHIC, case, reason, integral, u0,
-                      fmin, B, witness, cut, cut_reason)
+                      fmin, B, witness, cut.verdict, cut.reason, cont.verdict, cont.reason,
+                      cont.lower_bound_B, cont.witness)
+
+
+def h_stability_status(h: HStability, sensing_distance: float) -> tuple[str, str]:
+    """check's ``scalability.h_stability`` status and the verdict's wording.
+
+    With a finite s_d the controller's potential, (u - u(s_d)) 1{r < s_d} (``h.controller``),
+    decides: ``pass`` when H-stable, ``fail`` when catastrophic, ``inconclusive`` when neither
+    is proved; without a cut-off the untruncated theorem (``h.h_stable``).
+    """
+    from ..status import FAIL, INCONCLUSIVE, PASS
+
+    untruncated = f"untruncated u {h.verdict} ({h.case}): {h.reason}"
+    if not math.isfinite(sensing_distance):
+        return (PASS if h.h_stable else FAIL), untruncated
+    status = {SCALABLE: PASS, CATASTROPHIC: FAIL}.get(h.controller, INCONCLUSIVE)
+    return status, (f"with the cut-off at s_d (eq. 6) the energy the swarm decreases, "
+                    f"(u - u(s_d)) 1{{r < s_d}}, is {h.controller}: {h.controller_reason} "
+                    f"[{untruncated}]")
 
 
 #: Starts added for an N whose single start did not converge.

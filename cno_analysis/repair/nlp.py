@@ -86,6 +86,9 @@ class Margins:
     tracking: float = 0.01
     initial_spacing: float = 0.02
     formation_step: bool = False
+    #: impose the untruncated H-stability rule (sufficient for the cut-off potential's, see
+    #: proofs/scalability.md); off while check's scalability verdict passes without it
+    require_h_stability: bool = True
 
     def to_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -179,9 +182,10 @@ class _Problem:
 
         self._add("order", logval("potential.l_a") - logval("potential.l_r")
                   - math.log1p(mg.order), ">=")
-        self._add("h_stability", logval("potential.c_r") + logval("potential.l_r")
-                  - logval("potential.c_a") - logval("potential.l_a")
-                  - math.log1p(mg.h_stability), ">=")
+        if mg.require_h_stability:
+            self._add("h_stability", logval("potential.c_r") + logval("potential.l_r")
+                      - logval("potential.c_a") - logval("potential.l_a")
+                      - math.log1p(mg.h_stability), ">=")
         # pair spacing: root of u'(r)/r e^{r^2/l_a} (scale-free), sensed with a margin
         _, du, _ = sym.radial_profile()(r, theta)
         self._add("pair", du / r * ca.exp(ca.fmin(r ** 2 / l_a, 600.0)) * l_a / c_a, "==")

@@ -183,15 +183,20 @@ def _continue_formation(params: Params, free, values: dict, P: np.ndarray) -> np
     return P
 
 
+def _scalability_status(check: dict) -> str | None:
+    """The status of check's ``scalability.h_stability`` (None when it did not run)."""
+    return next((c.get("status") for c in check.get("checks") or []
+                 if c.get("name") == "scalability.h_stability"), None)
+
+
 def _pre_checks(params: Params, free: list[str], check0: dict, d0: float | None,
                 max_d: float | None, d_now: float | None) -> list[str]:
     """Reasons no free field can repair the set, found without solving."""
     reasons = []
     pot_free = [f for f in free if f.startswith("potential.") and f != "potential.sensing_distance"]
-    if not pot_free and not (check0.get("scalability") or {}).get("h_stable", True):
-        reasons.append("scalability.h_stability: the potential is catastrophic "
-                       "(c_r l_r < c_a l_a or c_r < c_a) and none of potential.c_a, l_a, c_r, "
-                       "l_r is free")
+    if not pot_free and _scalability_status(check0) == FAIL:
+        reasons.append("scalability.h_stability: the potential the controller descends is "
+                       "catastrophic and none of potential.c_a, l_a, c_r, l_r is free")
     need = 2 * params.formation.robot_radius
     if d0 is not None and d0 < need and not ({"scenario.initial_region",
                                               "formation.robot_radius"} & set(free)):
@@ -261,6 +266,7 @@ def _tighten(margins: nlp.Margins, result: CheckResult, params: Params):
             changes["sensed"] = margins.sensed + 0.05
         elif c.name == "scalability.h_stability":
             changes["h_stability"] = max(margins.h_stability * 10, 1e-3)
+            changes["require_h_stability"] = True
         elif c.name == "formation.equilibrium":
             changes["spacing"] = max(changes.get("spacing", margins.spacing),
                                      margins.spacing + 0.05)
@@ -375,7 +381,7 @@ def repair(params: Params, free: str | Sequence[str] | None = None,
     if reasons:
         return result(False, params, check0, "; ".join(reasons), [])
 
-    margins = nlp.Margins()
+    margins = nlp.Margins(require_h_stability=_scalability_status(c0) != PASS)
     P0 = _start_positions(params, c0)
     r0 = (c0.get("pair") or {}).get("spacing") or math.sqrt(params.potential.l_r)
     base_values = {f: field_value(params, f) for f in free_list}

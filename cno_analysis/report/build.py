@@ -438,8 +438,10 @@ def _section_scalability(ctx: _Context) -> Section:
                ("H-stable", _fmt(sec.get("h_stable"))),
                ("why", _fmt(sec.get("reason"))),
                ("integral of u over the plane", _fmt(sec.get("integral_u"))),
-               ("with the cut-off s_d", f"{_fmt(sec.get('with_cutoff'))}: "
-                                        f"{_fmt(sec.get('with_cutoff_reason'))}")]
+               ("with the cut-off s_d, u 1{r < s_d}", f"{_fmt(sec.get('with_cutoff'))}: "
+                                                      f"{_fmt(sec.get('with_cutoff_reason'))}"),
+               ("the energy the swarm decreases, (u - u(s_d)) 1{r < s_d} (decides the check)",
+                f"{_fmt(sec.get('controller'))}: {_fmt(sec.get('controller_reason'))}")]
     for ser in series:
         s.table.append((f"log-log slope of spacing vs N, {ser['label']}", _fmt(ser["exponent"], 3)))
     if sec.get("witness"):

@@ -31,6 +31,8 @@ RESULT_COLUMNS: dict[str, tuple[str, str, str, type]] = {
     "pair.spacing": ("pair", "pair", "spacing", float),
     "scalability.h_stable": ("scalability", "scalability", "h_stable", bool),
     "scalability.with_cutoff": ("scalability", "scalability", "with_cutoff", str),
+    # extension: the cut-off potential the controller descends, which decides the check
+    "scalability.controller": ("scalability", "scalability", "controller", str),
     "formation.min_spacing": ("formation", "formation", "min_spacing", float),
     "tracking.d": ("tracking", "tracking", "d", float),      # or tracking.analytic
     "tracking.delta": ("tracking", "tracking", "delta", float),
@@ -62,19 +64,20 @@ def scalability_verdict_section(params):
     ``scalability`` section reports (:func:`cno_analysis.formation.scalability.h_stability`,
     the same call), without that section's spacing-vs-N curve (0.3 s to minutes a point).
 
-    Its check ``scalability.h_stability`` has the status check gives it (pass iff H-stable,
-    which is all that status depends on); the detail says that no curve was computed.
+    Its check ``scalability.h_stability`` has the status check gives it
+    (:func:`~cno_analysis.formation.scalability.h_stability_status`, which is all that status
+    depends on); the detail says that no curve was computed.
     """
     from ..formation import scalability as scl
-    from ..status import FAIL, PASS, Check, CheckSection
+    from ..status import Check, CheckSection
 
     h = scl.h_stability(params.potential)
     data = {"h_stable": h.h_stable, "verdict": h.verdict,
             **{k: v for k, v in h.to_dict().items() if k not in ("h_stable", "verdict")}}
-    word = "H-stable" if h.h_stable else "catastrophic"
+    status, verdict = scl.h_stability_status(h, params.potential.sensing_distance)
     return CheckSection("scalability", data, [Check(
-        "scalability.h_stability", PASS if h.h_stable else FAIL,
-        f"{word} ({h.case}): {h.reason} (sweep analysis scalability.verdict: no spacing curve)")])
+        "scalability.h_stability", status,
+        f"{verdict} (sweep analysis scalability.verdict: no spacing curve)")])
 
 
 def tracking_analytic_section(params):

@@ -80,6 +80,31 @@ def test_with_cutoff_agrees_where_the_rule_decides_it(rows):
     assert checked >= len(rows) // 2
 
 
+def test_the_controllers_cutoff_verdict_agrees_where_the_rule_decides_it(rows):
+    """The column that decides check's verdict: w = (u - u(s_d)) 1{r < s_d}; w(0) < 0 collapses
+    (N robots on one point), w >= 0 below s_d is H-stable (energy >= 0)."""
+    checked = 0
+    for r in rows:
+        cut = r.get("scalability.controller")
+        if cut is None:
+            continue
+        c_r, l_r, c_a, l_a = (r[f"potential.{k}"] for k in ("c_r", "l_r", "c_a", "l_a"))
+        s_d = r["potential.sensing_distance"]
+        rad = np.linspace(0.0, s_d, 20001)
+        u = c_r * np.exp(-rad ** 2 / l_r) - c_a * np.exp(-rad ** 2 / l_a)
+        w = u[:-1] - u[-1]
+        inner = rad[:-1] < 0.99 * s_d   # w -> 0 at s_d: there u must decrease instead
+        if w[0] < -1e-9:
+            assert cut == "catastrophic", r
+            checked += 1
+        elif w[inner].min() >= 1e-9 and np.all(np.diff(u[len(w[inner]):]) < 0):
+            assert cut == "scalable", r
+            checked += 1
+        want = {"scalable": "pass", "catastrophic": "fail"}.get(cut, "inconclusive")
+        assert r["status.scalability.h_stability"] == want, r
+    assert checked >= len(rows) // 3
+
+
 def test_the_figures_are_there_and_small():
     figures = sorted((REPORT / "figures").glob("*.png"))
     names = {f.name for f in figures}

@@ -153,8 +153,9 @@ def formation_section(params: Params, eq: eqm.Equilibrium | None = None) -> Chec
              and not r.get("negative_eigenvalues")   # a saddle is no resting formation
              and r.get("stability") != "saddle"]
     worst_found = min(found, default=stats.min_spacing)
-    safe = (bool(n < 2 or min(stats.min_spacing, worst_found) >= need)
-            if (eq.success or n < 2) else None)
+    # null for one robot (no pair: interface.md s. 2) and for an unconverged solve
+    safe = (bool(min(stats.min_spacing, worst_found) >= need)
+            if eq.success and n >= 2 else None)
     if not eq.success:
         kind, kind_why = "unresolved", "not converged"
     elif eq.kind == "on-cutoff":

@@ -266,3 +266,13 @@ def test_the_lowest_minimum_is_never_above_a_stable_collapse(pot, n, s_d):
     lowest = data["lowest_minimum"]["phi_continuous"]
     # solves stop at relative residual 1e-8: Phi_c is then exact to ~1e-16 relative
     assert lowest <= pile + 1e-9 * max(1.0, abs(pile)), (lowest, pile, data["search_stopped"])
+
+
+def test_one_robot_has_no_separation_to_report():
+    """interface.md s. 2: safe_separation is null for one robot (no pair), like min_spacing."""
+    from cno_analysis.formation.checks import formation_section
+    from cno_analysis.params import Params
+
+    s = formation_section(Params().replace(formation={"n_robots": 1}))
+    assert s.data["safe_separation"] is None and s.data["min_spacing"] is None
+    assert "formation.safe_separation" not in [c.name for c in s.checks]

@@ -23,8 +23,11 @@ from .status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 
 __all__ = ["AuditResult", "audit_equations", "check_section", "MATCH_RTOL"]
 
-#: Relative agreement that counts as "the same expression": a few hundred ulps of the
-#: evaluated force (exp and products only; no cancellation at the sample points chosen).
+#: Agreement that counts as "the same expression": |a - b| <= MATCH_RTOL times the size of
+#: eq. 7's two terms (:func:`_max_rel_error`), ~4500 ulps of it: each side is a sum of two
+#: terms made of exp and products, so rounding leaves ~10 eps of the terms' size, whatever
+#: their sum cancels to (2.9e-16 on the audit's own sets; tests/test_audit_extreme.py holds it
+#: below 1e-14 over 1e-300..1e300 and near-degenerate sets).
 MATCH_RTOL = 1e-12
 
 
@@ -43,7 +46,8 @@ class AuditResult:
     repulsive_term_sign : str
         ``"same"`` or ``"opposite"``: eq. 6's repulsive term against eq. 7's.
     eq6_max_rel_error, corrected_max_rel_error : float
-        Largest |difference| / |eq. 7| over the samples.
+        Largest |difference| / (|repulsive term of eq. 7| + |attractive term of eq. 7|) over
+        the samples (see :func:`_max_rel_error`).
     n_samples : int
     """
 
@@ -95,7 +99,20 @@ def _negated(fn: ca.Function) -> ca.Function:
 
 
 def _max_rel_error(a_fn: ca.Function, b_fn: ca.Function, points, thetas) -> float:
-    """max over all (point, parameter set) pairs of |a - b| / |b|, evaluated in one mapped call."""
+    """max over all (point, parameter set) pairs of |a - b| / (|b_rep| + |b_att|).
+
+    b_rep and b_att are the reference ``b_fn`` (eq. 7) with c_a = 0 and with c_r = 0: its
+    repulsive and attractive terms (eq. 7 is linear in the two strengths, so nothing is
+    restated). Relative to their sizes, not to |b| = |b_rep + b_att|: near c_r l_a = c_a l_r
+    and l_r = l_a the two cancel, and |a - b| / |b| is rounding over a rounded 0 (it reported
+    2.5e307 for the corrected potential, which reproduces eq. 7 exactly). Rounding of either
+    side is a few eps of the terms' size, so this measure stays ~1e-16 for equal expressions
+    and is ~2 |b_rep| / (|b_rep| + |b_att|) for eq. 6 as printed (its repulsive sign flipped),
+    which is detectable wherever the repulsive term is not negligible against the attractive
+    one. A sample where both terms underflow to 0 is compared against the smallest normal
+    number instead (it can only show a difference that is not rounding). Evaluated in mapped
+    calls, one per Function and parameter switch.
+    """
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     thetas = np.asarray(thetas, dtype=float).reshape(-1, 4)
     D = np.tile(points.T, (1, len(thetas)))
@@ -103,9 +120,17 @@ def _max_rel_error(a_fn: ca.Function, b_fn: ca.Function, points, thetas) -> floa
     m = D.shape[1]
     a = np.asarray(a_fn.map(m)(D, TH))
     b = np.asarray(b_fn.map(m)(D, TH))
+    terms = []
+    for off in (0, 2):               # c_a is index 0, c_r index 2 of [c_a, l_a, c_r, l_r]
+        only = TH.copy()
+        only[off] = 0.0
+        terms.append(np.asarray(b_fn.map(m)(D, only)))
+    # hypot, not norm: |f|^2 under- or overflows for |f| ~ 1e-297 or 1e301 (the ratio came out
+    # 0/0 or inf/inf on sets whose terms are representable)
     with np.errstate(all="ignore"):   # overflow gives inf/nan, which check_section reports
-        scale = np.maximum(np.linalg.norm(b, axis=0), np.finfo(float).tiny)
-        return float(np.max(np.linalg.norm(a - b, axis=0) / scale))
+        scale = np.hypot(*terms[0]) + np.hypot(*terms[1])
+        scale = np.maximum(scale, np.finfo(float).tiny)
+        return float(np.max(np.hypot(*(a - b)) / scale))
 
 
 def audit_equations(potential: PotentialParams | None = None, n_points: int = 24,

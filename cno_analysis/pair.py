@@ -10,7 +10,9 @@ existing iff r*^2 > 0. At r*, the Hessian of u(|p|) for p in R^2 has the radial 
 u''(r*) = 4 r*^2 E (1/l_r - 1/l_a), E = (c_a/l_a) e^{-r*^2/l_a}, and the tangential eigenvalue
 u'(r*)/r* = 0 (rotating the pair costs nothing). So the equilibrium is a stable ring of minima iff
 l_a > l_r and c_r l_a > c_a l_r; Theorem 1's printed condition is equivalent (the exponent l_a/l_r
-is positive and changes nothing).
+is positive and changes nothing). Numerically, u''(r*) is evaluated on the potential rescaled by
+powers of two (exact; l ~ 1e-300 or 1e300 no longer overflow its intermediates) and its sign
+counts only beyond an error bound; below it the stability is "unresolved" (``inconclusive``).
 
 The closed form is the reference; the toolkit's figure is the CasADi rootfinder on the symbolic
 gradient, started from a sign-change bracket found on a grid, never from the closed form.
@@ -53,25 +55,40 @@ SPACING_RTOL = 1e-9
 ROOT_ABSTOL = 1e-14
 
 
-def _normal(x: float) -> bool:
-    return sys.float_info.min <= abs(x) < math.inf
-
-
 def _log_ratio(c_a: float, l_a: float, c_r: float, l_r: float) -> float:
-    """ln(c_r l_a / (c_a l_r)); as a sum of logarithms where a product or the quotient would
-    overflow or underflow (parameters near the ends of the float range)."""
-    num, den = c_r * l_a, c_a * l_r
-    if _normal(num) and _normal(den) and _normal(num / den):
-        return math.log(num / den)
-    return (math.log(c_r) - math.log(c_a)) + (math.log(l_a) - math.log(l_r))
+    """ln(c_r l_a / (c_a l_r)) to a few ulps of its own size, for every positive finite double.
+
+    Floats are dyadic rationals, so q = c_r l_a / (c_a l_r) = N / D is formed exactly in
+    integers: no product over- or underflows and no ratio is rounded before the logarithm. For
+    q in [1/2, 2], ln q = log1p((N - D) / D), where the int division is correctly rounded, so
+    even q = 1 + 2^-52 keeps every digit (ln of the rounded ratio, or a sum of four logarithms of
+    size ~1 each, keeps none of them there). Elsewhere |ln q| > ln 2 has no cancellation:
+    ln(N / D) while the ratio is a normal double, else e ln 2 + ln(m) with q = m 2^e.
+    """
+    num_, den_ = 1, 1
+    for x, into_num in ((c_r, True), (l_a, True), (c_a, False), (l_r, False)):
+        a, b = float(x).as_integer_ratio()
+        if into_num:
+            num_, den_ = num_ * a, den_ * b
+        else:
+            num_, den_ = num_ * b, den_ * a
+    if den_ <= 2 * num_ and num_ <= 2 * den_:
+        return math.log1p((num_ - den_) / den_)
+    e = num_.bit_length() - den_.bit_length()     # q = m 2^e, m in (1/2, 2)
+    if abs(e) < 1000:                             # N / D is a normal double
+        return math.log(num_ / den_)
+    m = num_ / (den_ << e) if e > 0 else (num_ << -e) / den_
+    return e * math.log(2.0) + math.log(m)
 
 
 def closed_form_spacing(potential: PotentialParams) -> float | None:
     """r* from the closed form, or ``None`` when u'(r) = 0 has no root r > 0.
 
-    r*^2 = l_a l_r ln(c_r l_a / (c_a l_r)) / (l_a - l_r), the stationary distance of the pair
-    energy u(r) = c_r e^{-r^2/l_r} - c_a e^{-r^2/l_a} whose negative gradient is (eq. 7)
-    (derivation in ``proofs/theorem1.md``).
+    r*^2 = ln(c_r l_a / (c_a l_r)) / (1/l_r - 1/l_a)
+         = l_a l_r ln(c_r l_a / (c_a l_r)) / (l_a - l_r),
+    the stationary distance of the pair energy u(r) = c_r e^{-r^2/l_r} - c_a e^{-r^2/l_a} whose
+    negative gradient is (eq. 7) (derivation in ``proofs/theorem1.md``), evaluated to a few ulps
+    over the whole positive float range (``tests/test_extreme_pair.py``, 60-digit decimal).
 
     Parameters
     ----------
@@ -81,7 +98,8 @@ def closed_form_spacing(potential: PotentialParams) -> float | None:
     Returns
     -------
     float or None
-        r* > 0, or ``None`` when r*^2 <= 0 (no equilibrium distance).
+        r* > 0, or ``None`` when r*^2 <= 0 (no equilibrium distance) or l_a = l_r (u' is then
+        a multiple of r e^{-r^2/l}: no isolated root).
 
     Raises
     ------
@@ -98,21 +116,19 @@ def closed_form_spacing(potential: PotentialParams) -> float | None:
     """
     require_section(potential, "potential")
     c_a, l_a, c_r, l_r = sym.potential_vector(potential)
-    log_ratio = _log_ratio(c_a, l_a, c_r, l_r)
-    scale = l_a * l_r
-    if _normal(scale):
-        r2 = scale * log_ratio / (l_a - l_r)
-        if _normal(r2) or r2 <= 0:
-            return math.sqrt(r2) if r2 > 0 else None
-    # l_a l_r or r*^2 overflows or underflows: r* = sqrt(|K|) sqrt(|L|) with
-    # K = l_a l_r / (l_a - l_r) = 1 / (1/l_r - 1/l_a) formed as a ratio
-    if l_a >= l_r:
-        k = l_r / (1.0 - l_r / l_a)
-    else:
-        k = l_a / (l_a / l_r - 1.0)
-    if k == 0 or log_ratio == 0 or (k > 0) != (log_ratio > 0):
+    if l_a == l_r:
         return None
-    return math.sqrt(abs(k)) * math.sqrt(abs(log_ratio))
+    log_ratio = _log_ratio(c_a, l_a, c_r, l_r)
+    # 1/l_r - 1/l_a = +-(big - small) / (big small): the sign of r*^2 is that of
+    # (l_a - l_r) ln q; its size small * big / (big - small) is formed as small * t with
+    # t = big / (big - small) in [1, 2^53]: big - small is exact when the two are within a
+    # factor 2 (Sterbenz) and cannot cancel otherwise, and no l_a l_r is formed to overflow
+    big, small = max(l_a, l_r), min(l_a, l_r)
+    if (l_a > l_r) != (log_ratio > 0) or log_ratio == 0:
+        return None
+    t = big / (big - small)
+    # square roots first: r*^2 itself may leave the float range (r* ~ 1e164 or 1e-170 does not)
+    return math.sqrt(abs(log_ratio)) * math.sqrt(small) * math.sqrt(t)
 
 
 @dataclass(frozen=True)
@@ -233,8 +249,68 @@ def rootfinder_spacing(potential: PotentialParams) -> RootResult:
     return RootResult("found", r_star, res, "converged")
 
 
+def _binary_scales(potential) -> tuple[int, int]:
+    """(j, m) with C = 2^j ~ sqrt(c_a c_r) and L = 4^m ~ sqrt(l_a l_r): powers of two, so that
+    dividing strengths by C, lengths l by L and r by sqrt(L) = 2^m is exact."""
+    c_a, l_a, c_r, l_r = sym.potential_vector(potential)
+    j = (math.frexp(c_a)[1] + math.frexp(c_r)[1]) // 2
+    m = (math.frexp(l_a)[1] + math.frexp(l_r)[1]) // 4
+    return j, m
+
+
+@dataclass(frozen=True)
+class _ScaledHessian:
+    """The pair Hessian at p = (r, 0) evaluated on the rescaled potential (see
+    :func:`_scaled_hessian`): the true one is ``hessian * 2^exponent``."""
+
+    hessian: np.ndarray        # of u_s at r_s: diag(u_s'', u_s'/r_s)
+    term_scale: float          # S_s >= the sum of |every term| that u_s'' adds up
+    rho: float                 # r^2 / min(l_a, l_r), scale-free
+    exponent: int              # log2(C / L)
+    exact: bool                # the rescaling was exact (no parameter left the normal range)
+
+
+def _scaled_hessian(r: float, potential) -> _ScaledHessian:
+    """Hessian of u(|p|) at |p| = r on a potential rescaled to O(1) prefactors.
+
+    With C = 2^j, L = 4^m (:func:`_binary_scales`), u(r; c, l) = C u(r / 2^m; c / C, l / L), so
+    the Hessian is (C / L) times that of the rescaled u at r / 2^m, exactly: the exponentials
+    e^{-r^2/l} are unchanged and only the prefactors c/l, c r^2/l^2 move, which at l ~ 1e-300 or
+    1e300 overflow or underflow as they stand (u'' came out NaN or -2e-313 where it is
+    +1.3e301 or +1.3e-299). The CasADi model evaluates it (``pair_force``: minus its Jacobian),
+    also with c_a = 0 and with c_r = 0 to size the two terms: u_x'' and u_x'/r (x = rep, att)
+    are minus the diagonal of those Jacobians, and with u_x'' = E_x (4 r^2/l_x - 2),
+    u_x'/r = -2 E_x, S = sum_x |u_x''| + 2 |u_x'/r| >= sum_x E_x (2 + 4 r^2/l_x), the size of
+    the terms u'' is the difference of.
+    """
+    j, m = _binary_scales(potential)
+    c_a, l_a, c_r, l_r = sym.potential_vector(potential)
+    try:
+        scaled = [math.ldexp(c_a, -j), math.ldexp(l_a, -2 * m), math.ldexp(c_r, -j),
+                  math.ldexp(l_r, -2 * m)]
+        r_s = math.ldexp(r, -m)
+    except OverflowError:       # c_r / c_a ~ 1e630: no common scale keeps both in range
+        nan2 = np.full((2, 2), math.nan)
+        return _ScaledHessian(nan2, math.nan, math.nan, j - 2 * m, False)
+    exact = all(math.ldexp(v, k) == x for v, k, x in zip(
+        scaled + [r_s], [j, 2 * m, j, 2 * m, m], [c_a, l_a, c_r, l_r, r]))
+    pot = dataclasses.replace(potential, c_a=scaled[0], l_a=scaled[1], c_r=scaled[2],
+                              l_r=scaled[3])
+    d = [[r_s, 0.0]]
+    with np.errstate(all="ignore"):   # a non-finite value is judged by the caller
+        hess = -num.pair_force_batch(d, pot)[1][0]
+        rep = -num.pair_force_batch(d, dataclasses.replace(pot, c_a=0.0))[1][0]
+        att = -num.pair_force_batch(d, dataclasses.replace(pot, c_r=0.0))[1][0]
+        S = float(abs(rep[0, 0]) + abs(att[0, 0]) + 2.0 * (abs(rep[1, 1]) + abs(att[1, 1])))
+        rho = r_s * r_s / min(scaled[1], scaled[3])
+    return _ScaledHessian(hess, S, float(rho), j - 2 * m, exact)
+
+
 def pair_hessian(r: float, potential: PotentialParams) -> np.ndarray:
     """Hessian of the pair energy u(|p|) at p = (r, 0): minus the pair-force Jacobian (eq. 7).
+
+    Evaluated on the potential rescaled by powers of two and scaled back exactly (see
+    :func:`_scaled_hessian`), so l_a, l_r ~ 1e-300 or 1e300 do not overflow its intermediates.
 
     Parameters
     ----------
@@ -246,7 +322,8 @@ def pair_hessian(r: float, potential: PotentialParams) -> np.ndarray:
     Returns
     -------
     ndarray, shape (2, 2)
-        diag(u''(r), u'(r)/r): radial and tangential curvature.
+        diag(u''(r), u'(r)/r): radial and tangential curvature (+-inf where the value itself
+        exceeds the float range, NaN where no exact rescaling exists).
 
     Raises
     ------
@@ -261,8 +338,45 @@ def pair_hessian(r: float, potential: PotentialParams) -> np.ndarray:
     ((2, 2), True, True)
     """
     require_section(potential, "potential")
-    _, jac = num.pair_force_batch([[r, 0.0]], potential)
-    return -jac[0]
+    h = _scaled_hessian(r, potential)
+    with np.errstate(over="ignore", under="ignore"):  # the true value may leave the range
+        return np.ldexp(h.hessian, h.exponent)
+
+
+#: Relative error bound of the closed-form r*: ln q carries <= ~2 eps (a rounded ratio or
+#: difference, then log or log1p), its square root half that, t and the three square roots and
+#: two products ~3.5 eps more; measured <= 2.7 eps against 60-digit decimal on 30000 sets over
+#: 1e-300..1e300 and near-degenerate ones (tests/test_extreme_pair.py asserts this bound).
+CLOSED_FORM_RTOL = 8 * sys.float_info.epsilon
+
+
+def _radial_stability(h: _ScaledHessian, r_rel_error: float | None) -> tuple[str, str]:
+    """``("strict_minimum" | "maximum" | "unresolved", why)`` from the sign of u''(r*).
+
+    The sign counts only where |u''| exceeds its error bound 2 (1 + rho)(delta + 8 eps) S,
+    rho = r^2 / min(l), S the term scale of :func:`_scaled_hessian`, delta the relative error
+    of r (the rootfinder's distance to the closed form plus CLOSED_FORM_RTOL): rounding in the
+    model's u'' is <= (16 + 4 rho) eps S (about ten operations, and e^{-r^2/l} inherits the
+    argument's error rho eps), and moving r by delta r moves u'' by <= (2 rho + 2) delta S
+    (|u_x'''| <= E_x (r / l_x)(12 + 8 r^2 / l_x)); the bound is their sum, majorised. A
+    non-finite u'', an inexact rescaling or no closed form to bound delta is "unresolved".
+    """
+    rad = float(h.hessian[0, 0])
+    if not h.exact:
+        return "unresolved", ("the potential has no exact common scale (a strength or length "
+                              "ratio beyond the float range)")
+    if r_rel_error is None or not math.isfinite(r_rel_error):
+        return "unresolved", "no closed-form r* bounds the error of r*"
+    if not (math.isfinite(rad) and math.isfinite(h.term_scale) and math.isfinite(h.rho)):
+        return "unresolved", "u''(r*) is not finite in floating point"
+    delta = r_rel_error + CLOSED_FORM_RTOL
+    tol = 2.0 * (1.0 + h.rho) * (delta + 8 * sys.float_info.epsilon) * h.term_scale
+    if abs(rad) <= tol:
+        return "unresolved", (f"|u''(r*)| = {abs(rad):.3g} is within its error bound {tol:.3g} "
+                              "(rescaled units: the terms of u'' cancel)")
+    return ("strict_minimum" if rad > 0 else "maximum"), (
+        f"|u''(r*)| exceeds its error bound by a factor {abs(rad) / tol:.3g}"
+        if tol > 0 else "u''(r*) is exact")
 
 
 @dataclass(frozen=True)
@@ -280,7 +394,8 @@ class PairAnalysis:
         |rootfinder - closed form| / closed form.
     rootfinder_status : str
     stable : bool
-        Radial Hessian eigenvalue > 0 at r* (the tangential one is exactly 0).
+        ``stability == "strict_minimum"``: the radial Hessian eigenvalue u''(r*) is > 0 beyond
+        its error bound (the tangential one is exactly 0).
     hessian_eigenvalues : list[float] or None
         [radial, tangential] of the 2x2 Hessian of u(|p|) at |p| = r*.
     sensed_at_equilibrium : bool
@@ -291,6 +406,11 @@ class PairAnalysis:
         Largest |f| over r, for scale.
     equilibrium_energy : float or None
         u(r*).
+    stability : str
+        ``"strict_minimum"``, ``"maximum"`` (u''(r*) < 0), ``"unresolved"`` (u''(r*) not finite
+        or within its error bound of 0, see :func:`_radial_stability`) or ``"none"`` (no r*).
+    stability_evidence : str
+        Why.
     """
 
     exists: bool
@@ -305,12 +425,15 @@ class PairAnalysis:
     cutoff_force_jump: float
     max_force: float
     equilibrium_energy: float | None
+    stability: str = "none"
+    stability_evidence: str = ""
 
     def to_dict(self) -> dict:
         return {
             "exists": self.exists,
             "spacing": self.spacing,
             "stable": self.stable,
+            "stability": self.stability,
             "hessian_eigenvalues": self.hessian_eigenvalues,
             "sensed_at_equilibrium": self.sensed_at_equilibrium,
             "closed_form_spacing": self.closed_form_spacing,
@@ -401,7 +524,10 @@ def _analyse_pair(potential) -> PairAnalysis:
     if spacing is None:
         return PairAnalysis(False, None, closed, rel, root.status, root.message, False, None,
                             False, jump, _max_force(potential), None)
-    hess = pair_hessian(spacing, potential)
+    scaled = _scaled_hessian(spacing, potential)
+    stability, why = _radial_stability(scaled, rel)
+    with np.errstate(over="ignore", under="ignore"):  # the true value may leave the range
+        hess = np.ldexp(scaled.hessian, scaled.exponent)
     radial = float(hess[0, 0])       # along p = (r, 0)
     tangential = float(hess[1, 1])   # across it; off-diagonals vanish by symmetry
     u, _, _ = num.radial(np.array([spacing]), potential)
@@ -412,12 +538,14 @@ def _analyse_pair(potential) -> PairAnalysis:
         spacing_rel_error=rel,
         rootfinder_status=root.status,
         rootfinder_message=root.message,
-        stable=radial > 0,
+        stable=stability == "strict_minimum",
         hessian_eigenvalues=[radial, tangential],
         sensed_at_equilibrium=spacing < s_d,
         cutoff_force_jump=jump,
         max_force=_max_force(potential),
         equilibrium_energy=float(u[0]),
+        stability=stability,
+        stability_evidence=why,
     )
 
 
@@ -538,11 +666,15 @@ def check_section(params: Params) -> CheckSection:
             f"relative difference {p.spacing_rel_error!r} (required <= {SPACING_RTOL:g})"))
     if p.exists:
         radial, tangential = p.hessian_eigenvalues
+        status, verdict = {
+            "strict_minimum": (PASS, "stable"),
+            "maximum": (FAIL, "unstable: a maximum of the pair energy"),
+        }.get(p.stability, (INCONCLUSIVE, "stability unresolved numerically"))
         checks.append(Check(
-            "pair.equilibrium", PASS if p.stable else FAIL,
+            "pair.equilibrium", status,
             f"r* = {p.spacing:.6g}; Hessian eigenvalues radial {radial:.6g}, tangential "
-            f"{tangential:.3g} (rotation of the pair, neutral); "
-            + ("stable" if p.stable else "unstable: a maximum of the pair energy")))
+            f"{tangential:.3g} (rotation of the pair, neutral); {verdict} "
+            f"({p.stability_evidence})"))
         jump = (f"; the force jumps from {p.cutoff_force_jump:.3g} to 0 at s_d "
                 f"({p.cutoff_force_jump / p.max_force:.2%} of the peak force)"
                 if math.isfinite(params.potential.sensing_distance) else "")

@@ -42,5 +42,7 @@ def test_an_overflowing_parameter_set_is_inconclusive_not_a_failed_audit():
     from cno_analysis.params import DEFAULT
     from cno_analysis.status import INCONCLUSIVE
 
-    sec = audit_mod.check_section(DEFAULT.replace(potential={"c_a": 1e300, "c_r": 1e300}))
+    # c_r / l_r = 1e308 / 1e-3 overflows in eq. 7 itself (c_a = c_r = 1e300 compare finitely
+    # since the measure uses hypot: tests/test_audit_extreme.py)
+    sec = audit_mod.check_section(DEFAULT.replace(potential={"c_r": 1e308, "l_r": 1e-3}))
     assert [c.status for c in sec.checks] == [INCONCLUSIVE]

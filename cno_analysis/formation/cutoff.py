@@ -363,7 +363,7 @@ def _kkt_newton(x, n, potential, alpha1, reference, sensed, contacts, rtol, budg
         g_tol = t.tolerance(rtol)
         res_g = float(np.max(np.abs(R1), initial=0.0))
         res_h = float(np.max(np.abs(R2), initial=0.0))
-        if res_g <= g_tol and res_h <= h_tol:
+        if phm.within_tolerance(res_g, g_tol) and res_h <= h_tol:
             return x, nu, True, res_g, g_tol, it - 1, ""
         if budget is not None and budget.expired():
             why = budget.reason()
@@ -373,6 +373,9 @@ def _kkt_newton(x, n, potential, alpha1, reference, sensed, contacts, rtol, budg
         L = H - _constraint_hessian(n, nu, e, r, ci, cj)
         K = np.block([[L, -Jh.T], [Jh, np.zeros((m, m))]])
         rhs = -np.concatenate([R1, R2])
+        if not (np.all(np.isfinite(K)) and np.all(np.isfinite(rhs))):
+            why = "the KKT system is not finite (the Hessian of Phi overflowed)"
+            break
         add_work(KKT_SOLVE_WORK * (K.shape[0] / KKT_SOLVE_SIZE) ** 3)
         step = sla.lstsq(K, rhs, lapack_driver="gelsd", cond=1e-13)[0]
         dx, dnu = step[:2 * n], step[2 * n:]

@@ -26,7 +26,7 @@ import scipy.sparse as sp
 from ..params import PotentialParams, require_section
 from . import _blas
 from .phi import (CONVERGED, GRAD_RTOL, NOT_CONVERGED, PhiTerms, _backend, _candidate_pairs,
-                  phi_terms, sensed_pairs)
+                  phi_terms, sensed_pairs, within_tolerance)
 from . import cutoff as cfm
 from .budget import Budget
 from .spectrum import DENSE_FACTOR_MAX, DENSE_SPECTRUM_MAX, cholesky_solver as _cholesky
@@ -402,7 +402,7 @@ def minimize_phi(P0: ArrayLike, potential: PotentialParams, alpha1: float = math
                 break
         t = phi_terms(x.reshape(n, 2), potential, alpha1, reference, hessian=False,
                       backend=backend)
-        if consistent and float(np.max(np.abs(t.gradient))) <= t.tolerance(rtol):
+        if consistent and within_tolerance(float(np.max(np.abs(t.gradient))), t.tolerance(rtol)):
             method = meth
             break
         if cut and not consistent and not (budget is not None and budget.expired()):
@@ -414,7 +414,7 @@ def minimize_phi(P0: ArrayLike, potential: PotentialParams, alpha1: float = math
                       backend=backend)
     residual = float(np.max(np.abs(final.gradient)))
     tol = final.tolerance(rtol)
-    ok = math.isfinite(residual) and residual <= tol and consistent
+    ok = within_tolerance(residual, tol) and consistent
     why = ("" if consistent else
            "; the sensed pairs cycled (a pair sits at the cut-off)" if cycled else
            "; the sensed pairs kept changing (a pair sits at the cut-off)")
@@ -562,7 +562,7 @@ def _newton(x, evaluate, rtol, max_iter, step_cap, bail_tau=None, budget=None):
     for _ in range(max_iter):
         g = t.gradient
         gmax = float(np.max(np.abs(g), initial=0.0))
-        if gmax <= t.tolerance(rtol):
+        if within_tolerance(gmax, t.tolerance(rtol)):
             break
         window.append(gmax)
         if (len(window) > NEWTON_STALL_STEPS
@@ -573,6 +573,8 @@ def _newton(x, evaluate, rtol, max_iter, step_cap, bail_tau=None, budget=None):
         H = t.hessian
         hdiag = H.diagonal() if sp.issparse(H) else np.diag(H)
         h = max(float(np.max(np.abs(hdiag), initial=0.0)), 1e-300)
+        if not math.isfinite(h):    # the Hessian overflowed (l ~ 1e-300): no Newton step exists
+            break
         # Lower the last working shift only after it worked at the first try (else retry it):
         # a shift that keeps being needed then costs one factorisation per iteration, not two.
         tau = max(tau if failed_first else tau / 10.0, NEWTON_TAU_FLOOR * h)

@@ -38,7 +38,8 @@ from ..params import PotentialParams, require_section
 from .budget import add_work
 
 __all__ = ["GRAD_RTOL", "GRAD_ATOL", "CONVERGED", "NOT_CONVERGED", "BACKENDS", "pair_terms",
-           "candidate_pairs", "sensed_pairs", "cutoff_shift", "PhiTerms", "phi_terms"]
+           "candidate_pairs", "sensed_pairs", "cutoff_shift", "PhiTerms", "phi_terms",
+           "within_tolerance"]
 
 #: Convergence: ||grad Phi||_inf <= GRAD_RTOL * force_scale, where force_scale is the largest
 #: sum of magnitudes that cancel in one robot's gradient, max_i (|P_i - P_r|/alpha1 +
@@ -54,6 +55,12 @@ BACKENDS = ("compiled", "casadi")
 CONVERGED = "converged"
 NOT_CONVERGED = "not_converged"
 
+
+def within_tolerance(residual: float, tolerance: float) -> bool:
+    """The convergence test of the rest condition grad Phi = 0 of (eq. 10): ``residual <=
+    tolerance`` with both finite, so a residual or force scale that overflowed (c_a = c_r =
+    1e300 made the tolerance inf, and 6e300 counted as converged) never passes."""
+    return math.isfinite(residual) and math.isfinite(tolerance) and residual <= tolerance
 
 
 def pair_terms() -> ca.Function:
@@ -237,7 +244,9 @@ class PhiTerms:
         Number of sensed pairs.
     force_scale : float
         max_i (|P_i - P_r|/alpha1 + sum_j |f_ij|): the size of the terms that cancel in
-        grad_i Phi at an equilibrium, the scale of its rounding error.
+        grad_i Phi at an equilibrium, the scale of its rounding error. |f_ij| is formed by
+        hypot (no f^2 to overflow: finite up to |f| ~ 1e308), so it is inf only when the
+        forces themselves are.
     """
 
     value: float
@@ -257,7 +266,10 @@ class PhiTerms:
     continuous_value: float = math.nan
 
     def tolerance(self, rtol: float | None = None) -> float:
-        """Absolute tolerance on ||grad Phi||_inf: ``rtol * force_scale`` (default GRAD_RTOL)."""
+        """Absolute tolerance on ||grad Phi||_inf: ``rtol * force_scale`` (default GRAD_RTOL).
+
+        rtol <= 1 times a finite force scale cannot overflow; an infinite force scale gives an
+        infinite tolerance, which :func:`within_tolerance` never accepts."""
         return max((GRAD_RTOL if rtol is None else rtol) * self.force_scale, GRAD_ATOL)
 
 
@@ -359,7 +371,7 @@ def phi_terms(P: ArrayLike, potential: PotentialParams, alpha1: float = math.inf
             # d/dP_i u(|P_i - P_j|) = -f, d/dP_j = +f
             grad[:, c] = (np.bincount(j, weights=f[:, c], minlength=n)
                           - np.bincount(i, weights=f[:, c], minlength=n))
-        fn = np.linalg.norm(f, axis=1)
+        fn = np.hypot(f[:, 0], f[:, 1])   # |f|, without the f^2 that overflows at c = 1e300
         mag = np.bincount(i, weights=fn, minlength=n) + np.bincount(j, weights=fn, minlength=n)
         jac = jac3.transpose(0, 2, 1).reshape(-1, 4)   # column-major blocks, as compiled
         diag = None

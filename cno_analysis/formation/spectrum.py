@@ -46,14 +46,19 @@ def cholesky_solver(H, tau: float):
     Dense: LAPACK Cholesky (dpotrf). Sparse: SuperLU with diagonal pivots only (threshold 0)
     on a symmetric ordering, so L U = L D L^T and H + tau I is positive definite iff every
     pivot is positive (Sylvester's law of inertia); a zero or off-diagonal pivot counts as
-    failure.
+    failure, and so does a shift or a matrix that is not finite (an overflowed Hessian has no
+    factorisation to trust, and inf - inf would be computed and warned about).
     """
+    if not math.isfinite(tau):
+        return None
     if sp.issparse(H) and H.shape[0] <= DENSE_FACTOR_MAX:
         H = H.toarray()
     if sp.issparse(H):
         import scipy.sparse.linalg as spla
 
         A = (H + tau * sp.identity(H.shape[0], format="csr")).tocsc()
+        if not np.all(np.isfinite(A.data)):
+            return None
         try:
             lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                            options={"SymmetricMode": True})
@@ -65,6 +70,8 @@ def cholesky_solver(H, tau: float):
             return None
         return lu.solve
     A = np.array(H, dtype=float, order="F", copy=True)
+    if not np.all(np.isfinite(A)):
+        return None
     A.flat[::A.shape[0] + 1] += tau
     c, info = sla.lapack.dpotrf(A, lower=False, clean=False, overwrite_a=True)
     if info != 0:
@@ -184,7 +191,8 @@ def hessian_spectrum(P: ArrayLike, potential: PotentialParams, alpha1: float = m
     Raises
     ------
     SpectrumUndetermined
-        The sparse method could not prove the sign of the smallest eigenvalues.
+        The sparse method could not prove the sign of the smallest eigenvalues, or the Hessian
+        is not finite (its entries overflowed).
     ParameterError
         ``potential`` is not a :class:`~cno_analysis.params.PotentialParams` (pass
         ``params.potential``, not the whole set).
@@ -204,6 +212,9 @@ def hessian_spectrum(P: ArrayLike, potential: PotentialParams, alpha1: float = m
     t = phi_terms(P, potential, alpha1, reference, sparse=2 * n > DENSE_SPECTRUM_MAX,
                   backend=backend)
     H = t.hessian
+    if not np.all(np.isfinite(H.data if sp.issparse(H) else H)):
+        # an overflowed entry (c/l^2 past 1e308) leaves no inertia to compute
+        raise SpectrumUndetermined("the Hessian of Phi is not finite in floating point")
     Q = symmetry_modes(P, alpha1, reference) if n >= 2 else np.zeros((2 * n, 0))
     k = Q.shape[1]
     HQ = H @ Q if k else np.zeros((2 * n, 0))

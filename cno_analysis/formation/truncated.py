@@ -82,8 +82,8 @@ def _u(r, p) -> np.ndarray:
 def _size(r, p) -> np.ndarray:
     """c_r e^{-r^2/l_r} + c_a e^{-r^2/l_a}: the size of the two terms whose difference is u(r),
     the scale of u's rounding error there."""
-    r2 = np.square(np.asarray(r, dtype=float))
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"):   # r^2 = inf past 1e154: the terms are then 0
+        r2 = np.square(np.asarray(r, dtype=float))
         return p.c_r * np.exp(-r2 / p.l_r) + p.c_a * np.exp(-r2 / p.l_a)
 
 

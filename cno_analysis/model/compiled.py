@@ -117,7 +117,7 @@ CASADI_SYMBOL_EXPORT long long cno_phi_pairs(long long n, long long m, const lon
     usum += u; uabs += fabs(u);
     grad[2 * a] -= f[0]; grad[2 * a + 1] -= f[1];
     grad[2 * b] += f[0]; grad[2 * b + 1] += f[1];
-    const double fn = sqrt(f[0] * f[0] + f[1] * f[1]);
+    const double fn = hypot(f[0], f[1]);   /* no overflow of f^2 at c = 1e300 */
     mag[a] += fn; mag[b] += fn;
     for (int e = 0; e < 4; ++e) { diag[4 * a + e] -= J[e]; diag[4 * b + e] -= J[e]; }
     if (want_jac) {

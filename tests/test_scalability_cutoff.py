@@ -165,3 +165,11 @@ def test_extreme_length_ratio_is_a_verdict_not_an_overflow():
         p = PotentialParams(c_a=1.0, l_a=1000.0, c_r=1.0, l_r=1e-303, sensing_distance=s_d)
         h = S.h_stability(p)
         assert h.verdict == "catastrophic" and h.controller == "catastrophic"
+
+
+def test_a_border_decided_by_rounding_prints_the_digits_that_decide_it():
+    """0.7 * 0.1 = 0.06999999999999999 < 0.07 = 0.07 * 1 in floats: catastrophic, and the
+    reason must not read "0.07 < 0.07" (audit D8)."""
+    h = S.h_stability(PotentialParams(c_a=0.07, l_a=1.0, c_r=0.7, l_r=0.1))
+    assert h.verdict == "catastrophic" and 0.7 * 0.1 < 0.07
+    assert "0.06999999999999999 < c_a l_a = 0.07" in h.reason

@@ -188,6 +188,13 @@ def _catastrophic_witness(potential, cutoff: bool) -> dict | None:
     return None
 
 
+def _distinct(a: float, b: float) -> tuple[str, str]:
+    """a and b to 6 digits, or to all 17 when 6 would print a comparison of unequal floats as
+    "0.07 < 0.07" (0.7 * 0.1 = 0.06999999999999999 against 0.07)."""
+    fa, fb = f"{a:.6g}", f"{b:.6g}"
+    return (fa, fb) if fa != fb or a == b else (repr(a), repr(b))
+
+
 def h_stability(potential: PotentialParams) -> HStability:
     """Classify the pair potential as H-stable (``"scalable"``) or ``"catastrophic"``.
 
@@ -229,14 +236,15 @@ def h_stability(potential: PotentialParams) -> HStability:
     if p.l_r < p.l_a:
         case = "l_r < l_a"
         stable = p.c_r * p.l_r >= p.c_a * p.l_a
-        reason = (f"c_r l_r = {p.c_r * p.l_r:.6g} {'>=' if stable else '<'} c_a l_a = "
-                  f"{p.c_a * p.l_a:.6g}: "
+        rep, att = _distinct(p.c_r * p.l_r, p.c_a * p.l_a)
+        reason = (f"c_r l_r = {rep} {'>=' if stable else '<'} c_a l_a = {att}: "
                   + ("u_hat(k) >= 0 for all k, u is positive definite"
                      if stable else f"the integral of u is {integral:.6g} < 0"))
     else:
         case = "l_r > l_a"
         stable = p.c_r >= p.c_a
-        reason = (f"c_r = {p.c_r:.6g} {'>=' if stable else '<'} c_a = {p.c_a:.6g}: "
+        rep, att = _distinct(p.c_r, p.c_a)
+        reason = (f"c_r = {rep} {'>=' if stable else '<'} c_a = {att}: "
                   + ("u(r) >= 0 for every r" if stable else f"u(0) = {u0:.6g} < 0"))
     B = None
     witness = None

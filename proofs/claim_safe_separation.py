@@ -45,7 +45,9 @@ def main() -> ClaimVerdict:
                                 summary="no unsafe equilibrium found")
         return unavailable(ID, STATEMENT, f"no unsafe equilibrium up to N = {NS[-1]}, but the "
                            "potential is catastrophic (larger N will collapse)", **evidence)
-    eq = solve_equilibrium(pot, n_bad, form.alpha1, seed=0, n_starts=1, spectrum=False)
+    # with the spectrum: a counterexample must be a formation the swarm can rest in, not a saddle
+    eq = solve_equilibrium(pot, n_bad, form.alpha1, seed=0, n_starts=1, spectrum=True)
+    spec = eq.spectrum.to_dict() if eq.spectrum is not None else None
     P = eq.positions
     d = np.linalg.norm(P[:, None] - P[None], axis=-1)
     np.fill_diagonal(d, np.inf)
@@ -55,6 +57,9 @@ def main() -> ClaimVerdict:
                       f"{form.alpha1}, s_d = {pot.sensing_distance}, robot_radius = "
                       f"{form.robot_radius}",
         "n_robots": n_bad, "status": eq.status, "residual": eq.residual,
+        "stability": eq.stability, "stability_evidence": eq.stability_evidence,
+        "hessian_negative_eigenvalues": spec["negative"] if spec else None,
+        "all_positions": P.tolist(),
         "closest_pair": [int(i), int(j)], "distance": float(d[i, j]),
         "positions": P[[i, j]].tolist(),
         "rerun": f"python -c \"from cno_analysis.formation.equilibrium import solve_equilibrium; "
@@ -62,11 +67,15 @@ def main() -> ClaimVerdict:
                  f"DEFAULT.potential, {n_bad}, 0.5, n_starts=1); print(e.spacing)\""}
     if eq.status != CONVERGED or d[i, j] >= contact:
         return unavailable(ID, STATEMENT, "the unsafe equilibrium did not re-check", **evidence)
+    if spec is None or spec["negative"] != 0 or eq.stability == "saddle":
+        return unavailable(ID, STATEMENT, "the unsafe equilibrium is not shown to be a resting "
+                           f"formation ({eq.stability}: {eq.stability_evidence})", **evidence)
     return ClaimVerdict(
         ID, STATEMENT, REFUTED, None, evidence,
         summary=(f"at N = {n_bad} the equilibrium of the Fig. 5 set has robots {d[i, j]:.3g} "
-                 f"apart < 2 robot_radius = {contact:g}; the potential is {h.verdict}, so the "
-                 f"spacing keeps shrinking with N"))
+                 f"apart < 2 robot_radius = {contact:g} (a rest formation: no negative Hessian "
+                 f"eigenvalue, {eq.stability}); the potential is {h.verdict}, so the spacing "
+                 f"keeps shrinking with N"))
 
 
 if __name__ == "__main__":

@@ -192,6 +192,37 @@ def test_safe_separation_counterexample_distance(claims):
     assert np.linalg.norm(a - b) < 2 * DEFAULT.formation.robot_radius
 
 
+def test_safe_separation_counterexample_is_a_rest_formation(claims):
+    """The counterexample is stationary and has no descent direction: own numpy gradient and
+    Hessian of Phi = sum |P_i - P_r|^2 / (2 alpha1) + sum_{|d| < s_d} u(|d|) (eq. 10 at rest)."""
+    cx = claims["safe_separation"].evidence["counterexample"]
+    assert cx["stability"] != "saddle" and cx["hessian_negative_eigenvalues"] == 0
+    P = np.array(cx["all_positions"])
+    pot, a1 = DEFAULT.potential, DEFAULT.formation.alpha1
+    n = len(P)
+    g = P / a1
+    H = np.kron(np.eye(n), np.eye(2) / a1)
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = P[i] - P[j]
+            r2 = d @ d
+            if r2 >= pot.sensing_distance ** 2:
+                continue
+            er, ea = np.exp(-r2 / pot.l_r), np.exp(-r2 / pot.l_a)
+            # u(r) = c_r e^{-r^2/l_r} - c_a e^{-r^2/l_a} as a function of d: grad and Hessian
+            a = -2 * pot.c_r / pot.l_r * er + 2 * pot.c_a / pot.l_a * ea
+            b = 4 * pot.c_r / pot.l_r ** 2 * er - 4 * pot.c_a / pot.l_a ** 2 * ea
+            gd, Hd = a * d, a * np.eye(2) + b * np.outer(d, d)
+            g[i] += gd
+            g[j] -= gd
+            for (p, q, sgn) in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
+                H[2 * p:2 * p + 2, 2 * q:2 * q + 2] += sgn * Hd
+    assert np.max(np.abs(g)) < 1e-6           # the toolkit's residual is ~1e-8
+    lam = np.linalg.eigvalsh(H)
+    # no descent direction beyond round-off (its soft modes are ~1e-7, the ring rotations)
+    assert lam.min() > -1e-6 * lam.max()
+
+
 def _inside(P, obstacles):
     """Robot positions strictly inside any obstacle, by plain geometry (not the simulator's)."""
     out = np.zeros(P.shape[:-1], dtype=bool)

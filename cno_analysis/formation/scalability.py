@@ -169,16 +169,17 @@ class HStability:
         return dataclasses.asdict(self)
 
 
-def _catastrophic_witness(potential, cutoff: bool) -> dict | None:
+def _catastrophic_witness(potential) -> dict | None:
+    """A collapsing family of the untruncated u (the cut-off potentials: :mod:`.truncated`)."""
     u0 = float(num.pair_potential_batch([[0.0, 0.0]], potential)[0])
     if u0 < 0:
         return {"kind": "all robots on one point", "u0": u0,
                 "energy": "N (N - 1) u(0) / 2", "energy_per_robot_at_N_100": 99 * u0 / 2}
     a = 0.5 * math.sqrt(min(potential.l_a, potential.l_r))
     for _ in range(12):
-        if not _wedge_size(potential, a, cutoff)[1] <= LATTICE_MAX_SITES:
+        if not _wedge_size(potential, a, False)[1] <= LATTICE_MAX_SITES:
             return None  # length scales too far apart for a lattice (smaller a: more sites)
-        S = lattice_sum(potential, a, cutoff=cutoff)
+        S = lattice_sum(potential, a)
         if S < 0:
             return {"kind": "k robots on every site of a large patch of the lattice a Z^2",
                     "lattice_spacing": a, "lattice_sum": S,
@@ -251,7 +252,7 @@ def h_stability(potential: PotentialParams) -> HStability:
     if stable:
         B = u0 / 2 if p.l_r < p.l_a else 0.0
     else:
-        witness = _catastrophic_witness(p, cutoff=False)
+        witness = _catastrophic_witness(p)
     # The cut-off at s_d (eq. 6): the truncated u and the continuous u - u(s_d) the
     # controller's forces derive from (formation/truncated.py).
     s_d = p.sensing_distance

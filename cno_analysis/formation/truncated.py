@@ -50,9 +50,10 @@ SCALABLE = "scalable"
 CATASTROPHIC = "catastrophic"
 UNDETERMINED = "undetermined"
 
-#: Rounding margin of the sign tests, relative to the scale of the terms compared (c_r + c_a
-#: + |shift| for values of u; 1 + the log terms for the log-form conditions): the model's u is
-#: exact to a few ulp (1e-16 relative), so a margin of 1e-12 leaves 4 orders for the sums.
+#: Rounding margin of the sign tests, relative to the size of the terms compared (for w(r),
+#: c_r e^{-r^2/l_r} + c_a e^{-r^2/l_a}, plus that size at s_d when the shift is u(s_d), see
+#: :func:`_margin`; 1 + the log terms for the log-form conditions): the model's u is exact to a
+#: few ulp (1e-16 relative), so a margin of 1e-12 leaves 4 orders for the sums.
 SIGN_MARGIN = 1e-12
 #: Candidate widths mu / l_r of the minorant (log-spaced; each one is checked exactly).
 MINORANT_GRID = 4000

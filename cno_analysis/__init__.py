@@ -28,8 +28,8 @@ __all__ = ["errors", "params", "status", "CnoError", "InputError", "ParameterErr
 #: Submodules imported on first access (``cno_analysis.pair``), listed by ``dir(cno_analysis)``.
 _LAZY = {"errors", "params", "status", "progress", "model", "audit", "pair", "check",
          "formation", "tracking", "certify", "simulate", "report", "testing", "prove", "cli",
-         "closed_loop", "scenario_check", "schemas", "resources", "interrupt", "outdir",
-         "repair", "sweep", "step_stability"}
+         "closed_loop", "scenario", "schemas", "resources", "interrupt", "outdir",
+         "repair", "sweep"}
 #: Names re-exported from a submodule, also imported on first access.
 _FROM = {"CnoError": "errors", "InputError": "errors", "ParameterError": "errors",
          "SimulationError": "errors", "SolverError": "errors", "DEFAULT": "params",

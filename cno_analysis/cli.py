@@ -220,9 +220,10 @@ def _cmd_simulate(args) -> int:
     params = params_mod.load(args.scenario)  # refuse bad input before the heavy imports
     params_mod.hold_steps(params)
     check_output_dir(args.out, kind="simulate")  # ... and an unusable --out before the run
-    from . import step_stability
+    from .scenario import step_stability
     from .outdir import OutputLock
-    from .simulate import simulate, write_outputs
+    from .report import write_outputs
+    from .simulate import simulate
 
     # locked before the run, so that a concurrent run into the same folder is refused at once
     with OutputLock(args.out) as lock:

@@ -17,6 +17,8 @@ import pytest
 from cno_analysis.errors import ParameterError
 from cno_analysis.params import DEFAULT
 
+from .doctest_modules import doctest_modules
+
 #: The modules whose ``__all__`` is the public API (docs/api.md, "What is public").
 PUBLIC = ["cno_analysis", "cno_analysis.params", "cno_analysis.progress", "cno_analysis.check",
           "cno_analysis.pair", "cno_analysis.audit", "cno_analysis.formation",
@@ -24,21 +26,12 @@ PUBLIC = ["cno_analysis", "cno_analysis.params", "cno_analysis.progress", "cno_a
           "cno_analysis.prove", "cno_analysis.repair",
           "cno_analysis.sweep", "cno_analysis.testing", "cno_analysis.schemas"]
 
-#: Where the Examples of those functions live (run here; tracking.*/certify.* modules run in
-#: tests/test_tracking_doctests.py).
-DOCTEST_MODULES = [
-    "cno_analysis.params", "cno_analysis.progress", "cno_analysis.check", "cno_analysis.pair",
-    "cno_analysis.audit", "cno_analysis.formation.closed_forms", "cno_analysis.formation.local",
-    "cno_analysis.formation.phi", "cno_analysis.formation.stats",
-    "cno_analysis.formation.spectrum", "cno_analysis.formation.cutoff",
-    "cno_analysis.formation.fig3", "cno_analysis.formation.scalability",
-    "cno_analysis.formation.checks", "cno_analysis.formation.equilibrium",
-    "cno_analysis.tracking", "cno_analysis.simulate.engine", "cno_analysis.simulate.outputs",
-    "cno_analysis.report.build", "cno_analysis.prove",
-    "cno_analysis.repair.fields", "cno_analysis.repair.toml_out", "cno_analysis.repair.search",
-    "cno_analysis.sweep", "cno_analysis.sweep.spec", "cno_analysis.sweep.points",
-    "cno_analysis.testing.spacing", "cno_analysis.testing.bounds", "cno_analysis.schemas",
-]
+#: Every module with Examples (``>>>``) runs them here, but the tracking, certificate and
+#: model modules, which run in tests/test_tracking_doctests.py: found, not listed, so a module
+#: that is split or moved keeps its examples running.
+DOCTEST_MODULES = [m for m in doctest_modules()
+                   if not m.startswith(("cno_analysis.tracking.", "cno_analysis.certify.",
+                                        "cno_analysis.model."))]
 
 SECTIONS = ("Parameters", "Returns", "Raises", "Examples")
 

@@ -19,7 +19,8 @@ from cno_analysis import outdir, params
 from cno_analysis.errors import InputError
 from cno_analysis.outdir import check_output_dir
 from cno_analysis.report import build
-from cno_analysis.simulate import outputs, simulate, write_outputs
+from cno_analysis.report import run_outputs as outputs, write_outputs
+from cno_analysis.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 H_STABLE = ROOT / "reports" / "sources" / "h_stable.toml"
@@ -421,7 +422,8 @@ _KILLED_WRITER = textwrap.dedent("""
     from pathlib import Path
     from cno_analysis import params
     from cno_analysis.report import sim_figures
-    from cno_analysis.simulate import simulate, write_outputs
+    from cno_analysis.report import write_outputs
+    from cno_analysis.simulate import simulate
     def save(result, path):
         Path(path).write_bytes(b"GIF89a partial")
         print("writing", flush=True)

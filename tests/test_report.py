@@ -209,7 +209,7 @@ def test_committed_h_stable_report_regenerates():
         a = {k: v for k, v in _numbers(fresh[key]).items() if not any(s in k for s in skip)}
         b = {k: v for k, v in _numbers(committed[key]).items() if not any(s in k for s in skip)}
         _close(a, b, 1e-6)
-    from cno_analysis import step_stability
+    from cno_analysis.scenario import step_stability
 
     run = simulate(p)
     step_stability.attach(run)  # as the report does

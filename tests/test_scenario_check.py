@@ -1,4 +1,4 @@
-"""The ``scenario`` section of ``check`` (cno_analysis/scenario_check.py): the file's own run,
+"""The ``scenario`` section of ``check`` (cno_analysis/scenario/run.py): the file's own run,
 judged for collisions, with the count re-measured from the recorded trajectory."""
 
 from __future__ import annotations
@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cno_analysis import params, scenario_check
+from cno_analysis import params
+from cno_analysis.scenario import run as scenario_check
 from cno_analysis.simulate import simulate
 from cno_analysis.status import FAIL, INCONCLUSIVE, PASS
 

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from cno_analysis import step_stability
+from cno_analysis.scenario import step_stability
 from cno_analysis.params import DEFAULT
 from cno_analysis.simulate import simulate
 

@@ -16,7 +16,8 @@ import pytest
 from cno_analysis.errors import InputError, ParameterError, SimulationError
 from cno_analysis.params import DEFAULT, load
 from cno_analysis.progress import TerminalLines, Update
-from cno_analysis.simulate import metrics, simulate, write_outputs
+from cno_analysis.report import write_outputs
+from cno_analysis.simulate import metrics, simulate
 from cno_analysis.simulate import compiled
 from cno_analysis.simulate import tolerances as tol
 from cno_analysis.simulate.obstacles import distance

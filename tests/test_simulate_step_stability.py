@@ -1,4 +1,4 @@
-"""RK4 step limits that ``simulate`` reports (cno_analysis/step_stability.py, attached to the
+"""RK4 step limits that ``simulate`` reports (cno_analysis/scenario/step_stability.py, attached to the
 simulator's result by the commands), against runs that do and do not settle, and the eigenvalue
 against a finite-difference Hessian."""
 
@@ -12,7 +12,7 @@ import pytest
 
 from cno_analysis import params
 from cno_analysis.formation.equilibrium import phi_terms
-from cno_analysis import step_stability as ss
+from cno_analysis.scenario import step_stability as ss
 from cno_analysis.simulate import simulate
 
 # The Fig. 5 set (static reference) settles at dt = 0.01 and 0.02 (tracking error ~1e-5 after

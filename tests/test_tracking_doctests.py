@@ -5,19 +5,12 @@ import importlib
 
 import pytest
 
-MODULES = [
-    "cno_analysis.model.polar",
-    "cno_analysis.certify.interval",
-    "cno_analysis.certify.problem",
-    "cno_analysis.tracking.bounds",
-    "cno_analysis.tracking.linear",
-    "cno_analysis.tracking.coupled",
-    "cno_analysis.tracking.adversary",
-    "cno_analysis.tracking.checks",
-    "cno_analysis.certify.polynomial",
-    "cno_analysis.certify.sos",
-    "cno_analysis.certify.lmi",
-]
+from .doctest_modules import doctest_modules
+
+#: Found, not listed (tests/doctest_modules.py); the rest run in tests/test_api_reference.py.
+MODULES = [m for m in doctest_modules()
+           if m.startswith(("cno_analysis.tracking.", "cno_analysis.certify.",
+                            "cno_analysis.model."))]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -23,7 +23,7 @@ import scipy.linalg as sla
 from scipy.sparse.linalg import ArpackNoConvergence
 
 from ..params import PotentialParams, require_section
-from . import _blas
+from .. import _blas
 from .budget import Budget
 from .cutoff import (CUTOFF_BAND, CutoffPair, CutoffSolution, contact_jump, cutoff_pairs,
                      solve_on_cutoff)

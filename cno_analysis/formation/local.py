@@ -24,7 +24,7 @@ import scipy.optimize as so
 import scipy.sparse as sp
 
 from ..params import PotentialParams, require_section
-from . import _blas
+from .. import _blas
 from .phi import (CONVERGED, GRAD_RTOL, NOT_CONVERGED, PhiTerms, _backend, _candidate_pairs,
                   phi_terms, sensed_pairs, within_tolerance)
 from . import cutoff as cfm

@@ -15,7 +15,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from ..params import PotentialParams, require_section
-from . import _blas
+from .. import _blas
 from .phi import phi_terms
 
 __all__ = ["ZERO_EIG_RTOL", "DENSE_SPECTRUM_MAX", "LANCZOS_MAXITER", "SpectrumUndetermined",

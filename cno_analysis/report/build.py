@@ -36,6 +36,7 @@ from ..interrupt import reraise_if_interrupted
 from ..params import Params, require_params
 from ..progress import Progress, checked
 from ..status import PASS
+from .section import Section
 
 __all__ = ["REPORT_SCHEMA", "PAPER_SCENARIOS", "Section", "Report", "gather", "build_report",
            "write_report"]
@@ -52,41 +53,6 @@ PAPER_SCENARIOS = (
 
 #: Grid of the Theorem 1 region figure: c_r/c_a and l_r/l_a over four decades.
 REGION_GRID = np.geomspace(1e-2, 1e2, 81)
-
-
-@dataclass
-class Section:
-    """One section of the report.
-
-    Attributes
-    ----------
-    key, title : str
-    available : bool
-        False when the analysis behind it is missing or failed; ``reason`` says why.
-    reason : str
-    text : list of str
-        Paragraphs (plain text; the writers escape it).
-    table : list of (str, str)
-        Label / value rows.
-    figures : list of str
-        Figure names (keys of :attr:`Report.figures`).
-    data : dict
-        The numbers the section shows, for ``report.json``.
-    """
-
-    key: str
-    title: str
-    available: bool = True
-    reason: str = ""
-    text: list[str] = field(default_factory=list)
-    table: list[tuple[str, str]] = field(default_factory=list)
-    figures: list[str] = field(default_factory=list)
-    data: dict = field(default_factory=dict)
-
-    def to_dict(self) -> dict:
-        return {"title": self.title, "available": self.available, "reason": self.reason,
-                "text": self.text, "table": [list(r) for r in self.table],
-                "figures": [f"figures/{f}.png" for f in self.figures], "data": self.data}
 
 
 @dataclass
@@ -569,7 +535,7 @@ def _scenario_key(p) -> tuple:
 
 
 def _run_scenario(ctx: _Context, p, name: str, label: str) -> tuple[dict, list[str]]:
-    from .. import step_stability
+    from ..scenario import step_stability
     from ..simulate import simulate
     from . import sim_figures
 

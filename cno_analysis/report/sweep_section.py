@@ -83,7 +83,7 @@ def sweep_section(ctx, sweep_dir):
     """The report section of the sweep in ``sweep_dir`` (checked by :func:`check_sweep_dir`)."""
     from ..sweep import store
     from ..sweep.figures import phase_figures
-    from .build import Section
+    from .section import Section
 
     s = Section("sweep", "Parameter sweep (cno-analysis sweep)")
     ctx.say("drawing the sweep's phase diagrams")

@@ -106,7 +106,7 @@ class SimulationResult:
     failed_step, failed_robot : int
         Where a diverged run stopped (-1 otherwise).
     warnings : list of str
-        A duration that is not a whole number of steps; :func:`cno_analysis.step_stability.attach`
+        A duration that is not a whole number of steps; :func:`cno_analysis.scenario.step_stability.attach`
         adds ``scenario.dt`` beyond RK4's stability limits at the final configuration. The CLI
         prints them on stderr.
     neighbour_builds : int
@@ -405,7 +405,7 @@ def simulate(params: Params, *,
     -------
     SimulationResult
         ``summary["step_stability"]`` is None (the diagnostic runs the analyses' code: see
-        :func:`cno_analysis.step_stability.attach`). ``status`` is ``"diverged"`` when the
+        :func:`cno_analysis.scenario.step_stability.attach`). ``status`` is ``"diverged"`` when the
         state became non-finite or left
         ``|x|, |y| <= DIVERGENCE_BOUND``; the frames up to the last good state are kept and the
         message names the step and the robot.

@@ -148,7 +148,7 @@ class Metrics:
                 near2_final: np.ndarray | None = None) -> dict:
         """The summary.json mapping of the run's metrics: :data:`SUMMARY_KEYS` but the timings
         (the engine adds them) and ``step_stability`` (None: the step-size diagnostic,
-        :mod:`cno_analysis.step_stability`, is run by the commands that report it).
+        :mod:`cno_analysis.scenario.step_stability`, is run by the commands that report it).
         ``near2_final``: the backend's near2 at ``q_final`` (same order), if known."""
         nearest = exact_nearest(q_final, near2_final, self.radius2)
         finite = nearest[np.isfinite(nearest)]

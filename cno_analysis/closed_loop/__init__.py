@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 
-from .status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
+from ..status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 
 __all__ = ["RK4_REAL_STABILITY", "step_limits", "rk4_limit", "local_certificate_conditions",
            "assess_closed_loop", "check_section"]
@@ -106,7 +106,7 @@ def assess_closed_loop(params, formation_data: dict) -> tuple[Check, dict]:
                      + "); a degenerate minimum may still be stable, but not asymptotically "
                        "by this argument"), info
     if not reasons:
-        from .tracking import checks as tracking_checks
+        from ..tracking import checks as tracking_checks
 
         spec = formation_data.get("spectrum") or {}
         bound = tracking_checks.certified_bound(params.tracking, W)
@@ -129,8 +129,8 @@ def assess_closed_loop(params, formation_data: dict) -> tuple[Check, dict]:
             f"pass-through happens), and attracts nearby formations (Hessian of Phi positive "
             f"definite modulo the rotation about P_r{rate_txt}); local, not global"), info
     # Local certificate unavailable: fall back to the small-gain condition.
-    from .tracking import checks as tracking_checks
-    from .tracking import coupled
+    from ..tracking import checks as tracking_checks
+    from ..tracking import coupled
 
     cert = tracking_checks.certified_bound(params.tracking, W)
     kappa = None
@@ -157,7 +157,7 @@ def assess_closed_loop(params, formation_data: dict) -> tuple[Check, dict]:
 
 def check_section(params) -> CheckSection:
     """The formation section with the ``formation.closed_loop`` check added."""
-    from .formation import formation_section
+    from ..formation import formation_section
 
     section = formation_section(params)
     check, info = assess_closed_loop(params, section.data)

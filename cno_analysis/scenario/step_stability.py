@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from .closed_loop import RK4_REAL_STABILITY, rk4_limit
+from ..closed_loop import RK4_REAL_STABILITY, rk4_limit
 
 __all__ = ["DENSE_MAX", "stiffness_matrix", "largest_eigenvalue", "gershgorin_bound",
            "step_stability", "attach"]
@@ -52,7 +52,7 @@ def stiffness_matrix(P, potential, alpha1: float, reference, headings=None):
     :data:`DENSE_MAX` unknowns, else scipy.sparse csr."""
     import scipy.sparse as spa
 
-    from .formation.equilibrium import phi_terms
+    from ..formation.equilibrium import phi_terms
 
     P = np.asarray(P, dtype=float)
     n = P.shape[0]
@@ -169,7 +169,7 @@ def attach(result) -> dict | None:
 
     Returns the ``step_stability`` object.
     """
-    from .simulate.engine import add_output_time
+    from ..simulate.engine import add_output_time
 
     if result.summary.get("step_stability") is not None:  # attached already
         return result.summary["step_stability"]

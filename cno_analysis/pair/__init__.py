@@ -31,10 +31,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .model import numeric as num
-from .model import symbolic as sym
-from .params import Params, PotentialParams, require_params, require_section
-from .status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
+from ..model import numeric as num
+from ..model import symbolic as sym
+from ..params import Params, PotentialParams, require_params, require_section
+from ..status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 
 __all__ = [
     "SPACING_RTOL",

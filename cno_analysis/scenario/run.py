@@ -16,7 +16,7 @@ One run from one seeded start is evidence about that start, not about every star
 
 from __future__ import annotations
 
-from .status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
+from ..status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 
 __all__ = ["MAX_ROBOT_STEPS", "check_section"]
 
@@ -36,7 +36,7 @@ def check_section(params) -> CheckSection:
             f"{n} robots x {steps} steps = {n * steps:.3g} robot-steps is more than check "
             f"simulates ({MAX_ROBOT_STEPS:.0e}); run `cno-analysis simulate` on this file")])
     from . import step_stability
-    from .simulate import simulate
+    from ..simulate import simulate
 
     r = simulate(params)
     step_stability.attach(r)

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..outdir import SIM_TMP_TAG, OutputLock, check_output_dir, exchange_directories
-from .engine import SimulationResult, add_output_time
+from ..simulate.engine import SimulationResult, add_output_time
 
 __all__ = ["write_outputs", "GIF_NAME", "OUTPUT_NAMES"]
 
@@ -45,7 +45,7 @@ OUTPUT_NAMES = ("trajectory.npz", "trajectories.png", "spacing.png", GIF_NAME, "
 def _write_set(result, dest: Path, animate: bool, t0: float) -> list[str]:
     """Write the run's files into ``dest`` (a fresh directory); summary.json last, with the
     time spent writing charged to ``output_time_s`` / ``wall_time_s``. Returns the names."""
-    from ..report import sim_figures
+    from . import sim_figures
 
     names = []
     with open(dest / "trajectory.npz", "wb") as fh:
@@ -186,6 +186,7 @@ def write_outputs(result: SimulationResult, out_dir: str | os.PathLike, *,
     >>> import tempfile
     >>> from cno_analysis.params import DEFAULT
     >>> from cno_analysis.simulate import simulate
+    >>> from cno_analysis.report import write_outputs
     >>> out = Path(tempfile.mkdtemp()) / "run"
     >>> files = write_outputs(simulate(DEFAULT.replace(scenario={"duration": 0.05})), out)
     >>> sorted(p.name for p in files)

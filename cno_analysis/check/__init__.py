@@ -14,13 +14,14 @@ from dataclasses import dataclass, field
 from collections.abc import Sequence
 from typing import Any, Callable
 
-from . import audit, pair
-from . import closed_loop, scenario_check, tracking
-from .formation.checks import scalability_section
-from .interrupt import reraise_if_interrupted
-from .params import Params, require_params
-from .progress import Progress, checked
-from .status import INCONCLUSIVE, Check, CheckSection, combine
+from .. import audit, pair
+from .. import closed_loop, tracking
+from ..scenario import run as scenario_run
+from ..formation.checks import scalability_section
+from ..interrupt import reraise_if_interrupted
+from ..params import Params, require_params
+from ..progress import Progress, checked
+from ..status import INCONCLUSIVE, Check, CheckSection, combine
 
 __all__ = ["SCHEMA", "PROVIDERS", "CONTRACT_KEYS", "CheckResult", "run_check"]
 
@@ -36,7 +37,7 @@ PROVIDERS: list[tuple[str, Callable[[Params], Any], tuple[str, ...]]] = [
     ("tracking", tracking.check_section, ("tracking",)),
     ("formation", closed_loop.check_section, ("formation",)),  # + formation.closed_loop
     ("scalability", scalability_section, ("scalability",)),
-    ("scenario", scenario_check.check_section, ("scenario",)),   # the file's own run
+    ("scenario", scenario_run.check_section, ("scenario",)),   # the file's own run
 ]
 
 #: The keys CONTRACT.md s. 2 gives each section; a section whose analysis did not finish still

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .model import symbolic as sym
-from .params import Params, PotentialParams, require_params, require_section
-from .status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
+from ..model import symbolic as sym
+from ..params import Params, PotentialParams, require_params, require_section
+from ..status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
 
 __all__ = ["AuditResult", "audit_equations", "check_section", "MATCH_RTOL"]
 

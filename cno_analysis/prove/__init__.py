@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from .progress import Progress, checked
+from ..progress import Progress, checked
 
 __all__ = [
     "SCHEMA",
@@ -269,7 +269,7 @@ def proofs_dir() -> Path:
     >>> (proofs_dir() / "claims.md").is_file()
     True
     """
-    from .resources import proofs_dir as located
+    from ..resources import proofs_dir as located
 
     return located()
 
@@ -299,7 +299,7 @@ def claim_ids(directory: Path | None = None) -> list[str]:
     >>> "theorem1" in claim_ids()
     True
     """
-    from .errors import InputError
+    from ..errors import InputError
 
     d = directory or proofs_dir()
     try:

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import argparse
 import errno
-import json
 import os
 import sys
 from typing import Sequence
 
+from . import jsonio
 from .errors import CnoError, InputError
 from .outdir import check_output_dir
 
@@ -196,7 +196,7 @@ def _cmd_check(args) -> int:
 
     result = run_check(params, progress=_progress_printer(args))
     if args.json:
-        print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
+        print(jsonio.dumps(result.to_dict()))
     else:
         print(format_check_table(result))
     return EXIT_PASS if result.verdict == PASS else EXIT_NOT_PASS
@@ -301,7 +301,7 @@ def _cmd_prove(args) -> int:
 
     result = prove.run_all(progress=_progress_printer(args))
     if args.json:
-        print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
+        print(jsonio.dumps(result.to_dict()))
     else:
         print(prove.format_table(result))
     return EXIT_PASS if result.all_ran else EXIT_NOT_PASS

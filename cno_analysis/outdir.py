@@ -16,6 +16,7 @@ import os
 from pathlib import Path
 
 from .errors import InputError
+from .fileio import current_umask   # re-exported: report's writers import it from here
 
 __all__ = ["check_output_dir", "is_report_dir", "current_umask", "REPORT_FILES_SCHEMA",
            "OutputLock", "exchange_directories", "SIM_TMP_TAG"]
@@ -24,21 +25,6 @@ __all__ = ["check_output_dir", "is_report_dir", "current_umask", "REPORT_FILES_S
 REPORT_FILES_SCHEMA = "cno-analysis/check/1"
 
 _KINDS = ("report", "simulate")
-
-
-def current_umask() -> int:
-    """The process's umask, read without changing it where the OS allows."""
-    # /proc avoids the set-and-restore of os.umask, which is racy with other threads
-    try:
-        with open("/proc/self/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 def is_report_dir(path) -> bool:

@@ -391,7 +391,7 @@ def test_an_interrupted_write_leaves_the_earlier_run_unchanged(tmp_path, monkeyp
     def interrupt(*a, **k):
         raise KeyboardInterrupt
     if where == "summary":
-        monkeypatch.setattr(outputs.json, "dumps", interrupt)
+        monkeypatch.setattr(outputs, "dumps", interrupt)
     else:
         monkeypatch.setattr(sim_figures, where, interrupt)
     with pytest.raises(KeyboardInterrupt):

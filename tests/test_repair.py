@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 
 import numpy as np
 import pytest
@@ -152,8 +154,14 @@ def test_unreachable_spacing_exits_1_with_the_reason(tmp_path, capsys):
     src = tmp_path / "big_robots.toml"
     src.write_text(text)
     out = tmp_path / "closest.toml"
-    rc = cli.main(["repair", str(src), "--free", "formation.alpha1", "--out", str(out)])
+    old_mask = os.umask(0o022)
+    try:
+        rc = cli.main(["repair", str(src), "--free", "formation.alpha1", "--out", str(out)])
+    finally:
+        os.umask(old_mask)
     printed = capsys.readouterr()
+    # --out is written through a temporary name, yet with the mode a plain open would give
+    assert stat.S_IMODE(out.stat().st_mode) == 0o644
     assert rc == 1
     assert "2 robot_radius = 1.2" in printed.out and "no passing set found" in printed.out
     assert "formation.safe_separation" in printed.out

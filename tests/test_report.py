@@ -16,6 +16,7 @@ import pytest
 
 from cno_analysis import params as params_mod
 from cno_analysis.check import run_check
+from cno_analysis.jsonio import json_safe
 from cno_analysis.report import build, regenerate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -180,12 +181,12 @@ def test_committed_report_cheap_sections_reproduce(name):
     assert path.exists(), f"reports/{name}/ is missing: run python -m cno_analysis.report.regenerate"
     committed = json.loads(path.read_text())
     p = params_mod.load(ROOT / regenerate.REPORTS[name])
-    assert committed["report"]["parameters"] == build._json_safe(params_mod.to_dict(p))
+    assert committed["report"]["parameters"] == json_safe(params_mod.to_dict(p))
     from cno_analysis import audit, pair
     fresh = {"audit": audit.check_section(p).data, "pair": pair.check_section(p).data,
              "theorem1": pair.theorem1_check_section(p).data}
     for key, data in fresh.items():
-        _close(_numbers(json.loads(json.dumps(build._json_safe(data)))),
+        _close(_numbers(json.loads(json.dumps(json_safe(data)))),
                _numbers(committed[key]), 1e-9)
 
 

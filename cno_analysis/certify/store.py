@@ -18,9 +18,9 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
+from ..fileio import write_atomic
 from ..model import cbuild
 
 __all__ = ["enabled", "store_dir", "key", "load", "save"]
@@ -93,9 +93,6 @@ def save(kind: str, inputs: dict, data) -> None:
         out = store_dir()
         out.mkdir(parents=True, exist_ok=True)
         text = json.dumps({"kind": kind, "inputs": inputs, "data": data}, allow_nan=False)
-        fd, tmp = tempfile.mkstemp(dir=out, prefix=".tmp-", suffix=".json")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, out / key(kind, inputs))
+        write_atomic(out / key(kind, inputs), text)
     except (OSError, ValueError, TypeError):
         pass

@@ -8,7 +8,6 @@ finish (CONTRACT.md s. 2).
 
 from __future__ import annotations
 
-import math
 import traceback
 from dataclasses import dataclass, field
 from collections.abc import Sequence
@@ -19,6 +18,7 @@ from .. import closed_loop, tracking
 from ..scenario import run as scenario_run
 from ..formation.checks import scalability_section
 from ..interrupt import reraise_if_interrupted
+from ..jsonio import json_safe
 from ..params import Params, require_params
 from ..progress import Progress, checked
 from ..status import INCONCLUSIVE, Check, CheckSection, combine
@@ -65,18 +65,7 @@ class CheckResult:
         out: dict[str, Any] = {"schema": SCHEMA, "verdict": self.verdict,
                                "checks": [c.to_dict() for c in self.checks]}
         out.update(self.sections)
-        return _json_safe(out)
-
-
-def _json_safe(obj):
-    """Keep the JSON standard: NaN (no value) becomes null, +-inf the strings "inf"/"-inf"."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    return obj
+        return json_safe(out)
 
 
 def run_check(params: Params, providers: Sequence[tuple] | None = None,

@@ -26,7 +26,6 @@ script ran").
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 import subprocess
@@ -37,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from ..jsonio import dumps, json_safe
 from ..progress import Progress, checked
 
 __all__ = [
@@ -71,51 +71,6 @@ VERDICTS = (HOLDS, HOLDS_UNDER, REFUTED, INCONCLUSIVE)
 #: Wall-clock limit per claim script. The slowest scripts run short simulations and
 #: equilibrium sweeps of a few seconds; a script that needs minutes is broken, not thorough.
 SCRIPT_TIMEOUT_S = 300.0
-
-
-def json_safe(obj: Any) -> Any:
-    """Plain JSON form: numpy scalars/arrays to Python, non-finite floats to strings.
-
-    Parameters
-    ----------
-    obj : any
-        Nested dicts, lists, tuples, numbers, numpy scalars and arrays.
-
-    Returns
-    -------
-    any
-        The same structure with lists for arrays, Python numbers, ``"inf"`` / ``"-inf"`` /
-        ``"nan"`` for non-finite floats and string keys (``json.dumps(allow_nan=False)``
-        accepts it).
-
-    Raises
-    ------
-    RecursionError
-        ``obj`` nests deeper than the interpreter's recursion limit (other objects are
-        returned unchanged, for ``json.dumps`` to refuse).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> json_safe({"x": np.array([1.0, np.inf]), 2: np.float64(0.5)})
-    {'x': [1.0, 'inf'], '2': 0.5}
-    """
-    try:
-        import numpy as np
-    except ImportError:  # pragma: no cover - numpy is a dependency
-        np = None
-    if np is not None:
-        if isinstance(obj, np.ndarray):
-            return json_safe(obj.tolist())
-        if isinstance(obj, np.generic):
-            return json_safe(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return "nan" if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    return obj
 
 
 @dataclass(frozen=True)
@@ -229,7 +184,8 @@ def emit(verdict: ClaimVerdict) -> None:
     Raises
     ------
     TypeError
-        The evidence holds an object JSON cannot carry (after :func:`json_safe`).
+        The evidence holds an object JSON cannot carry (after
+        :func:`cno_analysis.jsonio.json_safe`).
 
     Examples
     --------
@@ -240,7 +196,7 @@ def emit(verdict: ClaimVerdict) -> None:
       "verdict": "inconclusive",
     ...
     """
-    print(json.dumps(verdict.to_dict(), indent=2, allow_nan=False))
+    print(dumps(verdict.to_dict()))
 
 
 # ----------------------------------------------------------------------------- discovery

@@ -3,19 +3,18 @@ JSON object (CONTRACT.md s. 6). Kept out of cli.py so that file only parses and 
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 from ..errors import InputError, ParameterError
+from ..fileio import write_atomic
+from ..jsonio import dumps
 from ..status import PASS
 from .search import repair
 from .toml_out import repaired_toml
 
-__all__ = ["run_repair_command", "format_diff", "write_atomic"]
+__all__ = ["run_repair_command", "format_diff"]
 
 
 def format_diff(result) -> str:
@@ -39,21 +38,13 @@ def _not_a_directory(directory: Path) -> str:
     return f"no such directory {str(directory)!r}"
 
 
-def write_atomic(path: str, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary name in the same directory, then rename."""
+def _write_out(path: str, text: str) -> None:
+    """Write the repaired TOML to ``--out`` atomically, with the umask's mode."""
     target = Path(path)
     directory = target.parent if str(target.parent) else Path(".")
-    if not directory.is_dir():
+    if not directory.is_dir():   # checked again: the folder may have gone during the search
         raise InputError(f"--out: {_not_a_directory(directory)}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_atomic(target, text)
 
 
 def run_repair_command(params, args, progress) -> int:
@@ -74,10 +65,10 @@ def run_repair_command(params, args, progress) -> int:
     text = repaired_toml(result.params, result.changes, header)
     failing = [c.name for c in result.check.checks if c.status != PASS]
     if args.out is not None:
-        write_atomic(args.out, text)
+        _write_out(args.out, text)
     if args.json:
         # stdout holds exactly one object; without --out the set is its "params" key
-        print(json.dumps(result.to_dict(), indent=2, allow_nan=False, default=_json_default))
+        print(dumps(result.to_dict()))
     else:
         if args.out is None:
             sys.stdout.write(text)
@@ -91,12 +82,3 @@ def run_repair_command(params, args, progress) -> int:
         print(summary, file=sys.stderr if args.out is None else sys.stdout)
     return 0 if result.found else 1
 
-
-def _json_default(obj):
-    import numpy as np
-
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"cannot serialise {type(obj).__name__}")

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..check import PROVIDERS, CheckResult, run_check
 from ..errors import ParameterError
+from ..jsonio import json_safe
 from ..params import Params, to_dict
 from ..progress import Progress, checked
 from ..status import FAIL, PASS
@@ -87,14 +88,12 @@ class RepairResult:
 
     def to_dict(self) -> dict:
         """The ``repair --json`` object (CONTRACT.md s. 6) plus evidence keys."""
-        from ..check import _json_safe
-
-        return _json_safe({"schema": "cno-analysis/repair/1", "found": self.found,
-                "distance": self.distance, "changes": self.changes,
-                "params": to_dict(self.params), "check": self.check.to_dict(),
-                "reason": self.reason or None, "free": list(self.free),
-                "rounds": self.rounds, "check_calls": self.check_calls,
-                "scenario_runs": self.scenario_runs, "seconds": self.seconds})
+        return json_safe({"schema": "cno-analysis/repair/1", "found": self.found,
+                          "distance": self.distance, "changes": self.changes,
+                          "params": to_dict(self.params), "check": self.check.to_dict(),
+                          "reason": self.reason or None, "free": list(self.free),
+                          "rounds": self.rounds, "check_calls": self.check_calls,
+                          "scenario_runs": self.scenario_runs, "seconds": self.seconds})
 
 
 def initial_min_distance(params: Params) -> float | None:

@@ -33,6 +33,7 @@ from .. import params as params_mod
 from ..check import CheckResult, run_check
 from ..errors import InputError
 from ..interrupt import reraise_if_interrupted
+from ..jsonio import dumps, json_safe
 from ..params import Params, require_params
 from ..progress import Progress, checked
 from ..status import PASS
@@ -75,7 +76,7 @@ class Report:
     def to_dict(self) -> dict:
         """The check object (CONTRACT.md s. 2) plus a ``report`` key with every section."""
         out = self.check.to_dict()
-        out["report"] = _json_safe({
+        out["report"] = json_safe({
             "schema": REPORT_SCHEMA,
             "source": self.source,
             "parameters": params_mod.to_dict(self.params),
@@ -83,20 +84,6 @@ class Report:
             "figures": {f"figures/{k}.png": self.captions.get(k, "") for k in self.figures},
         })
         return out
-
-
-def _json_safe(obj):
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _json_safe(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return "nan" if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    return obj
 
 
 def _fmt(x, digits: int = 4) -> str:
@@ -813,7 +800,7 @@ def write_report(report: Report, out_dir: str | os.PathLike) -> Path:
         for name, png in report.figures.items():
             (tmp / "figures" / f"{name}.png").write_bytes(png)
         (tmp / "report.json").write_text(
-            json.dumps(report.to_dict(), indent=1, allow_nan=False) + "\n", encoding="utf-8")
+            dumps(report.to_dict(), indent=1) + "\n", encoding="utf-8")
         (tmp / "report.md").write_text(markdown.render(report), encoding="utf-8")
         (tmp / "report.html").write_text(html.render(report), encoding="utf-8")
         # mkdtemp makes it 0700; give it the mode a plain mkdir would

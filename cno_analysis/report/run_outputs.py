@@ -19,7 +19,6 @@ leave a mix. Other files are never touched.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import stat
@@ -30,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..jsonio import dumps
 from ..outdir import SIM_TMP_TAG, OutputLock, check_output_dir, exchange_directories
 from ..simulate.engine import SimulationResult, add_output_time
 
@@ -65,9 +65,7 @@ def _write_set(result, dest: Path, animate: bool, t0: float) -> list[str]:
         sim_figures.save_animation(result, dest / GIF_NAME)  # the writer wants a .gif name
         names.append(GIF_NAME)
     add_output_time(result.summary, time.perf_counter() - t0)
-    text = json.dumps(result.summary, indent=2, allow_nan=False) + "\n"
-    with open(dest / "summary.json", "w", encoding="utf-8") as fh:
-        fh.write(text)
+    (dest / "summary.json").write_text(dumps(result.summary) + "\n", encoding="utf-8")
     names.append("summary.json")
     return names
 

@@ -22,13 +22,12 @@ from __future__ import annotations
 
 import itertools
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ..fileio import atomic_path
 from . import store as store_mod
 
 __all__ = ["MAX_PAIRS", "MAX_PANELS", "h_stability_margin", "phase_figures", "write_figures",
@@ -252,15 +251,8 @@ def write_figures(path, out_dir) -> list[str]:
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for name, fig in phase_figures(path).items():
-        fd, tmp = tempfile.mkstemp(prefix=f".{name}-", suffix=".tmp", dir=out)
-        os.close(fd)
-        try:
+        with atomic_path(out / name, prefix=f".{name}-") as tmp:
             fig.savefig(tmp, format="png")
-            os.chmod(tmp, 0o666 & ~store_mod._umask())
-            os.replace(tmp, out / name)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
         written.append(str(out / name))
     return written
 

@@ -10,7 +10,6 @@ every point ends with exactly one row.
 
 from __future__ import annotations
 
-import json
 import logging
 from concurrent.futures import CancelledError
 import os
@@ -21,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError
+from ..fileio import write_atomic
+from ..jsonio import dumps
 from ..progress import Progress, Update, checked
 from ..status import FAIL, INCONCLUSIVE, PASS
 from . import store as store_mod
@@ -194,14 +195,7 @@ def _restart(client, workers) -> None:
 
 
 def _write_summary(out: Path, summary: dict) -> None:
-    import tempfile
-
-    fd, tmp = tempfile.mkstemp(prefix=".summary-", suffix=".json.tmp", dir=out)
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        json.dump(summary, fh, indent=2, allow_nan=False)
-        fh.write("\n")
-    os.chmod(tmp, 0o666 & ~store_mod._umask())
-    os.replace(tmp, out / store_mod.SUMMARY)
+    write_atomic(out / store_mod.SUMMARY, dumps(summary) + "\n")
 
 
 def prepare_output(out_dir, resume: bool) -> Path:

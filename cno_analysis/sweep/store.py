@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
+
+from ..fileio import atomic_path
+from ..jsonio import dumps
 
 __all__ = ["RESULTS", "JOURNAL", "SUMMARY", "METADATA_KEY", "FLUSH_SECONDS",
            "FLUSH_COST_FACTOR", "RowStore",
@@ -74,7 +76,7 @@ def arrow_schema(rows, metadata: dict | None = None):
     for r in rows:
         names.update(r)
     fields = [pa.field(n, _column_type(n, None)) for n in _order(names)]
-    meta = {METADATA_KEY: json.dumps(metadata).encode()} if metadata is not None else None
+    meta = None if metadata is None else {METADATA_KEY: dumps(metadata, indent=None).encode()}
     return pa.schema(fields, metadata=meta)
 
 
@@ -86,21 +88,8 @@ def write_parquet(path: Path, rows: list[dict], metadata: dict) -> None:
     rows = sorted(rows, key=lambda r: r["point_index"])
     schema = arrow_schema(rows, metadata)
     table = pa.Table.from_pylist(rows, schema=schema)   # columns missing in a row are null
-    fd, tmp = tempfile.mkstemp(prefix=".results-", suffix=".parquet.tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path, prefix=".results-") as tmp:
         pq.write_table(table, tmp)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _umask() -> int:
-    from ..outdir import current_umask
-
-    return current_umask()
 
 
 def read_metadata(path) -> dict:

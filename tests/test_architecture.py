@@ -157,3 +157,15 @@ def test_modules_and_functions_stay_short(path):
             if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
             and n.end_lineno - n.lineno + 1 > 80]
     assert not long, f"{path.name}: functions over 80 lines: {long}"
+
+
+def test_every_interface_citation_resolves():
+    """The interface is docs/interface.md; a clone has no other contract file to cite."""
+    root = PACKAGE.parent
+    assert (root / "docs" / "interface.md").is_file()
+    cited = [p.relative_to(root).as_posix()
+             for pattern in ("cno_analysis/**/*.py", "tests/*.py", "docs/*.md", "proofs/*",
+                             "examples/*", "README.md")
+             for p in root.glob(pattern)
+             if p.is_file() and "CONTRACT" + ".md" in p.read_text(encoding="utf-8", errors="replace")]
+    assert not cited, cited

@@ -1,4 +1,4 @@
-"""The command line through a subprocess, as users and CI call it (CONTRACT.md s. 1-2)."""
+"""The command line through a subprocess, as users and CI call it (docs/interface.md s. 1-2)."""
 
 from __future__ import annotations
 

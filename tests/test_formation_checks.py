@@ -1,4 +1,4 @@
-"""The `formation` and `scalability` sections of `check` (CONTRACT.md s. 2).
+"""The `formation` and `scalability` sections of `check` (docs/interface.md s. 2).
 
 Expected verdicts come from proofs/scalability.md (Fig. 5 set: c_r l_r = 0.1 < c_a l_a = 1,
 catastrophic) and from the equilibrium spacing at N = 20 (0.1491, tests/test_formation.py).

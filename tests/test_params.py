@@ -1,4 +1,4 @@
-"""Parameter validation: every rule of CONTRACT.md s. 1 and 3, and TOML round trips."""
+"""Parameter validation: every rule of docs/interface.md s. 1 and 3, and TOML round trips."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """A real Dask deployment on loopback: ``dask scheduler`` and two ``dask worker`` processes,
 a sweep through ``--scheduler tcp://127.0.0.1:PORT``, its rows compared with the embedded
-LocalCluster's, and one worker killed mid-sweep (CONTRACT.md s. 5, issue 14 item 4).
+LocalCluster's, and one worker killed mid-sweep (docs/interface.md s. 8, issue 14 item 4).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Running sweeps on an embedded Dask LocalCluster: rows equal ``check``, resume, the journal,
-time-outs, the summary and the figures (CONTRACT.md s. 5).
+time-outs, the summary and the figures (docs/interface.md s. 8).
 
 One LocalCluster of two single-thread worker processes serves the module; the sweeps use the
 cheap analyses (pair, theorem1: tens of milliseconds a point) on a few points.

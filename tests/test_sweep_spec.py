@@ -1,4 +1,4 @@
-"""SPEC validation and point generation of ``cno-analysis sweep`` (CONTRACT.md s. 5).
+"""SPEC validation and point generation of ``cno-analysis sweep`` (docs/interface.md s. 8).
 
 No Dask here: everything is checked in-process, so these tests are quick.
 """

@@ -1,4 +1,4 @@
-"""The ``tracking`` section of ``check`` (CONTRACT.md s. 2)."""
+"""The ``tracking`` section of ``check`` (docs/interface.md s. 2)."""
 
 import json
 import math

@@ -204,7 +204,7 @@ def audit_equations(potential: PotentialParams | None = None, n_points: int = 24
 
 
 def check_section(params: Params) -> CheckSection:
-    """The ``audit`` section of ``check`` (CONTRACT.md s. 2): :func:`audit_equations`.
+    """The ``audit`` section of ``check`` (docs/interface.md s. 2): :func:`audit_equations`.
 
     Parameters
     ----------

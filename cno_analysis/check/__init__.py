@@ -3,7 +3,7 @@
 Each analysis module contributes a :class:`~cno_analysis.status.CheckSection` through a
 ``check_section(params)`` function listed in :data:`PROVIDERS`. A provider that raises is
 recorded as an ``inconclusive`` check: the gate never says ``pass`` on an analysis that did not
-finish (CONTRACT.md s. 2).
+finish (docs/interface.md s. 2).
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ PROVIDERS: list[tuple[str, Callable[[Params], Any], tuple[str, ...]]] = [
     ("scenario", scenario_run.check_section, ("scenario",)),   # the file's own run
 ]
 
-#: The keys CONTRACT.md s. 2 gives each section; a section whose analysis did not finish still
+#: The keys docs/interface.md s. 2 gives each section; a section whose analysis did not finish still
 #: carries them (null) plus ``error``, so a consumer never meets a missing contract key.
 CONTRACT_KEYS: dict[str, tuple[str, ...]] = {
     "audit": ("eq6_matches_eq7",),

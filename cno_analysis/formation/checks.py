@@ -1,4 +1,4 @@
-"""The ``formation`` and ``scalability`` sections of ``cno-analysis check`` (CONTRACT.md s. 2).
+"""The ``formation`` and ``scalability`` sections of ``cno-analysis check`` (docs/interface.md s. 2).
 
 ``formation``: the equilibrium of ``formation.n_robots`` robots under the desired trajectory of
 (eq. 10) with the fixed reference point ``reference.position`` (alpha1 and s_d as configured):

@@ -623,7 +623,7 @@ def theorem1(potential: PotentialParams, pair: PairAnalysis | None = None) -> Th
 
 
 def check_section(params: Params) -> CheckSection:
-    """The ``pair`` section of ``check`` (CONTRACT.md s. 2): r* two ways, its stability, its
+    """The ``pair`` section of ``check`` (docs/interface.md s. 2): r* two ways, its stability, its
     sensing (eq. 6-7).
 
     Parameters
@@ -690,7 +690,7 @@ def check_section(params: Params) -> CheckSection:
 
 
 def theorem1_check_section(params: Params) -> CheckSection:
-    """The ``theorem1`` section of ``check`` (CONTRACT.md s. 2): :func:`theorem1`.
+    """The ``theorem1`` section of ``check`` (docs/interface.md s. 2): :func:`theorem1`.
 
     Parameters
     ----------

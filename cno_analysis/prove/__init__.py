@@ -2,7 +2,7 @@
 
 Each claim of the paper has a stable id (``proofs/claims.md``) and one script,
 ``proofs/claim_<id>.py``, that recomputes its evidence with the toolkit's own analyses and prints
-one JSON object (CONTRACT.md s. 4)::
+one JSON object (docs/interface.md s. 5)::
 
     {"id": str, "statement": str, "verdict": str, "condition": str | null, "evidence": {...}}
 

@@ -1,5 +1,5 @@
 """``cno-analysis repair``'s I/O: options to :func:`~.search.repair`, the TOML, the diff, the
-JSON object (CONTRACT.md s. 6). Kept out of cli.py so that file only parses and dispatches."""
+JSON object (docs/interface.md s. 8). Kept out of cli.py so that file only parses and dispatches."""
 
 from __future__ import annotations
 

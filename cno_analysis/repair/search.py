@@ -87,7 +87,7 @@ class RepairResult:
     seconds: float = 0.0
 
     def to_dict(self) -> dict:
-        """The ``repair --json`` object (CONTRACT.md s. 6) plus evidence keys."""
+        """The ``repair --json`` object (docs/interface.md s. 8) plus evidence keys."""
         return json_safe({"schema": "cno-analysis/repair/1", "found": self.found,
                           "distance": self.distance, "changes": self.changes,
                           "params": to_dict(self.params), "check": self.check.to_dict(),

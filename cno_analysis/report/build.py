@@ -2,7 +2,7 @@
 
 :func:`gather` runs ``check`` and the analyses behind each section and returns a :class:`Report`:
 sections of text, tables and figures whose every number comes from a result object of the
-toolkit. :func:`build_report` writes it (CONTRACT.md s. 4) as ``report.html`` (self-contained,
+toolkit. :func:`build_report` writes it (docs/interface.md s. 4) as ``report.html`` (self-contained,
 figures embedded), ``report.md``, ``report.json`` (the check object plus a ``report`` key holding
 everything the report shows) and ``figures/*.png``, atomically: into a temporary directory next
 to ``out_dir``, then renamed over it.
@@ -74,7 +74,7 @@ class Report:
         return f"cno-analysis report: {name}"
 
     def to_dict(self) -> dict:
-        """The check object (CONTRACT.md s. 2) plus a ``report`` key with every section."""
+        """The check object (docs/interface.md s. 2) plus a ``report`` key with every section."""
         out = self.check.to_dict()
         out["report"] = json_safe({
             "schema": REPORT_SCHEMA,
@@ -836,7 +836,7 @@ def build_report(params: Params, out_dir: str | os.PathLike, *,
                  progress: Progress | None = None, source: str | None = None,
                  paper_scenarios: bool = True,
                  sweep: str | os.PathLike | None = None) -> Report:
-    """Gather the report of ``params`` and write it to ``out_dir`` (CONTRACT.md s. 4).
+    """Gather the report of ``params`` and write it to ``out_dir`` (docs/interface.md s. 4).
 
     Parameters
     ----------

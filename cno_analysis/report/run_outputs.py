@@ -1,4 +1,4 @@
-"""Writing a run to disk (CONTRACT.md s. 3): the folder holds one run's complete set, or the
+"""Writing a run to disk (docs/interface.md s. 3): the folder holds one run's complete set, or the
 previous one unchanged.
 
 The whole set (trajectory.npz, the figures, the GIF with ``animate``, summary.json last) is

@@ -93,7 +93,7 @@ class SimulationResult:
     reference : ndarray, shape (T, 2)
         The reference P_r(t) (the leader's target in leader mode).
     summary : dict
-        Exactly the keys of summary.json (CONTRACT.md s. 3).
+        Exactly the keys of summary.json (docs/interface.md s. 3).
     status : str
         ``"ok"`` or ``"diverged"``.
     message : str
@@ -366,7 +366,7 @@ def simulate(params: Params, *,
              progress: Progress | None = None, backend: str = "compiled",
              integrator: str = "rk4", record_every: int | None = None,
              threads: int | None = None) -> SimulationResult:
-    """Simulate the swarm of a scenario (CONTRACT.md s. 3).
+    """Simulate the swarm of a scenario (docs/interface.md s. 3).
 
     Each robot follows the unicycle kinematics (eq. 3) under the tracking law (eq. 4) toward its
     desired point P_d (eq. 10): the reference P_r(t), the formation force F_i (eq. 7) summed over

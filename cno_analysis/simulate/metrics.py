@@ -1,4 +1,4 @@
-"""Run metrics of summary.json (CONTRACT.md s. 3), accumulated sample by sample.
+"""Run metrics of summary.json (docs/interface.md s. 3), accumulated sample by sample.
 
 A *sample* is the state at the start of every integration step and the final state. Each
 robot's nearest squared distance comes from the backend (``near2``: exact below the cell radius

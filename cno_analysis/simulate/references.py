@@ -1,4 +1,4 @@
-"""Reference paths P_r(t) of (eq. 10) and their velocities (CONTRACT.md s. 3, ``[reference]``).
+"""Reference paths P_r(t) of (eq. 10) and their velocities (docs/interface.md s. 3, ``[reference]``).
 
 Each reference is a callable ``t -> (P_r (2,), P_r_dot (2,))``. These are the scenario's
 definitions of the path, not formulas of the controller.

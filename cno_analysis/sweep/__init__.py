@@ -1,6 +1,6 @@
 """``cno-analysis sweep``: ``check`` over a parameter grid or quasi-random samples, on Dask.
 
-Public index (CONTRACT.md s. 5); the work lives in the modules:
+Public index (docs/interface.md s. 8); the work lives in the modules:
 
 - :mod:`.spec`: the SPEC file, validated with field-named errors;
 - :mod:`.points`: grid and Sobol / Latin-hypercube points, and their resume keys;

@@ -1,4 +1,4 @@
-"""Sweep specifications (CONTRACT.md s. 5): TOML in, a validated :class:`SweepSpec` out.
+"""Sweep specifications (docs/interface.md s. 8): TOML in, a validated :class:`SweepSpec` out.
 
 All validation lives here, like :mod:`cno_analysis.params` for parameter files: the first field
 that breaks its rule raises :class:`~cno_analysis.errors.ParameterError` naming the field, the
@@ -32,7 +32,7 @@ __all__ = ["ANALYSES", "DEFAULT_ANALYSES", "SAMPLING_METHODS", "MAX_POINTS", "Ax
 #: (:func:`cno_analysis.sweep.task.tracking_analytic_section`).
 ANALYSES = ("audit", "pair", "theorem1", "tracking", "formation", "scalability", "scenario",
             "scalability.verdict", "tracking.analytic")
-#: The default of ``sweep.analyses`` (CONTRACT.md s. 5).
+#: The default of ``sweep.analyses`` (docs/interface.md s. 8).
 DEFAULT_ANALYSES = ("pair", "theorem1", "scalability", "tracking")
 SAMPLING_METHODS = ("sobol", "latin")
 #: Largest sweep accepted: the driver keeps every row in memory (about 1 kB each).
@@ -268,7 +268,7 @@ def _sampling(raw: Any, known: dict[str, type], base) -> Sampling:
 
 
 def from_dict(data: dict, *, source_dir: Path | None = None, source_text: str = "") -> SweepSpec:
-    """Validate a parsed SPEC (CONTRACT.md s. 5) and build :class:`SweepSpec`.
+    """Validate a parsed SPEC (docs/interface.md s. 8) and build :class:`SweepSpec`.
 
     Raises
     ------

@@ -25,7 +25,7 @@ from ..status import INCONCLUSIVE
 __all__ = ["RESULT_COLUMNS", "evaluate_point", "evaluate_batch", "evaluate_packed",
            "pack_batch", "parameter_columns"]
 
-#: The main numbers of each analysis (CONTRACT.md s. 5), read from ``check``'s sections:
+#: The main numbers of each analysis (docs/interface.md s. 8), read from ``check``'s sections:
 #: column -> (analysis, section key, field, type).
 RESULT_COLUMNS: dict[str, tuple[str, str, str, type]] = {
     "pair.spacing": ("pair", "pair", "spacing", float),

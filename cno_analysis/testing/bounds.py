@@ -97,7 +97,7 @@ def assert_tracking_bound_holds(params: Params, *,
     Parameters
     ----------
     params : Params
-        A scenario (CONTRACT.md s. 3).
+        A scenario (docs/interface.md s. 3).
     reference : callable, optional
         ``t -> (P_r, P_r_dot)`` passed to the simulator; its speed must stay within
         ``reference.max_speed`` (checked at the recorded times).

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 
 
 def check_section(params: Params) -> CheckSection:
-    """The ``tracking`` section of ``check`` (CONTRACT.md s. 2).
+    """The ``tracking`` section of ``check`` (docs/interface.md s. 2).
 
     Parameters
     ----------

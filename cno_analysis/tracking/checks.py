@@ -1,4 +1,4 @@
-"""The ``tracking`` section of ``cno-analysis check`` (CONTRACT.md s. 2): the ultimate bounds
+"""The ``tracking`` section of ``cno-analysis check`` (docs/interface.md s. 2): the ultimate bounds
 of (eq. 5), the method that certified them, and the simulated worst case beside them.
 
 ``d`` and ``delta`` are reported only from a validated certificate (the SOS certificate of
@@ -534,7 +534,7 @@ def simulation_check(sim: float, d: float, shrink: float | None, where: str) -> 
 
 
 def check_section(params, *, simulate: bool = True) -> CheckSection:
-    """The ``tracking`` section and its checks (CONTRACT.md s. 2).
+    """The ``tracking`` section and its checks (docs/interface.md s. 2).
 
     ``simulate=False`` (the sweep analysis ``tracking.analytic``) leaves out the adversary's
     simulated worst case and so the ``tracking.simulation`` check; every other number and

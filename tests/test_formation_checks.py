@@ -1,7 +1,8 @@
 """The `formation` and `scalability` sections of `check` (docs/interface.md s. 2).
 
 Expected verdicts come from proofs/scalability.md (Fig. 5 set: c_r l_r = 0.1 < c_a l_a = 1,
-catastrophic) and from the equilibrium spacing at N = 20 (0.1491, tests/test_formation.py).
+catastrophic); the spacings themselves are pinned, with an independent BFGS search behind them,
+in tests/test_regression_pins.py.
 """
 
 from __future__ import annotations
@@ -50,12 +51,10 @@ def test_contract_keys(fig5_sections):
 def test_fig5_safe_at_20_but_catastrophic(fig5_sections):
     f, s = fig5_sections
     assert f.data["n_robots"] == 20 and f.data["safe_separation"] and f.data["stable"]
-    assert f.data["min_spacing"] == pytest.approx(0.14913, abs=1e-4)
     assert by_name(f)["formation.safe_separation"].status == "pass"
     assert s.data["verdict"] == "catastrophic" and not s.data["h_stable"]
     chk = by_name(s)["scalability.h_stability"]
     assert chk.status == "fail" and "c_r l_r = 0.1 < c_a l_a = 1" in chk.detail
-    assert s.data["first_unsafe_n"] == 30      # min spacing 0.0979 < 0.1 (proofs/scalability.md)
 
 
 def test_unsafe_separation_fails_with_numbers():
@@ -132,13 +131,13 @@ def test_soft_fig5_formations_are_not_passed_as_strict_minima(n, n_starts, kind)
 
 
 def test_small_swarms_find_the_unsafe_resting_formation():
-    # N = 24, Fig. 5 set: the lowest-Phi minimum is safe (0.127) but another stable minimum
-    # has robots 0.0993 apart (the audit's and ours agree); 16 starts find it
+    # N = 24, Fig. 5 set: the lowest-Phi minimum is safe but another stable minimum is not
+    # (the spacings, and BFGS finding both, are in tests/test_regression_pins.py)
     from cno_analysis.formation.checks import formation_section
 
     sec = formation_section(params.DEFAULT.replace(formation={"n_robots": 24}))
-    assert sec.data["min_spacing"] == pytest.approx(0.127, abs=5e-4)
-    assert sec.data["worst_found_min_spacing"] == pytest.approx(0.0993, abs=5e-4)
+    need = 2 * params.DEFAULT.formation.robot_radius
+    assert sec.data["min_spacing"] >= need > sec.data["worst_found_min_spacing"]
     assert {c.name: c.status for c in sec.checks}["formation.safe_separation"] == FAIL
 
 

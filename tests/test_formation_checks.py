@@ -228,7 +228,7 @@ def test_an_undetermined_sparse_spectrum_leaves_the_stability_unresolved(monkeyp
 
     monkeypatch.setattr(spm, "DENSE_SPECTRUM_MAX", 20)
     if failure == "no_inertia":     # LDL^T does not prove H + tau I positive definite
-        monkeypatch.setattr(spm, "_cholesky", lambda H, tau: None)
+        monkeypatch.setattr(spm, "cholesky_solver", lambda H, tau: None)
     else:
         def stuck(*args, **kwargs):
             raise spla.ArpackNoConvergence("no convergence", np.zeros(0), np.zeros((0, 0)))

@@ -39,24 +39,19 @@ from . import phi as phm
 from .budget import Budget, add_work
 from .spectrum import ZERO_EIG_RTOL, Spectrum, symmetry_modes
 
-__all__ = ["CUTOFF_BAND", "CutoffPair", "cutoff_pairs", "CONTACT_RTOL", "MULTIPLIER_RTOL", "CutoffSolution", "contact_jump",
-           "solve_on_cutoff", "near_contact_pairs"]
+__all__ = ["CUTOFF_BAND", "CutoffPair", "cutoff_pairs", "CONTACT_RTOL", "MULTIPLIER_RTOL",
+           "CutoffSolution", "contact_jump", "solve_on_cutoff", "near_contact_pairs",
+           "pair_arrays", "kkt_newton", "reduced_spectrum"]
 
 #: Pairs with | |P_i - P_j| - s_d | <= CUTOFF_BAND * s_d are reported (issue 4: "within 5%").
 CUTOFF_BAND = 0.05
 
 
-#: A pair is taken onto the cut-off when | |d| - s_d | <= CONTACT_RTOL * s_d at the descent's
-#: end point (L-BFGS stalls at the kink of Phi_c within ~1e-6 relative on the sets tried; 1e-2
-#: also catches pairs still approaching; a wrong guess is released by its multiplier's sign).
+#: A pair is taken onto the cut-off within CONTACT_RTOL * s_d (a wrong guess is released later).
 CONTACT_RTOL = 1e-2
-#: The constraint residual required: |h_k| <= H_RTOL * s_d (Newton converges quadratically, so
-#: this costs one more step than 1e-8 and is far above rounding, ~1e-16 s_d).
+#: Constraint residual |h_k| <= H_RTOL * s_d: one Newton step past 1e-8, far above rounding.
 H_RTOL = 1e-10
-#: Strict complementarity: a multiplier counts as inside (0, J) when its distance to both ends
-#: exceeds MULTIPLIER_RTOL * |J|; the multipliers of a solve at relative residual GRAD_RTOL = 1e-8
-#: are that accurate to ~1e-8 |J| (least squares on a well-conditioned contact Jacobian), so a
-#: margin below 1e-6 is reported as degenerate rather than guessed.
+#: A multiplier is strictly inside (0, J) by more than MULTIPLIER_RTOL * |J| (their accuracy).
 MULTIPLIER_RTOL = 1e-6
 #: Newton iterations per active set, and rounds of active-set changes.
 KKT_MAX_ITER = 60
@@ -166,7 +161,7 @@ def cutoff_pairs(P: ArrayLike, potential: PotentialParams, band: float = CUTOFF_
     r = np.linalg.norm(d, axis=1)
     near = np.abs(r - s_d) <= band * s_d
     pairs, d, r = pairs[near], d[near], r[near]
-    u, f, _ = phm._eval_pairs(d, num.theta(potential), backend)
+    u, f, _ = phm.eval_pairs(d, num.theta(potential), backend)
     fj = np.hypot(f[:, 0], f[:, 1])   # no overflow of |f|^2 for forces near 1e300 (c_a = 1e300)
     return [CutoffPair(int(a), int(b), float(rr), bool(rr < s_d), float(ff), float(abs(uu)))
             for (a, b), rr, ff, uu in zip(pairs, r, fj, u)]
@@ -231,7 +226,8 @@ class CutoffSolution:
                                   f"{spec.min_eigenvalue:.3g})")
 
 
-def _pair_arrays(pairs):
+def pair_arrays(pairs):
+    """Index arrays (i, j) of a list of pairs (empty int64 arrays for none)."""
     if not pairs:
         z = np.zeros(0, dtype=np.int64)
         return z, z
@@ -242,7 +238,7 @@ def _pair_arrays(pairs):
 def _constraints(P, contacts):
     """h (m,), its Jacobian (m, 2N) and the unit vectors e_k and distances r_k."""
     n = P.shape[0]
-    ci, cj = _pair_arrays(contacts)
+    ci, cj = pair_arrays(contacts)
     m = len(ci)
     d = P[ci] - P[cj]
     r = np.linalg.norm(d, axis=1)
@@ -275,7 +271,7 @@ def reduced_spectrum(P, potential, alpha1, reference, sensed, contacts, nu, *,
     after removing the symmetry modes of Phi (they keep every distance)."""
     P = np.asarray(P, dtype=float)
     n = P.shape[0]
-    si, sj = _pair_arrays(sensed)
+    si, sj = pair_arrays(sensed)
     t = phm.phi_terms(P, potential, alpha1, reference, pairs=(si, sj), sparse=False,
                       backend=backend)
     H = np.asarray(t.hessian.toarray() if hasattr(t.hessian, "toarray") else t.hessian)
@@ -335,11 +331,11 @@ def _multipliers(Jh, g, lo, hi, tol):
     return nu, margin
 
 
-def _kkt_newton(x, n, potential, alpha1, reference, sensed, contacts, rtol, budget, backend):
+def kkt_newton(x, n, potential, alpha1, reference, sensed, contacts, rtol, budget, backend):
     """Newton's method on grad Phi_S - Jh^T nu = 0, h = 0 for fixed (S, C).
 
     Returns (x, nu, converged, residual, tolerance, iterations, why)."""
-    si, sj = _pair_arrays(sensed)
+    si, sj = pair_arrays(sensed)
     s_d = potential.sensing_distance
     h_tol = H_RTOL * s_d
 
@@ -414,7 +410,7 @@ def _contact_nlp(x0, n, potential, alpha1, reference, sensed, contacts, budget, 
     (None, []) when SLSQP fails."""
     from scipy.optimize import minimize
 
-    si, sj = _pair_arrays(sensed)
+    si, sj = pair_arrays(sensed)
     s_d = potential.sensing_distance
     scale = max(phm.phi_terms(x0.reshape(n, 2), potential, alpha1, reference, pairs=(si, sj),
                               hessian=False, backend=backend).force_scale, 1e-300) * s_d
@@ -478,13 +474,11 @@ def solve_on_cutoff(P0, potential, alpha1=math.inf, reference=(0.0, 0.0), *, con
         seen.add(key)
         sensed, contacts_l = sorted(S), sorted(C)
         x0 = x.copy()
-        x, nu, ok, res, tol, k, why = _kkt_newton(x, n, potential, alpha1, reference, sensed,
-                                                  contacts_l, rtol, budget, backend)
+        x, nu, ok, res, tol, k, why = kkt_newton(x, n, potential, alpha1, reference, sensed,
+                                                 contacts_l, rtol, budget, backend)
         iterations += k
         if not ok and contacts_l and not nlp_tried:
-            # equalities on pairs that are not all in contact have no solution (a jammed
-            # packing whose band holds more pairs than touch): let an inequality-constrained
-            # solve pick the pairs that touch, then go on with those as the contact set
+            # a jammed packing's band holds more pairs than touch: let inequalities pick them
             nlp_tried = True
             xn, active = _contact_nlp(x0, n, potential, alpha1, reference, sensed, contacts_l,
                                       budget, backend)
@@ -496,46 +490,71 @@ def solve_on_cutoff(P0, potential, alpha1=math.inf, reference=(0.0, 0.0), *, con
             why = f"KKT solve on {len(contacts_l)} cut-off pair(s) not converged: {why}"
             break
         P = x.reshape(n, 2)
-        # geometry: each pair on the side its set says (a pair on s_d exactly is unsensed)
-        h_tol = H_RTOL * s_d
-        changed = False
-        for pr in list(S):
-            if np.linalg.norm(P[pr[0]] - P[pr[1]]) >= s_d - h_tol:
-                S.discard(pr)
-                C.add(pr)
-                changed = True
-        ai, aj = phm.sensed_pairs(P, s_d + h_tol)
-        for pr in zip(ai.tolist(), aj.tolist()):
-            if pr not in S and pr not in C:
-                C.add(pr)
-                changed = True
-        if changed:
+        if _move_crossed_pairs(P, S, C, s_d):
             continue
-        r, Jh, e, ci, cj = _constraints(P, contacts_l)
-        t = phm.phi_terms(P, potential, alpha1, reference, pairs=_pair_arrays(sensed),
-                          hessian=False, backend=backend)
-        nu, margin = _multipliers(Jh, t.gradient, lo, hi, t.tolerance(rtol))
+        nu, margin = _contact_multipliers(P, potential, alpha1, reference, sensed, contacts_l,
+                                          lo, hi, rtol, backend)
         if len(contacts_l) and margin < -MULTIPLIER_RTOL * max(abs(J), 1e-300):
-            # release the most violating contact to the side its multiplier pushes it to
-            viol = np.maximum(lo - nu, nu - hi)
-            k = int(np.argmax(viol))
-            pr = contacts_l[k]
-            C.discard(pr)
-            if nu[k] > hi and J > 0 or nu[k] < lo and J < 0:
-                S.add(pr)          # pulled in further than the cut-off force can push out
-            continue               # else: the formation pulls it away; it leaves unsensed
+            _release_contact(S, C, contacts_l, nu, lo, hi, J)
+            continue
         spec = reduced_spectrum(P, potential, alpha1, reference, sensed, contacts_l, nu,
                                 backend=backend)
-        scale = abs(J) if abs(J) > 0 else 1.0
-        contacts_out = [{"i": int(a), "j": int(b), "nu": float(v), "lambda": float(v / J)
-                         if J else math.nan} for (a, b), v in zip(contacts_l, nu)]
-        return CutoffSolution(
-            phm.CONVERGED,
-            f"rest point with {len(contacts_l)} pair(s) on the cut-off: KKT residual "
-            f"{res:.3g} <= {tol:.3g} after {iterations} Newton step(s), {rounds} active-set "
-            f"round(s)", P.copy(), sensed, contacts_out, nu, J,
-            margin / scale if len(contacts_l) else math.inf, res, tol, iterations, rounds, spec)
+        return _converged_solution(P, sensed, contacts_l, nu, J, margin, res, tol, iterations,
+                                   rounds, spec)
     else:
         why = f"{MAX_ROUNDS} active-set rounds without a consistent set"
     return CutoffSolution(phm.NOT_CONVERGED, why, x.reshape(n, 2).copy(),
                           iterations=iterations, rounds=len(seen))
+
+
+def _move_crossed_pairs(P, S, C, s_d) -> bool:
+    """Put each pair on the side its set says (a pair on s_d exactly is unsensed): sensed pairs
+    that left the disc and unsensed pairs that entered it join C. True when a set changed."""
+    h_tol = H_RTOL * s_d
+    changed = False
+    for pr in list(S):
+        if np.linalg.norm(P[pr[0]] - P[pr[1]]) >= s_d - h_tol:
+            S.discard(pr)
+            C.add(pr)
+            changed = True
+    ai, aj = phm.sensed_pairs(P, s_d + h_tol)
+    for pr in zip(ai.tolist(), aj.tolist()):
+        if pr not in S and pr not in C:
+            C.add(pr)
+            changed = True
+    return changed
+
+
+def _contact_multipliers(P, potential, alpha1, reference, sensed, contacts, lo, hi, rtol,
+                         backend):
+    """The multipliers nu_k of the cut-off pairs and their margin in [lo, hi] (see
+    :func:`_multipliers`), from grad Phi_S at ``P``."""
+    r, Jh, e, ci, cj = _constraints(P, contacts)
+    t = phm.phi_terms(P, potential, alpha1, reference, pairs=pair_arrays(sensed),
+                      hessian=False, backend=backend)
+    return _multipliers(Jh, t.gradient, lo, hi, t.tolerance(rtol))
+
+
+def _release_contact(S, C, contacts, nu, lo, hi, J) -> None:
+    """Release the most violating contact to the side its multiplier pushes it to."""
+    viol = np.maximum(lo - nu, nu - hi)
+    k = int(np.argmax(viol))
+    pr = contacts[k]
+    C.discard(pr)
+    if nu[k] > hi and J > 0 or nu[k] < lo and J < 0:
+        S.add(pr)          # pulled in further than the cut-off force can push out
+    # else: the formation pulls it away; it leaves unsensed
+
+
+def _converged_solution(P, sensed, contacts, nu, J, margin, res, tol, iterations, rounds,
+                        spec) -> CutoffSolution:
+    """The :class:`CutoffSolution` of a consistent active set (``proofs/formation.md`` s. 6)."""
+    scale = abs(J) if abs(J) > 0 else 1.0
+    contacts_out = [{"i": int(a), "j": int(b), "nu": float(v), "lambda": float(v / J)
+                     if J else math.nan} for (a, b), v in zip(contacts, nu)]
+    return CutoffSolution(
+        phm.CONVERGED,
+        f"rest point with {len(contacts)} pair(s) on the cut-off: KKT residual "
+        f"{res:.3g} <= {tol:.3g} after {iterations} Newton step(s), {rounds} active-set "
+        f"round(s)", P.copy(), sensed, contacts_out, nu, J,
+        margin / scale if len(contacts) else math.inf, res, tol, iterations, rounds, spec)

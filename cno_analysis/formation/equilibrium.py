@@ -31,11 +31,10 @@ from .local import (METHODS, LocalMinimum, _descend, _newton, _newton_polish, mi
                     reference_spacing)
 from .local import _reference_spacing  # noqa: F401  (old import path)
 from .phi import (BACKENDS, CONVERGED, GRAD_ATOL, GRAD_RTOL, NOT_CONVERGED, PhiTerms,
-                  _backend, _candidate_pairs, _eval_pairs, cutoff_shift, pair_terms, phi_terms,
-                  sensed_pairs)
+                  cutoff_shift, pair_terms, phi_terms, sensed_pairs)
 from .search import SMALL_N, SMALL_N_STARTS, initial_configurations, search_minima
 from .spectrum import (DENSE_SPECTRUM_MAX, LANCZOS_MAXITER, ZERO_EIG_RTOL, Spectrum,
-                       SpectrumUndetermined, _cholesky, hessian_spectrum, symmetry_modes)
+                       SpectrumUndetermined, hessian_spectrum, symmetry_modes)
 from .stats import SpacingStats, spacing_stats
 
 __all__ = [
@@ -49,8 +48,7 @@ __all__ = [
 ]
 
 # names kept importable from here for older callers and tests
-_kept = (_descend, _newton, _newton_polish, _backend, _candidate_pairs, _eval_pairs, _cholesky,
-         reference_spacing)
+_kept = (_descend, _newton, _newton_polish, reference_spacing)
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from scipy.integrate import solve_ivp
 
 from ..model import numeric as num
 from ..params import PotentialParams, require_section
-from .phi import _eval_pairs
+from .phi import eval_pairs
 
 __all__ = ["NEIGHBOURS", "PAPER_POINT", "START_REGION", "Endpoint", "BasinMap", "basin_map",
            "settle"]
@@ -45,7 +45,7 @@ def _force(P: np.ndarray, potential, neighbours: np.ndarray):
     """Force on each of M robots P (M, 2) from the fixed neighbours, and its Jacobian."""
     m, k = P.shape[0], neighbours.shape[0]
     d = (P[:, None, :] - neighbours[None, :, :]).reshape(-1, 2)
-    u, f, jac = _eval_pairs(d, num.theta(potential))
+    u, f, jac = eval_pairs(d, num.theta(potential))
     sensed = np.einsum("ij,ij->i", d, d) < potential.sensing_distance * potential.sensing_distance
     f = f * sensed[:, None]
     jac = jac * sensed[:, None, None]

@@ -25,8 +25,9 @@ import scipy.sparse as sp
 
 from ..params import PotentialParams, require_section
 from .. import _blas
-from .phi import (CONVERGED, GRAD_RTOL, NOT_CONVERGED, PhiTerms, _backend, _candidate_pairs,
-                  phi_terms, sensed_pairs, within_tolerance)
+from .phi import (CONVERGED, GRAD_RTOL, NOT_CONVERGED, PhiTerms,
+                  candidate_pairs as _candidate_pairs, phi_terms, resolve_backend as _backend,
+                  sensed_pairs, within_tolerance)
 from . import cutoff as cfm
 from .budget import Budget
 from .spectrum import DENSE_FACTOR_MAX, DENSE_SPECTRUM_MAX, cholesky_solver as _cholesky
@@ -293,7 +294,7 @@ def minimize_phi(P0: ArrayLike, potential: PotentialParams, alpha1: float = math
         # Phi with exactly the pairs S sensed: a pair at |d| = s_d is not sensed (strict <),
         # whichever side of s_d rounding left it on
         fin = phi_terms(sol.positions, potential, alpha1, reference, hessian=False,
-                        pairs=cfm._pair_arrays(sol.sensed), backend=backend)
+                        pairs=cfm.pair_arrays(sol.sensed), backend=backend)
         kind = "on-cutoff" if sol.contacts else "interior"
         return LocalMinimum(CONVERGED, f"{sol.message} (after {iterations} descent iterations)",
                             sol.positions, fin.value, sol.residual, iterations + sol.iterations,

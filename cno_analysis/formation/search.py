@@ -47,26 +47,14 @@ __all__ = ["SMALL_N", "SMALL_N_STARTS", "collapse_curvature", "length_scales", "
 SMALL_N = 50
 #: The former fixed number of starts for small swarms (kept as the default minimum).
 SMALL_N_STARTS = 16
-#: Two minima are the same when Phi_c agrees to PHI_RTOL (relative to max(1, |Phi_c|)) and the
-#: smallest spacing to SPACING_RTOL: solves stop at relative residual 1e-8, which moves Phi_c
-#: by ~1e-16 relative (second order) and positions by ~1e-8 / lambda_min; distinct formations
-#: of the sets tried differ by > 1e-4 in Phi_c.
+#: Two minima are the same when Phi_c agrees to PHI_RTOL and the spacings to SPACING_RTOL.
 PHI_RTOL = 1e-7
 #: The former search's compact starts kept in the sequence (see :func:`diverse_starts`).
 COMPACT_STARTS = SMALL_N_STARTS
-#: Largest share of the search's work (:data:`SEARCH_WORK`) one start may use, and of its
-#: time budget, the cap behind it (a start at N = 50 does ~1000 units, 0.3-0.6 s here).
+#: Largest share of the search's work (:data:`SEARCH_WORK`) and of its clock one start may use.
 START_SHARE = 0.5
 START_CLOCK_SHARE = 0.5
-#: Work (:func:`~.budget.work_done`) after which a search with a budget starts no new start
-#: (checked before each start, so one long start can overshoot it). A unit took 0.24-0.49 ms
-#: of CPU on the reference machine over nine sets (N = 5 to 50, with and without pairs on the
-#: cut-off; local-solve iterations, by contrast, took 0.5-6 ms), so the cap is ~0.8-1.6 s of
-#: search there; at N = 20 (Fig. 5) it runs ~28 starts. Against a search run to its patience
-#: (36 starts), caps of 1200-2400 local-solve iterations found the same smallest spacing and
-#: lowest Phi_c on three of four sets (Fig. 5 at N = 20 and 30, and an N = 14 set); on an
-#: N = 21 set with pairs on the cut-off the long search (20 s) found a lower Phi_c (260.66
-#: against 261.42).
+#: Work after which a budgeted search begins no new start (calibration: docs/formation_search.md).
 SEARCH_WORK = 3200.0
 SPACING_RTOL = 1e-4
 
@@ -306,18 +294,8 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
     if rtol is not None:
         kw["rtol"] = rtol
     out = SearchResult()
-    if starts is not None:
-        source = ((f"given start {i}", s) for i, s in enumerate(starts))
-        lo, hi, patience = len(starts), len(starts), len(starts) + 1
-        hops = 0
-    elif n_starts is not None:
-        gen = diverse_starts(n, potential, alpha1, reference, seed=seed)
-        source = (next(gen) for _ in range(n_starts))
-        lo, hi, patience = n_starts, n_starts, n_starts + 1
-        hops = 0
-    else:
-        source = diverse_starts(n, potential, alpha1, reference, seed=seed)
-        lo, hi, patience = search_limits(n)
+    source, lo, hi, patience, hops = _start_source(potential, n, alpha1, reference, seed,
+                                                   n_starts, starts, hops)
     fixed = starts is not None or n_starts is not None
     if max_work is None and budget is not None and math.isfinite(budget.seconds):
         max_work = SEARCH_WORK
@@ -334,64 +312,17 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
     def run(label, start):
         nonlocal quiet
         if budget is not None and math.isfinite(budget.seconds):
-            # one start may use a share of the budget, so a start that creeps cannot starve
-            # the others (it is recorded as not converged, with the reason); a fixed number of
-            # starts shares the budget out evenly
-            left = max(budget.remaining(), 0.0)
-            if fixed:   # the clock and any work limit of the budget, shared out evenly
-                kw["budget"] = budget.share(hi - len(out.records), "start")
-            else:   # by work (the same cut on any machine), the clock only behind it
-                kw["budget"] = Budget(min(left, START_CLOCK_SHARE * budget.seconds), "start",
-                                      work=START_SHARE * work_cap)
+            kw["budget"] = _start_budget(budget, fixed, hi - len(out.records), work_cap)
         r = minimize_phi(start, potential, alpha1, reference, **kw)
-        out.results.append(r)
-        rec = {"start": label, "phi": r.phi, "phi_continuous": r.phi_continuous,
-               "residual": r.residual, "status": r.status, "kind": r.kind,
-               "iterations": r.iterations, "method": r.method,
-               "min_spacing": spacing_stats(r.positions).min_spacing if n >= 2 else None,
-               "wall_time_s": r.wall_time_s}
-        if not r.success:
-            rec["message"] = r.message
-        out.records.append(rec)
-        better = False
-        owner = None
-        if r.success:
-            for m in out.minima:
-                if _same(r, m, length):
-                    m.count += 1
-                    owner = m
-                    break
-            else:
-                owner = Minimum(r, label)
-                # progress is a lower Phi_c or a smaller spacing than any found so far: a
-                # continuous family of rest points (the rhombi of four robots on the cut-off)
-                # yields a "new" point from every start and must not keep the search going
-                lowest = min((m.phi_c for m in out.minima), default=math.inf)
-                tightest = min((m.min_spacing for m in out.minima), default=math.inf)
-                better = (owner.phi_c < lowest - PHI_RTOL * max(1.0, abs(lowest))
-                          if math.isfinite(lowest) else True) or \
-                         (owner.min_spacing < tightest * (1 - SPACING_RTOL)
-                          - SPACING_RTOL * reference_spacing(potential))
-                out.minima.append(owner)
-        out.owners.append(owner)
+        better = _file_result(out, r, label, n, length, potential)
         quiet = 0 if better else quiet + 1
         return r
 
     k = 0
     for label, start in source:
-        if k >= hi:
-            out.stopped = f"{hi} starts"
-            break
-        if k >= lo and quiet >= patience:
-            out.stopped = (f"{patience} starts in a row found no lower Phi_c and no smaller "
-                           "spacing")
-            break
-        if k >= 1 and used() >= work_cap:
-            out.stopped = (f"{out.work:.0f} units of work done (cap {max_work:g}; a unit is about "
-                           "one evaluation of Phi)")
-            break
-        if budget is not None and k >= 1 and not fixed and budget.fraction_left() < 0.5:
-            out.stopped = f"half of {budget.reason().split('budget of ')[-1].split(' ran')[0]} spent"
+        out.stopped = _stop_reason(k, lo, hi, patience, quiet, used, work_cap, max_work, budget,
+                                   fixed, out)
+        if out.stopped:
             break
         run(label, start)
         k += 1
@@ -401,10 +332,94 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
         if not out.minima or used() >= work_cap or \
                 (budget is not None and budget.fraction_left() < 0.5):
             break
-        best = min(out.minima, key=lambda m: m.phi_c).result
-        P = best.positions
-        a = spacing_stats(P).median_nearest_spacing if n >= 2 else 1.0
-        if not math.isfinite(a) or a <= 0:
-            a = reference_spacing(potential)
-        run("basin hop from the lowest minimum", P + (a / 3.0) * rng.standard_normal(P.shape))
+        run("basin hop from the lowest minimum", _hop_start(out, n, potential, rng))
     return out
+
+
+def _start_source(potential, n, alpha1, reference, seed, n_starts, starts, hops):
+    """The starts of :func:`search_minima` and its (min_starts, max_starts, patience, hops):
+    given starts or a fixed number run all, with no stop rule and no hops."""
+    if starts is not None:
+        source = ((f"given start {i}", s) for i, s in enumerate(starts))
+        lo, hi, patience = len(starts), len(starts), len(starts) + 1
+        hops = 0
+    elif n_starts is not None:
+        gen = diverse_starts(n, potential, alpha1, reference, seed=seed)
+        source = (next(gen) for _ in range(n_starts))
+        lo, hi, patience = n_starts, n_starts, n_starts + 1
+        hops = 0
+    else:
+        source = diverse_starts(n, potential, alpha1, reference, seed=seed)
+        lo, hi, patience = search_limits(n)
+    return source, lo, hi, patience, hops
+
+
+def _start_budget(budget: Budget, fixed: bool, starts_left: int, work_cap: float) -> Budget:
+    """One start's share of the budget, so a start that creeps cannot starve the others."""
+    left = max(budget.remaining(), 0.0)
+    if fixed:   # the clock and any work limit of the budget, shared out evenly
+        return budget.share(starts_left, "start")
+    # by work (the same cut on any machine), the clock only behind it
+    return Budget(min(left, START_CLOCK_SHARE * budget.seconds), "start",
+                  work=START_SHARE * work_cap)
+
+
+def _file_result(out: SearchResult, r: LocalMinimum, label: str, n: int, length: float,
+                 potential) -> bool:
+    """Record one local solve in ``out`` and group it with the minima found; True when it is
+    progress: a lower Phi_c or a smaller spacing than any minimum so far."""
+    out.results.append(r)
+    rec = {"start": label, "phi": r.phi, "phi_continuous": r.phi_continuous,
+           "residual": r.residual, "status": r.status, "kind": r.kind,
+           "iterations": r.iterations, "method": r.method,
+           "min_spacing": spacing_stats(r.positions).min_spacing if n >= 2 else None,
+           "wall_time_s": r.wall_time_s}
+    if not r.success:
+        rec["message"] = r.message
+    out.records.append(rec)
+    better = False
+    owner = None
+    if r.success:
+        for m in out.minima:
+            if _same(r, m, length):
+                m.count += 1
+                owner = m
+                break
+        else:
+            owner = Minimum(r, label)
+            # a continuous family of rest points yields a "new" point from every start: no progress
+            lowest = min((m.phi_c for m in out.minima), default=math.inf)
+            tightest = min((m.min_spacing for m in out.minima), default=math.inf)
+            better = (owner.phi_c < lowest - PHI_RTOL * max(1.0, abs(lowest))
+                      if math.isfinite(lowest) else True) or \
+                     (owner.min_spacing < tightest * (1 - SPACING_RTOL)
+                      - SPACING_RTOL * reference_spacing(potential))
+            out.minima.append(owner)
+    out.owners.append(owner)
+    return better
+
+
+def _stop_reason(k, lo, hi, patience, quiet, used, work_cap, max_work, budget, fixed,
+                 out: SearchResult) -> str:
+    """Why the search starts no start ``k`` ("" to go on): ``hi`` starts, ``patience`` starts
+    without progress, the work cap, or half of the budget spent (see the module docstring)."""
+    if k >= hi:
+        return f"{hi} starts"
+    if k >= lo and quiet >= patience:
+        return f"{patience} starts in a row found no lower Phi_c and no smaller spacing"
+    if k >= 1 and used() >= work_cap:
+        return (f"{out.work:.0f} units of work done (cap {max_work:g}; a unit is about "
+                "one evaluation of Phi)")
+    if budget is not None and k >= 1 and not fixed and budget.fraction_left() < 0.5:
+        return f"half of {budget.reason().split('budget of ')[-1].split(' ran')[0]} spent"
+    return ""
+
+
+def _hop_start(out: SearchResult, n: int, potential, rng) -> np.ndarray:
+    """A basin hop: the lowest minimum kicked by a third of its median nearest spacing."""
+    best = min(out.minima, key=lambda m: m.phi_c).result
+    P = best.positions
+    a = spacing_stats(P).median_nearest_spacing if n >= 2 else 1.0
+    if not math.isfinite(a) or a <= 0:
+        a = reference_spacing(potential)
+    return P + (a / 3.0) * rng.standard_normal(P.shape)

@@ -21,21 +21,14 @@ from .phi import phi_terms
 __all__ = ["ZERO_EIG_RTOL", "DENSE_SPECTRUM_MAX", "LANCZOS_MAXITER", "SpectrumUndetermined",
            "Spectrum", "symmetry_modes", "hessian_spectrum", "cholesky_solver"]
 
-#: A Hessian eigenvalue is "zero" when |lambda| <= ZERO_EIG_RTOL * max|lambda|. Dense eigvalsh
-#: errs by ~2N eps ||H|| (<= 5e-13 relative at N = 1000); an exact zero mode evaluated at a
-#: point with relative residual GRAD_RTOL moves by ~GRAD_RTOL = 1e-10 relative. 1e-9 is above
-#: both. Collapsed clusters of catastrophic sets have genuinely soft modes (1e-7 relative at
-#: N = 20 for the Fig. 5 set), which this keeps apart from zero; ``min_eigenvalue`` shows them.
+#: A Hessian eigenvalue is "zero" when |lambda| <= ZERO_EIG_RTOL * max|lambda| (above rounding).
 ZERO_EIG_RTOL = 1e-9
-#: Above this number of unknowns the Hessian spectrum uses a sparse Lanczos iteration (dense
-#: eigvalsh of 4400 unknowns takes about 10 s here; Lanczos for the lowest eigenvalues of a
-#: formation's clustered spectrum can take minutes, so it is the fallback, not the default).
+#: Above this many unknowns the spectrum is sparse Lanczos (slow on clustered spectra: a fallback).
 DENSE_SPECTRUM_MAX = 4400
 #: ARPACK restarts allowed per Lanczos call; past them the spectrum is reported unknown.
 LANCZOS_MAXITER = 300
 
-#: Up to this many unknowns the Newton systems are factored densely (LAPACK Cholesky beats
-#: SuperLU there: measured 3 ms vs 20 ms at 600 unknowns, short-range set).
+#: Up to this many unknowns the Newton systems are factored densely (LAPACK beats SuperLU there).
 DENSE_FACTOR_MAX = 3000
 
 
@@ -78,8 +71,6 @@ def cholesky_solver(H, tau: float):
         return None
     return lambda b: sla.lapack.dpotrs(c, b, lower=False)[0]
 
-
-_cholesky = cholesky_solver
 
 
 class SpectrumUndetermined(RuntimeError):
@@ -221,31 +212,46 @@ def hessian_spectrum(P: ArrayLike, potential: PotentialParams, alpha1: float = m
     with np.errstate(over="ignore"):   # c_a = 1e300: the residual is inf, judged as not zero
         sym_res = float(np.max(np.linalg.norm(HQ, axis=0))) if k else 0.0
     if 2 * n <= DENSE_SPECTRUM_MAX:
-        Hd = H.toarray() if sp.issparse(H) else np.asarray(H)
-        if k:
-            # P H P + sigma Q Q^T, P = I - Q Q^T: the symmetry modes move to sigma, above every
-            # other eigenvalue (sigma exceeds the Gershgorin bound of P H P), and are dropped.
-            QtHQ = Q.T @ HQ
-            PHP = Hd - Q @ HQ.T - HQ @ Q.T + Q @ QtHQ @ Q.T
-            sigma = 1.0 + 2.0 * float(np.max(np.sum(np.abs(PHP), axis=1)))
-            ev = sla.eigvalsh(PHP + sigma * (Q @ Q.T), driver="evd")[:-k]
-        else:
-            ev = sla.eigvalsh(Hd, driver="evd")
-        method = "dense eigvalsh"
-        scale = float(np.max(np.abs(ev))) if ev.size else 1.0
-        # eigvalsh of the shifted matrix errs by ~2N eps sigma: with no force at all (robots
-        # out of each other's range, no pull) every eigenvalue is that noise, not positive
-        floor = 20.0 * n * np.finfo(float).eps * (sigma if k else 1.0)
-        zero_tol = max(ZERO_EIG_RTOL * max(scale, 1e-300), floor)
-        neg = int(np.sum(ev < -zero_tol))
-        zero = int(np.sum(np.abs(ev) <= zero_tol))
-        pos = int(np.sum(ev > zero_tol))
-        return Spectrum(neg, zero, pos, k, sym_res, float(ev.min()), float(ev.max()), ev, method)
-    # Large N: Lanczos for the largest eigenvalue of the (implicitly projected) Hessian and
-    # shift-invert Lanczos for the ones nearest zero; the count of negative eigenvalues is then
-    # proved by an LDL^T factorisation (Sylvester's inertia), since shift-invert only sees the
-    # eigenvalues nearest its shift.
+        return _dense_inertia(H, Q, HQ, sym_res)
+    return _lanczos_inertia(H, Q, sym_res)
+
+
+def _dense_inertia(H, Q, HQ, sym_res: float) -> Spectrum:
+    """Inertia of the projected Hessian by dense eigvalsh (``proofs/formation.md`` s. 3)."""
+    n = H.shape[0] // 2
+    k = Q.shape[1]
+    Hd = H.toarray() if sp.issparse(H) else np.asarray(H)
+    if k:
+        # P H P + sigma Q Q^T, P = I - Q Q^T: the symmetry modes move to sigma, above every
+        # other eigenvalue (sigma exceeds the Gershgorin bound of P H P), and are dropped.
+        QtHQ = Q.T @ HQ
+        PHP = Hd - Q @ HQ.T - HQ @ Q.T + Q @ QtHQ @ Q.T
+        sigma = 1.0 + 2.0 * float(np.max(np.sum(np.abs(PHP), axis=1)))
+        ev = sla.eigvalsh(PHP + sigma * (Q @ Q.T), driver="evd")[:-k]
+    else:
+        ev = sla.eigvalsh(Hd, driver="evd")
+    method = "dense eigvalsh"
+    scale = float(np.max(np.abs(ev))) if ev.size else 1.0
+    # eigvalsh of the shifted matrix errs by ~2N eps sigma: with no force at all (robots
+    # out of each other's range, no pull) every eigenvalue is that noise, not positive
+    floor = 20.0 * n * np.finfo(float).eps * (sigma if k else 1.0)
+    zero_tol = max(ZERO_EIG_RTOL * max(scale, 1e-300), floor)
+    neg = int(np.sum(ev < -zero_tol))
+    zero = int(np.sum(np.abs(ev) <= zero_tol))
+    pos = int(np.sum(ev > zero_tol))
+    return Spectrum(neg, zero, pos, k, sym_res, float(ev.min()), float(ev.max()), ev, method)
+
+
+def _lanczos_inertia(H, Q, sym_res: float) -> Spectrum:
+    """Inertia of the projected Hessian for large N: Lanczos, shift-invert, LDL^T.
+
+    Lanczos gives the largest eigenvalue, shift-invert Lanczos the ones nearest zero, and an
+    LDL^T factorisation proves the count of negative ones (Sylvester's law of inertia).
+    """
     import scipy.sparse.linalg as spla
+
+    n = H.shape[0] // 2
+    k = Q.shape[1]
 
     def mv(v):
         if k:
@@ -264,10 +270,7 @@ def hessian_spectrum(P: ArrayLike, potential: PotentialParams, alpha1: float = m
     vals, vecs = spla.eigsh(Hs, k=m, sigma=-tau, which="LM", tol=1e-10,
                             maxiter=LANCZOS_MAXITER)
     if k:
-        # The Lanczos vectors are eigenvectors of the unprojected H, in which the symmetry
-        # modes (not exact zero modes at a point with a residual) mix with the softest genuine
-        # modes. Remove span(Q) from the subspace and take Rayleigh-Ritz values of the
-        # projected H there: the projected spectrum, as the dense path computes it.
+        # Ritz values of the projected H on the Lanczos subspace without span(Q), as dense does.
         V = vecs - Q @ (Q.T @ vecs)
         U, sv, _ = np.linalg.svd(V, full_matrices=False)
         U = U[:, :m - k]
@@ -277,7 +280,7 @@ def hessian_spectrum(P: ArrayLike, potential: PotentialParams, alpha1: float = m
     zero_tol = ZERO_EIG_RTOL * max(abs(lmax), abs(low[0]))
     neg = int(np.sum(low < -zero_tol))
     zero = int(np.sum(np.abs(low) <= zero_tol))
-    if neg == 0 and _cholesky(Hs, zero_tol) is None:
+    if neg == 0 and cholesky_solver(Hs, zero_tol) is None:
         raise SpectrumUndetermined(
             f"no negative eigenvalue near 0, but H + {zero_tol:.3g} I has no positive LDL^T "
             "factorisation: the inertia is not proved")

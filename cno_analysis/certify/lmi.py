@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..status import INCONCLUSIVE, PASS
+from .golden import golden_section
 
 #: The program asks max eig(M) <= -_PROGRAM_MARGIN; the re-check accepts <= -LMI_MARGIN (1e-7).
 _PROGRAM_MARGIN = 1e-6
@@ -114,19 +115,7 @@ def smallest_invariant_ellipsoid(A, B, c, n_alpha: int = 9) -> EllipsoidResult:
         cc = np.atleast_2d(np.asarray(c, dtype=float))
         return math.inf if P is None else float((cc @ P @ cc.T)[0, 0])
 
-    lo, hi = 1e-3 * top, top * (1 - 1e-3)
-    g = (math.sqrt(5) - 1) / 2
-    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
-    f1, f2 = f(x1), f(x2)
-    for _ in range(n_alpha):
-        if f1 <= f2:
-            hi, x2, f2 = x2, x1, f1
-            x1 = hi - g * (hi - lo)
-            f1 = f(x1)
-        else:
-            lo, x1, f1 = x1, x2, f2
-            x2 = lo + g * (hi - lo)
-            f2 = f(x2)
+    golden_section(f, 1e-3 * top, top * (1 - 1e-3), n_alpha)
     al = min(cache, key=f)
     st, P = cache[al]
     if P is None:

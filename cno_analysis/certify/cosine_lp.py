@@ -25,13 +25,12 @@ order k^2 / gamma), and is 2-25 % tighter where both prove (k / gamma from 0.25 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
-from ..status import PASS
+from .attempts import first_proved
 from .problem import TrackingProblem
-from .verify import RhoPCertificate, TrackingProof, prove
+from .verify import RhoPCertificate, prove
 
 __all__ = ["ATTEMPTS", "MARGIN", "DIRECTIONS", "build_cosine_lp", "certify_cosine_lp"]
 
@@ -145,17 +144,9 @@ def certify_cosine_lp(problem: TrackingProblem):
     :func:`~cno_analysis.certify.verify.prove` proves for ``problem.unit()``, else the last
     proposal and its failed proof (or None, None when no LP was feasible)."""
     unit = problem.unit()
-    timings: dict = {}
-    cert = proof = None
-    for degree, grid in ATTEMPTS:
-        t0 = time.perf_counter()
-        cand = build_cosine_lp(unit, degree=degree, grid=grid)
-        timings[f"build[{degree},{grid}]"] = time.perf_counter() - t0
-        if cand is None:
-            continue
-        cert = cand
-        proof: TrackingProof = prove(unit, cand)
-        timings[f"prove[{degree},{grid}]"] = proof.seconds
-        if proof.status == PASS:
-            break
-    return cert, proof, timings
+
+    def build(degree, grid):
+        return build_cosine_lp(unit, degree=degree, grid=grid)
+
+    return first_proved(ATTEMPTS, build, lambda cert: prove(unit, cert),
+                        lambda degree, grid: f"{degree},{grid}")

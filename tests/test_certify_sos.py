@@ -1,5 +1,6 @@
 """The SOS certificate of the ultimate bound without feed-forward (certify/sos.py), the SOS
-machinery it is built on (certify/polynomial.py), and its interval proof (certify/verify.py).
+machinery it is built on (certify/polynomial.py, certify/sos_program.py), and its interval
+proof (certify/verify.py).
 
 Ladder (STYLE.md, after Drake's SOS tests): small programs with known optima, an infeasible
 one, the certificate of the default gains against the simulated worst case, a scaled one (W),
@@ -15,6 +16,7 @@ import pytest
 
 from cno_analysis.certify import polynomial as P
 from cno_analysis.certify import sos
+from cno_analysis.certify import sos_program as SP
 from cno_analysis.certify.problem import TrackingProblem
 from cno_analysis.certify.verify import prove
 from cno_analysis.model.polar import polar_polynomial_data
@@ -35,7 +37,7 @@ def nf_result():
 
 def test_small_program_with_known_optimum():
     # max g s.t. x^4 - 3 x^2 + 2 - g is SOS: min over x of x^4 - 3x^2 + 2 is -1/4 at x^2 = 3/2
-    prog = P.SOSProgram(["x"])
+    prog = SP.SOSProgram(["x"])
     (g,) = prog.free("g", 1)
     target = P.lin_add(P.lin_const({(4,): 1.0, (2,): -3.0, (0,): 2.0}), {(0,): {g: -1.0}})
     prog.identity("quartic", target, [("sos", "sigma", [(0,), (1,), (2,)], {(0,): 1.0})])
@@ -46,7 +48,7 @@ def test_small_program_with_known_optimum():
 
 def test_infeasible_small_program_is_reported():
     # x^2 - 1 is not SOS (negative at 0)
-    prog = P.SOSProgram(["x"])
+    prog = SP.SOSProgram(["x"])
     prog.identity("neg", P.lin_const({(2,): 1.0, (0,): -1.0}),
                   [("sos", "sigma", [(0,), (1,)], {(0,): 1.0})])
     assert prog.solve().status in ("infeasible", "infeasible_inaccurate")
@@ -61,10 +63,10 @@ def test_trig_constraints_hold_on_the_whole_circle(name, g):
     assert np.min(P.peval(g, X)) >= -1e-12
 
 
-@pytest.mark.parametrize("backend", P.BACKENDS)
+@pytest.mark.parametrize("backend", SP.BACKENDS)
 def test_affine_family_reproduces_direct_solves(backend):
     # max g s.t. x^4 - t x^2 + 2 - g is SOS: data affine in t; the optimum is 2 - t^2/4 (t > 0)
-    fam = P.AffineSOSFamily(_quartic, 1.0, 2.0, objective={("f", 0): -1.0}, backend=backend)
+    fam = SP.AffineSOSFamily(_quartic, 1.0, 2.0, objective={("f", 0): -1.0}, backend=backend)
     for t in (0.5, 3.0, 4.0):
         sol = fam.solve(t)
         direct = _quartic(t).solve({("f", 0): -1.0}, backend=backend)
@@ -78,14 +80,14 @@ def test_affine_family_reproduces_direct_solves(backend):
 
 def test_affine_family_rejects_data_it_cannot_answer():
     # cvxpy interpolates A(t): data not affine in t are refused
-    fam = P.AffineSOSFamily(lambda t: _quartic(t, power=2), 1.0, 2.0,
-                            objective={("f", 0): -1.0}, backend="cvxpy")
+    fam = SP.AffineSOSFamily(lambda t: _quartic(t, power=2), 1.0, 2.0,
+                             objective={("f", 0): -1.0}, backend="cvxpy")
     with pytest.raises(ValueError, match="not affine"):
         fam.solve(3.0)
     # Clarabel solves build(t)'s own matrices, but only for one variable layout
-    fam = P.AffineSOSFamily(_quartic, 1.0, 2.0, objective={("f", 0): -1.0})
+    fam = SP.AffineSOSFamily(_quartic, 1.0, 2.0, objective={("f", 0): -1.0})
     assert fam.solve(3.0).status == "optimal"
-    bigger = P.SOSProgram(["x"])
+    bigger = SP.SOSProgram(["x"])
     bigger.free("g", 2)
     bigger.identity("q", P.lin_const({(2,): 1.0}), [("sos", "s", [(0,), (1,)], {(0,): 1.0})])
     with pytest.raises(ValueError, match="same variables"):
@@ -93,12 +95,12 @@ def test_affine_family_rejects_data_it_cannot_answer():
     with pytest.raises(ValueError, match="t must be finite"):
         fam.solve(math.nan)
     with pytest.raises(ValueError, match="backend"):
-        P.AffineSOSFamily(_quartic, 1.0, 2.0, backend="mosek")
+        SP.AffineSOSFamily(_quartic, 1.0, 2.0, backend="mosek")
 
 
 def _quartic(t, power=1):
     """max g s.t. x^4 - t^power x^2 + 2 - g is SOS (optimum 2 - t^2/4 for 0 < t, power 1)."""
-    prog = P.SOSProgram(["x"])
+    prog = SP.SOSProgram(["x"])
     (g,) = prog.free("g", 1)
     target = P.lin_add(P.lin_const({(4,): 1.0, (2,): -t ** power, (0,): 2.0}),
                        {(0,): {g: -1.0}})
@@ -123,7 +125,7 @@ def test_scaled_svec_is_clarabels_convention():
     # that <svec X, svec Y> = trace(X Y); T maps it to the column-major full matrix
     rng = np.random.default_rng(3)
     sizes = [1, 2, 5]
-    T, n = P._svec_map(sizes, 2)
+    T, n = SP.svec_map(sizes, 2)
     assert n == 2 + 1 + 3 + 15
     Xs = [rng.normal(size=(m, m)) for m in sizes]
     Xs = [X + X.T for X in Xs]
@@ -143,13 +145,13 @@ def test_scaled_svec_is_clarabels_convention():
     for X, Y in zip(Xs, Ys):
         m = X.shape[0]
         np.testing.assert_allclose(full[off:off + m * m], X.flatten(order="F"), rtol=1e-15)
-        np.testing.assert_allclose(P._unsvec(svec(X), m), X, rtol=1e-15)
+        np.testing.assert_allclose(SP.unsvec(svec(X), m), X, rtol=1e-15)
         # one rounding per product, m^2 terms of size ~ 10: 1e-12 absolute is generous
         assert svec(X) @ svec(Y) == pytest.approx(np.trace(X @ Y), abs=1e-12)
         off += m * m
 
 
-@pytest.mark.parametrize("backend", P.BACKENDS)
+@pytest.mark.parametrize("backend", SP.BACKENDS)
 def test_small_programs_on_both_backends(backend):
     # known optimum, and the numbers read back satisfy the identity with PSD Gram matrices
     sol = _quartic(3.0).solve({("f", 0): -1.0}, backend=backend)
@@ -161,22 +163,22 @@ def test_small_programs_on_both_backends(backend):
     for _, _, Q, _ in ident.sos:
         assert np.linalg.eigvalsh(Q).min() >= -1e-7
     # infeasible: x^2 - 1 is not SOS
-    prog = P.SOSProgram(["x"])
+    prog = SP.SOSProgram(["x"])
     prog.identity("neg", P.lin_const({(2,): 1.0, (0,): -1.0}),
                   [("sos", "sigma", [(0,), (1,)], {(0,): 1.0})])
     sol = prog.solve(backend=backend)
     assert sol.status == "infeasible" and sol.values == {} and sol.identities == []
     assert sol.objective == math.inf
     # unbounded: the objective's variable enters no identity
-    prog = P.SOSProgram(["x"])
+    prog = SP.SOSProgram(["x"])
     (g,) = prog.free("g", 1)
     prog.identity("sq", P.lin_const({(2,): 1.0}), [("sos", "sigma", [(1,)], {(0,): 1.0})])
     assert prog.solve({g: 1.0}, backend=backend).status == "unbounded"
 
 
-@pytest.mark.parametrize("backend", P.BACKENDS)
+@pytest.mark.parametrize("backend", SP.BACKENDS)
 def test_solver_failure_is_a_status_never_an_exception(backend):
-    prog = P.SOSProgram(["x"])
+    prog = SP.SOSProgram(["x"])
     (g,) = prog.free("g", 1)
     prog.identity("nan", P.lin_add(P.lin_const({(2,): math.nan}), {(0,): {g: -1.0}}),
                   [("sos", "sigma", [(0,), (1,)], {(0,): 1.0})])

@@ -22,7 +22,7 @@ t in [-pi, pi] (``T_CONSTRAINTS``); the input bound by the S-procedure with an S
 The program is posed on the whole heading range (no invariant region is assumed: with exact
 feed-forward a target passing through the robot resets dphi to pi, so no heading region is
 invariant; exact feed-forward is certified by :mod:`~cno_analysis.certify.envelope`, which is
-tighter). Each (C) is an SOS identity of :class:`~cno_analysis.certify.polynomial.SOSProgram`;
+tighter). Each (C) is an SOS identity of :class:`~cno_analysis.certify.sos_program.SOSProgram`;
 lam is fixed per solve and chosen by a golden-section search, beta is minimised. Everything is
 solved at W = 1 (bounds scale with W).
 
@@ -41,7 +41,9 @@ from dataclasses import dataclass, field
 from ..model.polar import polar_polynomial_data, split_rho
 from ..status import INCONCLUSIVE, PASS
 from . import polynomial as P
+from .golden import golden_section
 from .problem import TrackingProblem
+from .sos_program import AffineSOSFamily, SOSProgram
 from .verify import RhoPCertificate, TrackingProof, prove
 
 __all__ = [
@@ -177,7 +179,7 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
     backend : str
         ``"clarabel"`` (Clarabel on the assembled conic data) or ``"cvxpy"`` (the same
         system through cvxpy; the cross-check); see
-        :meth:`~cno_analysis.certify.polynomial.SOSProgram.solve`.
+        :meth:`~cno_analysis.certify.sos_program.SOSProgram.solve`.
     """
     t0 = time.perf_counter()
     built = _build_program(F, G, W, rate, p_degree=p_degree, margin=margin, symmetric=symmetric)
@@ -189,7 +191,7 @@ def solve_ultimate_bound(F: dict, G: dict, W: float, rate: float, *, p_degree: i
 class _Built:
     """One (C1)-(C3) program and the keys to read its answer."""
 
-    program: P.SOSProgram
+    program: SOSProgram
     p_basis: list
     p_keys: list
     beta: tuple
@@ -203,12 +205,12 @@ class _Built:
 def _build_program(F, G, W, rate, *, p_degree, margin=MARGIN, symmetric=True,
                    c2_multiplier_degree=None) -> _Built:
     """The SOS program of (C1)-(C3) at decay rate ``rate``; its data are affine in ``rate``
-    (:class:`~cno_analysis.certify.polynomial.AffineSOSFamily` relies on that).
+    (:class:`~cno_analysis.certify.sos_program.AffineSOSFamily` relies on that).
     ``c2_multiplier_degree`` overrides the degree of (C2)'s circle multiplier (default: the
     identity's degree - 2, all it can use; tests compare with the old degree 2 half + 2)."""
     F1, F0 = split_rho(F)
     G1, G0 = split_rho(G)
-    prog = P.SOSProgram(VARS)
+    prog = SOSProgram(VARS)
     sym = symmetric and _is_symmetric(F, G)
     reduce = _reduce_by_symmetry if sym else (lambda terms: terms)
     p_basis = [m for m in _trig_basis(p_degree) if not sym or _parity(m) == 0]
@@ -283,7 +285,7 @@ def certify_ultimate_bound(problem: TrackingProblem, *, p_degree: int = 4, rates
     ``problem`` at W = 1, then the interval proof of the best proposal.
 
     ``compile_once`` (default) solves every rate with one
-    :class:`~cno_analysis.certify.polynomial.AffineSOSFamily` (with ``backend="cvxpy"`` that
+    :class:`~cno_analysis.certify.sos_program.AffineSOSFamily` (with ``backend="cvxpy"`` that
     canonicalises once; with Clarabel it reuses the conic layout); ``False`` builds and solves a
     fresh program per rate (same answers). If the best proposal fails its proof, the next best
     are tried.
@@ -315,7 +317,7 @@ def certify_ultimate_bound(problem: TrackingProblem, *, p_degree: int = 4, rates
             else:
                 if not family:
                     # every lam solves the same program up to data affine in lam
-                    family.append(P.AffineSOSFamily(
+                    family.append(AffineSOSFamily(
                         lambda r: _build_program(F, G, W, r, p_degree=p_degree).program,
                         0.02 * gamma, gamma, objective=built.objective, backend=backend))
                 sol = family[0].solve(lam, built.program)
@@ -326,18 +328,7 @@ def certify_ultimate_bound(problem: TrackingProblem, *, p_degree: int = 4, rates
         c = run(lam)
         return c.beta if c.solver_status == "optimal" and c.beta is not None else math.inf
 
-    g = (math.sqrt(5) - 1) / 2
-    x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
-    f1, f2 = score(x1), score(x2)
-    for _ in range(max(rates - 2, 0)):
-        if f1 <= f2:
-            hi, x2, f2 = x2, x1, f1
-            x1 = hi - g * (hi - lo)
-            f1 = score(x1)
-        else:
-            lo, x1, f1 = x1, x2, f2
-            x2 = lo + g * (hi - lo)
-            f2 = score(x2)
+    golden_section(score, lo, hi, max(rates - 2, 0))
     timings = {"fit": fit, "search_total": time.perf_counter() - t0, "n_solves": len(cache)}
     ranked = sorted((c for c in cache.values() if math.isfinite(score(c.rate))),
                     key=lambda c: score(c.rate))

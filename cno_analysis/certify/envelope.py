@@ -15,10 +15,10 @@ and, with the higher degrees of :data:`ATTEMPTS`, within 2-7 % down to k / gamma
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
+from .attempts import first_proved
 from .problem import TrackingProblem
 from .verify import EnvelopeCertificate, TrackingProof, prove
 
@@ -57,10 +57,7 @@ def build_envelope(problem: TrackingProblem, *, degree: int = DEGREE, margin: fl
     """Solve the grid LP for ``problem`` at W = 1; None when the LP has no solution."""
     from scipy.optimize import linprog
 
-    # In units of W / gamma (f = F / gamma) the LP depends on r = k / gamma only:
-    # (E1) c^2 F - r dphi F' >= 1 + margin. The non-constant columns are scaled by
-    # 1 / max(r, 1): for large r, F is 1 + O(1/r) and unscaled its variation would sit at
-    # the LP's absolute tolerance.
+    # units of W / gamma, columns scaled so F's O(1/r) variation clears the LP's tolerance
     r = problem.k / problem.gamma
     col = np.ones(degree + 1)
     col[1:] = 1.0 / max(r, 1.0)
@@ -93,22 +90,13 @@ def certify_envelope(problem: TrackingProblem, target: float | None = None
     certificate can beat) the first proved within :data:`AIM` of it, else the smallest proved
     d. Returns the certificate, its proof (against the unit problem scaled to ``problem.W``)
     and timings; the last attempt's when none is proved."""
-    timings = {}
-    best = last = (None, None)
-    for degree, margin in ATTEMPTS:
-        t0 = time.perf_counter()
-        cert = build_envelope(problem, degree=degree, margin=margin)
-        timings[f"build[{degree},{margin:g}]"] = time.perf_counter() - t0
-        if cert is None:
-            continue
-        proof = prove(problem, cert)
-        timings[f"prove[{degree},{margin:g}]"] = proof.seconds
-        last = (cert, proof)
-        if proof.status != "pass":
-            continue
-        if best[0] is None or cert.d_unit < best[0].d_unit:
-            best = (cert, proof)
-        if target is None or cert.d_unit <= target * (1 + AIM):
-            break
-    chosen = best if best[0] is not None else last
-    return chosen[0], chosen[1], timings
+
+    def build(degree, margin):
+        return build_envelope(problem, degree=degree, margin=margin)
+
+    def close_enough(cert):
+        return target is None or cert.d_unit <= target * (1 + AIM)
+
+    return first_proved(ATTEMPTS, build, lambda cert: prove(problem, cert),
+                        lambda degree, margin: f"{degree},{margin:g}",
+                        better=lambda new, old: new.d_unit < old.d_unit, enough=close_enough)

@@ -25,8 +25,9 @@ from ..model import cbuild
 
 __all__ = ["enabled", "store_dir", "key", "load", "save"]
 
-_SOURCES = ("sos.py", "polynomial.py", "verify.py", "interval.py", "envelope.py", "problem.py",
-            "validate.py", "lmi.py", "store.py")
+_SOURCES = ("sos.py", "polynomial.py", "sos_program.py", "golden.py", "verify.py", "interval.py",
+            "envelope.py", "cosine_lp.py", "attempts.py", "problem.py", "validate.py", "lmi.py",
+            "store.py")
 
 
 def enabled() -> bool:

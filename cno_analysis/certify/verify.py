@@ -328,7 +328,6 @@ def _prove_rho_p(cert: RhoPCertificate, F1, G1, has_uperp):
     if not (cert.rate > 0 and cert.beta_unit > 0):
         return [], None, f"rate {cert.rate!r} and beta_unit {cert.beta_unit!r} must be > 0"
     p = {(i, j, 0, 0, 0): c for (i, j), c in cert.p}
-    # p' = c dp/ds - s dp/dc, evaluated term by term on balls
     # p' = c dp/ds - s dp/dc, term by term (exact integer factors times the coefficients)
     pth = {}
     for (i, j, *_), c in p.items():

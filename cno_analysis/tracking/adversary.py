@@ -246,11 +246,9 @@ class WorstCase:
 #: (steps ~ max(k, gamma) t) for check's budget, or the fast and slow time scales too far apart.
 SIM_MAX_GAIN = 200.0
 SIM_MAX_RATIO = 1e3
-#: A witness runs WITNESS_SETTLE slowest time constants 1 / min(k, gamma) (an initial transient
-#: decays to e^-20 of itself), and at least WITNESS_MIN_DURATION time units: its tail (the last
-#: LIMSUP_TAIL of the run) then shows the steady regime, not the start-up. A fixed 20 time units
-#: reported transients of loops with gains ~1e-3 (200 x the true lim sup) as lim sups.
+#: A witness lasts this many slowest time constants 1 / min(k, gamma), so its tail is steady,
 WITNESS_SETTLE = 20.0
+#: and at least this many time units.
 WITNESS_MIN_DURATION = 20.0
 
 
@@ -275,6 +273,23 @@ def simulation_out_of_budget(tracking) -> str | None:
         return (f"k / gamma = {k / g:.3g} is outside [1/{SIM_MAX_RATIO:g}, {SIM_MAX_RATIO:g}]: "
                 "the fast and slow time scales cannot both be simulated within check's budget")
     return None
+
+
+def _passthrough_witness(tracking, W: float) -> dict:
+    """The pursuit-and-pass-through run of :func:`worst_case_search` at speed ``W`` > 0, or
+    ``{"skipped": why}`` when one cycle is too stiff for check's budget."""
+    t_cycle = ((math.log(math.pi / PASS_SWITCH_DPHI) + 3.0) / tracking.k
+               + 3.0 / tracking.gamma)
+    stiffness = t_cycle * max(tracking.k, tracking.gamma)
+    if stiffness <= PASS_MAX_TIME_CONSTANTS:
+        # exact feed-forward, one cycle: the start (dphi = 0, target ahead) makes the first
+        # pass restart dphi at pi exactly, and every later cycle repeats that turn; without
+        # feed-forward the restart angle drifts, so the second cycle is the estimate
+        return passthrough_run(tracking, W, cycles=1 if feedforward_flag(tracking) else 2)
+    return {"skipped": f"one cycle lasts {stiffness:.3g} time constants "
+                       f"(> {PASS_MAX_TIME_CONSTANTS}): k / gamma = "
+                       f"{tracking.k / tracking.gamma:.3g} is too extreme to simulate "
+                       "in check's budget"}
 
 
 def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float | None = None,
@@ -335,21 +350,7 @@ def worst_case_search(tracking, W: float, *, n_circles: int = 8, duration: float
         far = fast_run(tracking, "adversary", W, 3.0, duration=duration)
         adv["held_dphi_near_pi"] = far.limsup_dphi()
         best = (best[0], max(best[1], far.limsup_dphi()), best[2])
-    passing = {}
-    if W > 0:
-        t_cycle = ((math.log(math.pi / PASS_SWITCH_DPHI) + 3.0) / tracking.k
-                   + 3.0 / tracking.gamma)
-        stiffness = t_cycle * max(tracking.k, tracking.gamma)
-        if stiffness <= PASS_MAX_TIME_CONSTANTS:
-            # exact feed-forward, one cycle: the start (dphi = 0, target ahead) makes the first
-            # pass restart dphi at pi exactly, and every later cycle repeats that turn; without
-            # feed-forward the restart angle drifts, so the second cycle is the estimate
-            passing = passthrough_run(tracking, W, cycles=1 if feedforward_flag(tracking) else 2)
-        else:
-            passing = {"skipped": f"one cycle lasts {stiffness:.3g} time constants "
-                                  f"(> {PASS_MAX_TIME_CONSTANTS}): k / gamma = "
-                                  f"{tracking.k / tracking.gamma:.3g} is too extreme to simulate "
-                                  "in check's budget"}
+    passing = _passthrough_witness(tracking, W) if W > 0 else {}
     if passing and "skipped" not in passing:
         best = max(best, (passing["limsup_rho"], passing["limsup_dphi"],
                           "pursuit-and-pass-through adversary"))

@@ -6,7 +6,8 @@ Built on :func:`cno_analysis.params.to_toml`, so the text reads back to the same
 
 from __future__ import annotations
 
-from ..params import Params, _toml_value, to_toml
+from ..params import Params, to_toml
+from ..params.tomlio import toml_value
 
 __all__ = ["repaired_toml"]
 
@@ -58,6 +59,6 @@ def repaired_toml(params: Params, changes: dict, header: list[str] | None = None
             dotted = f"{section}.{key}"
             if dotted in changes:
                 old, new = changes[dotted]
-                line = f"{line}  # repaired: {_toml_value(old)} -> {_toml_value(new)}"
+                line = f"{line}  # repaired: {toml_value(old)} -> {toml_value(new)}"
         lines.append(line)
     return "\n".join(lines) + "\n"

@@ -20,6 +20,8 @@ from typing import Any
 
 from .. import params as params_mod
 from ..errors import InputError, ParameterError
+from ..params.rules import suggest
+from ..params.sections import SECTIONS
 
 __all__ = ["ANALYSES", "DEFAULT_ANALYSES", "SAMPLING_METHODS", "MAX_POINTS", "Axis",
            "Sampling", "SweepSpec", "sweepable_fields", "load", "loads", "from_dict"]
@@ -52,7 +54,7 @@ def sweepable_fields() -> dict[str, type]:
     strings, booleans and ``[[obstacles]]`` are not swept).
     """
     out: dict[str, type] = {}
-    for section, cls in params_mod._SECTIONS.items():
+    for section, cls in SECTIONS.items():
         default = cls()
         for f in dataclasses.fields(cls):
             value = getattr(default, f.name)
@@ -139,7 +141,7 @@ def _count(fq: str, v: Any, minimum: int = 1) -> int:
 
 def _field(fq: str, name: Any, known: dict[str, type]) -> str:
     if not isinstance(name, str) or name not in known:
-        hint = params_mod._suggest(name, list(known)) if isinstance(name, str) else ""
+        hint = suggest(name, list(known)) if isinstance(name, str) else ""
         raise ParameterError(fq, name, "must be a numeric parameter field such as "
                                        f'"potential.c_r"{hint}')
     return name
@@ -228,11 +230,11 @@ def _sampling(raw: Any, known: dict[str, type], base) -> Sampling:
     for key in raw:
         if key not in _SAMPLING_KEYS:
             raise ParameterError(f"sampling.{key}", raw[key], "is not a known key of [sampling]"
-                                 + params_mod._suggest(key, list(_SAMPLING_KEYS)))
+                                 + suggest(key, list(_SAMPLING_KEYS)))
     method = raw.get("method", "sobol")
     if method not in SAMPLING_METHODS:
         raise ParameterError("sampling.method", method, 'must be one of "sobol", "latin"'
-                             + (params_mod._suggest(method, list(SAMPLING_METHODS))
+                             + (suggest(method, list(SAMPLING_METHODS))
                                 if isinstance(method, str) else ""))
     if "samples" not in raw:
         raise ParameterError("sampling.samples", None, "is required")
@@ -281,14 +283,14 @@ def from_dict(data: dict, *, source_dir: Path | None = None, source_text: str = 
         if name not in ("sweep", "axes", "sampling"):
             raise ParameterError(name, value, "is not a known section of a sweep SPEC (sweep, "
                                  "axes, sampling)"
-                                 + params_mod._suggest(name, ["sweep", "axes", "sampling"]))
+                                 + suggest(name, ["sweep", "axes", "sampling"]))
     sweep = data.get("sweep", {})
     if not isinstance(sweep, dict):
         raise ParameterError("sweep", sweep, "must be a table ([sweep])")
     for key in sweep:
         if key not in _SWEEP_KEYS:
             raise ParameterError(f"sweep.{key}", sweep[key], "is not a known key of [sweep]"
-                                 + params_mod._suggest(key, list(_SWEEP_KEYS)))
+                                 + suggest(key, list(_SWEEP_KEYS)))
     base_path = sweep.get("base")
     if base_path is not None:
         if not isinstance(base_path, str) or not base_path:
@@ -314,7 +316,7 @@ def from_dict(data: dict, *, source_dir: Path | None = None, source_text: str = 
         if a not in ANALYSES:
             raise ParameterError(f"sweep.analyses[{i}]", a, "must be one of "
                                  + ", ".join(f'"{x}"' for x in ANALYSES)
-                                 + (params_mod._suggest(a, list(ANALYSES))
+                                 + (suggest(a, list(ANALYSES))
                                     if isinstance(a, str) else ""))
     if len(set(analyses)) != len(analyses):
         raise ParameterError("sweep.analyses", analyses, "must not repeat an analysis")

@@ -39,6 +39,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``cno-analysis`` parser: one sub-parser per command (docs/interface.md s. 2-6)."""
     parser = _Parser(
         prog="cno-analysis",
         description="Formal analysis and verification of the CNO swarm-formation controller "
@@ -50,6 +51,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
+    _add_check_parser(sub)
+    _add_simulate_parser(sub)
+    _add_report_parser(sub)
+    _add_repair_parser(sub)
+    _add_prove_parser(sub)
+    _add_sweep_parser(sub)
+    return parser
+
+
+def _add_check_parser(sub) -> None:
+    """``check``: the gate, one verdict."""
     p_check = sub.add_parser(
         "check", help="pre-deployment gate: run every analysis, one verdict",
         description="Run every analysis that applies to the parameter set and give one verdict. "
@@ -60,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
                          help="print exactly one JSON object (schema cno-analysis/check/1)")
     _add_quiet(p_check)
 
+
+def _add_simulate_parser(sub) -> None:
+    """``simulate``: a scenario run and its output folder."""
     p_sim = sub.add_parser(
         "simulate", help="simulate a scenario file",
         description="Simulate N unicycles under the full controller (eq. 3, 4, 7, 10) and write "
@@ -72,6 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_sim.add_argument("--animate", action="store_true", help="also write trajectories.gif")
     _add_quiet(p_sim)
 
+
+def _add_report_parser(sub) -> None:
+    """``report``: the analysis report of a parameter set."""
     p_report = sub.add_parser(
         "report", help="write the analysis report of a parameter set",
         description="Run every analysis on the parameter set and write report.html "
@@ -89,6 +107,9 @@ def build_parser() -> argparse.ArgumentParser:
                                "phase diagrams and counts, as the report's `sweep` section")
     _add_quiet(p_report)
 
+
+def _add_repair_parser(sub) -> None:
+    """``repair``: the nearest parameter set that passes check."""
     p_repair = sub.add_parser(
         "repair", help="the nearest parameter set that passes check",
         description="Search the parameter set closest to FILE (sum of squared log-ratios of the "
@@ -112,6 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
                           help="print one JSON object (schema cno-analysis/repair/1)")
     _add_quiet(p_repair)
 
+
+def _add_prove_parser(sub) -> None:
+    """``prove``: a verdict on every claim of the paper."""
     p_prove = sub.add_parser(
         "prove", help="derive a verdict on every claim of the paper",
         description="Run every claim script under proofs/ and print one verdict per claim: "
@@ -121,8 +145,6 @@ def build_parser() -> argparse.ArgumentParser:
     p_prove.add_argument("--json", action="store_true",
                          help="print exactly one JSON object (schema cno-analysis/prove/1)")
     _add_quiet(p_prove)
-    _add_sweep_parser(sub)
-    return parser
 
 
 def _add_quiet(p) -> None:

@@ -158,28 +158,43 @@ class _Problem:
         self.groups: dict[str, list[tuple[int, int, str]]] = {g: [] for g in GROUPS}
         self.fixed_violations: dict[str, float] = {}
         self._x_syms = [z, r]
+        self._z = z
 
-        def val(name):
-            if name in free:
-                return ca.exp(z[free.index(name)])
-            return float(field_value(base, name))
-
-        def logval(name):
-            if name in free:
-                return z[free.index(name)]
-            return math.log(float(field_value(base, name)))
-
-        c_a, l_a = val("potential.c_a"), val("potential.l_a")
-        c_r, l_r = val("potential.c_r"), val("potential.l_r")
+        c_a, l_a = self._val("potential.c_a"), self._val("potential.l_a")
+        c_r, l_r = self._val("potential.c_r"), self._val("potential.l_r")
         theta = ca.vertcat(c_a, l_a, c_r, l_r)
         finite_sd = math.isfinite(base.potential.sensing_distance)
-        s_d = val("potential.sensing_distance") if finite_sd else None
-        alpha1 = val("formation.alpha1")
-        radius = val("formation.robot_radius")
-        gamma, k = val("tracking.gamma"), val("tracking.k")
-        dt = val("scenario.dt")
-        mg = margins
+        s_d = self._val("potential.sensing_distance") if finite_sd else None
+        alpha1 = self._val("formation.alpha1")
+        radius = self._val("formation.robot_radius")
+        gamma, k = self._val("tracking.gamma"), self._val("tracking.k")
+        dt = self._val("scenario.dt")
 
+        self._add_pair_conditions(r, theta, c_a, l_a, s_d)
+        self._add_loop_conditions(k, dt, max_d, d_unit, initial_distance)
+        n = base.formation.n_robots
+        self.n_pos = 0
+        xs = [z, r]
+        if with_formation and 2 <= n <= MAX_NLP_ROBOTS:
+            xs.append(self._add_formation(n, theta, s_d, alpha1, radius, gamma, dt, pin,
+                                          start_positions))
+        self._build_solver(ca.vertcat(*xs), f_obj, m)
+
+    def _val(self, name):
+        """A field's value: exp(z_f) when free, else the base set's number."""
+        if name in self.free:
+            return ca.exp(self._z[self.free.index(name)])
+        return float(field_value(self.base, name))
+
+    def _logval(self, name):
+        """A field's logarithm: z_f when free, else that of the base set's number."""
+        if name in self.free:
+            return self._z[self.free.index(name)]
+        return math.log(float(field_value(self.base, name)))
+
+    def _add_pair_conditions(self, r, theta, c_a, l_a, s_d) -> None:
+        """``order``, ``h_stability`` and ``pair`` (Theorem 1, the H-stability rule)."""
+        mg, logval = self.margins, self._logval
         self._add("order", logval("potential.l_a") - logval("potential.l_r")
                   - math.log1p(mg.order), ">=")
         if mg.require_h_stability:
@@ -189,8 +204,12 @@ class _Problem:
         # pair spacing: root of u'(r)/r e^{r^2/l_a} (scale-free), sensed with a margin
         _, du, _ = sym.radial_profile()(r, theta)
         self._add("pair", du / r * ca.exp(ca.fmin(r ** 2 / l_a, 600.0)) * l_a / c_a, "==")
-        if finite_sd:
+        if s_d is not None:
             self._add("pair", 1 - r * (1 + mg.sensed) / s_d, ">=")
+
+    def _add_loop_conditions(self, k, dt, max_d, d_unit, initial_distance) -> None:
+        """``heading_step``, ``tracking`` (eq. 5) and ``initial_spacing``."""
+        base, free, mg, logval = self.base, self.free, self.margins, self._logval
         if base.tracking.feedforward == "exact" and ("tracking.k" in free
                                                      or "scenario.dt" in free):
             self._add("heading_step", 1 - k * dt / (RK4_REAL_STABILITY * (1 - mg.step)), ">=")
@@ -212,49 +231,53 @@ class _Problem:
             self._add("initial_spacing", logval("scenario.initial_region")
                       + math.log(initial_distance) - logval("formation.robot_radius")
                       - math.log(2 * (1 + mg.initial_spacing)), ">=")
-        n = base.formation.n_robots
-        self.n_pos = 0
-        xs = [z, r]
-        if with_formation and 2 <= n <= MAX_NLP_ROBOTS:
-            P_r = np.asarray(base.reference.position, dtype=float)
-            P = ca.SX.sym("P", 2, n)
-            xs.append(ca.vec(P))
-            self._x_syms.append(ca.vec(P))
-            self.n_pos = 2 * n
-            s_d_arg = s_d if finite_sd else 1e300
-            F = sym.n_robot_force(n)(P, theta, s_d_arg)
-            desired = sym.desired_point()
-            G = ca.horzcat(*[P[:, i] - desired(P_r, F[:, i], 0, ca.DM.zeros(2), alpha1,
-                                                base.formation.alpha2) for i in range(n)])
-            pin = 0 if pin is None else pin
-            keep = [G[0, i] for i in range(n)] + [G[1, i] for i in range(n) if i != pin]
-            scale = 1.0 / math.sqrt(base.potential.l_r)
-            self._add("equilibrium", ca.vertcat(*keep, P[1, pin] - P_r[1]) * scale, "==")
-            self._add("equilibrium", P[0, pin] - P_r[0], ">=")
-            ii, jj = np.triu_indices(n, 1)
-            D = P[:, ii.tolist()] - P[:, jj.tolist()]
-            d2 = ca.sum1(D ** 2).T
-            if "formation.robot_radius" in free or base.formation.robot_radius > 0:
-                need2 = (2 * radius * (1 + mg.spacing)) ** 2
-                self._add("spacing", d2 / need2 - 1, ">=")
-            if finite_sd:
-                # each pair stays on the side of the band it starts nearer to (a disjunction
-                # made convex per pair: d^2 <= a^2 inside, d^2 >= b^2 outside)
-                a2 = ((1 - CUTOFF_BAND - mg.cutoff) * s_d) ** 2
-                b2 = ((1 + CUTOFF_BAND + mg.cutoff) * s_d) ** 2
-                P0 = np.asarray(start_positions, dtype=float)
-                d0 = np.linalg.norm(P0[ii] - P0[jj], axis=1)
-                outside = d0 > base.potential.sensing_distance
-                sign = np.where(outside, 1.0, -1.0)
-                lim = ca.vertcat(*[b2 if o else a2 for o in outside])
-                self._add("cutoff", sign * (d2 - lim) / s_d ** 2, ">=")
-            if mg.formation_step:
-                J = ca.jacobian(ca.vec(G), ca.vec(P))
-                absJ = ca.sqrt(J ** 2 + 1e-18)
-                rows = ca.diag(J) + ca.sum2(absJ) - ca.diag(absJ)
-                limit = RK4_REAL_STABILITY * (1 - mg.step)
-                self._add("formation_step", 1 - rows * gamma * dt / limit, ">=")
-        x = ca.vertcat(*xs)
+
+    def _add_formation(self, n, theta, s_d, alpha1, radius, gamma, dt, pin, start_positions):
+        """The positions P and ``equilibrium`` (eq. 10), ``spacing``, ``cutoff`` and
+        ``formation_step``; returns vec(P) for the unknowns."""
+        base, mg = self.base, self.margins
+        P_r = np.asarray(base.reference.position, dtype=float)
+        P = ca.SX.sym("P", 2, n)
+        vec_p = ca.vec(P)
+        self._x_syms.append(ca.vec(P))
+        self.n_pos = 2 * n
+        s_d_arg = s_d if s_d is not None else 1e300
+        F = sym.n_robot_force(n)(P, theta, s_d_arg)
+        desired = sym.desired_point()
+        G = ca.horzcat(*[P[:, i] - desired(P_r, F[:, i], 0, ca.DM.zeros(2), alpha1,
+                                            base.formation.alpha2) for i in range(n)])
+        pin = 0 if pin is None else pin
+        keep = [G[0, i] for i in range(n)] + [G[1, i] for i in range(n) if i != pin]
+        scale = 1.0 / math.sqrt(base.potential.l_r)
+        self._add("equilibrium", ca.vertcat(*keep, P[1, pin] - P_r[1]) * scale, "==")
+        self._add("equilibrium", P[0, pin] - P_r[0], ">=")
+        ii, jj = np.triu_indices(n, 1)
+        D = P[:, ii.tolist()] - P[:, jj.tolist()]
+        d2 = ca.sum1(D ** 2).T
+        if "formation.robot_radius" in self.free or base.formation.robot_radius > 0:
+            need2 = (2 * radius * (1 + mg.spacing)) ** 2
+            self._add("spacing", d2 / need2 - 1, ">=")
+        if s_d is not None:
+            # each pair stays on the side of the band it starts nearer to (a disjunction
+            # made convex per pair: d^2 <= a^2 inside, d^2 >= b^2 outside)
+            a2 = ((1 - CUTOFF_BAND - mg.cutoff) * s_d) ** 2
+            b2 = ((1 + CUTOFF_BAND + mg.cutoff) * s_d) ** 2
+            P0 = np.asarray(start_positions, dtype=float)
+            d0 = np.linalg.norm(P0[ii] - P0[jj], axis=1)
+            outside = d0 > base.potential.sensing_distance
+            sign = np.where(outside, 1.0, -1.0)
+            lim = ca.vertcat(*[b2 if o else a2 for o in outside])
+            self._add("cutoff", sign * (d2 - lim) / s_d ** 2, ">=")
+        if mg.formation_step:
+            J = ca.jacobian(ca.vec(G), ca.vec(P))
+            absJ = ca.sqrt(J ** 2 + 1e-18)
+            rows = ca.diag(J) + ca.sum2(absJ) - ca.diag(absJ)
+            limit = RK4_REAL_STABILITY * (1 - mg.step)
+            self._add("formation_step", 1 - rows * gamma * dt / limit, ">=")
+        return vec_p
+
+    def _build_solver(self, x, f_obj, m: int) -> None:
+        """Bounds on x (each free field within MAX_FACTOR of its start) and the IPOPT solver."""
         self.m = m
         lbx = np.concatenate([self.z0 - math.log(MAX_FACTOR), [1e-6],
                               -np.inf * np.ones(self.n_pos)])

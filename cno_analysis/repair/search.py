@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -330,37 +330,89 @@ def repair(params: Params, free: str | Sequence[str] | None = None,
         raise ParameterError("params", type(params).__name__, "must be a Params")
     free_list = resolve_free(params, free, fix)
     w = check_weights(weights, free_list)
+    run = _Run(params, free_list, w, _checked_max_d(max_d), say, t_start)
+    say("checking the original set ...")
+    check0 = original_check if original_check is not None else run.full_check(params)
+    if run.accepted(check0):
+        return run.result(True, params, check0, "", [])
+    c0 = check0.to_dict()
+    refused, d_unit, d0 = _refuse_at_once(run, check0, c0)
+    if refused is not None:
+        return refused
+    st = _Rounds(margins=nlp.Margins(require_h_stability=_scalability_status(c0) != PASS),
+                 best=(params, check0), P0=_start_positions(params, c0),
+                 r0=(c0.get("pair") or {}).get("spacing") or math.sqrt(params.potential.l_r),
+                 base_values={f: field_value(params, f) for f in free_list},
+                 kw=dict(max_d=run.max_d if d_unit else None, d_unit=d_unit,
+                         initial_distance=d0))
+    return _run_rounds(run, st, max_rounds, time_budget_s, d_unit)
+
+
+def _checked_max_d(max_d: float | None) -> float | None:
+    """``--max-d`` as a float, refused unless finite and > 0."""
     if max_d is not None:
         if isinstance(max_d, bool) or not isinstance(max_d, (int, float)) or not (
                 math.isfinite(max_d) and max_d > 0):
             raise ParameterError("--max-d", max_d, "must be a finite number > 0")
         max_d = float(max_d)
-    calls = {"check": 0, "scenario": 0}
+    return max_d
 
-    def full_check(p):
-        calls["check"] += 1
+
+def _tracking_d(chk: CheckResult) -> float | None:
+    return (chk.sections.get("tracking") or {}).get("d")
+
+
+@dataclass
+class _Run:
+    """One repair: the original set, its free fields and weights, and the work counters."""
+
+    params: Params
+    free: list
+    weights: dict
+    max_d: float | None
+    say: Callable[[str], None]
+    t_start: float
+    calls: dict = field(default_factory=lambda: {"check": 0, "scenario": 0})
+
+    def full_check(self, p: Params) -> CheckResult:
+        self.calls["check"] += 1
         return _cached_check(p)
 
-    def result(found, p, chk, reason, rounds):
-        return RepairResult(found, p, log_distance(params, p, w), _changes(params, p, free_list),
-                            chk, reason, free_list, rounds, calls["check"], calls["scenario"],
-                            time.perf_counter() - t_start)
+    def result(self, found, p, chk, reason, rounds) -> RepairResult:
+        return RepairResult(found, p, log_distance(self.params, p, self.weights),
+                            _changes(self.params, p, self.free), chk, reason, self.free, rounds,
+                            self.calls["check"], self.calls["scenario"],
+                            time.perf_counter() - self.t_start)
 
-    def tracking_d(chk):
-        return (chk.sections.get("tracking") or {}).get("d")
-
-    def accepted(chk) -> bool:
+    def accepted(self, chk: CheckResult) -> bool:
         """check says pass and, with --max-d, its certified d meets the bound."""
         if chk.verdict != PASS:
             return False
-        d = tracking_d(chk)
-        return max_d is None or (d is not None and d <= max_d)
+        d = _tracking_d(chk)
+        return self.max_d is None or (d is not None and d <= self.max_d)
 
-    say("checking the original set ...")
-    check0 = original_check if original_check is not None else full_check(params)
-    if accepted(check0):
-        return result(True, params, check0, "", [])
-    c0 = check0.to_dict()
+
+@dataclass
+class _Rounds:
+    """What the rounds carry: the margins, the best and last candidates, the previous NLP
+    solution and the resting formation check found for the last candidate (``hint``)."""
+
+    margins: nlp.Margins
+    best: tuple
+    P0: np.ndarray | None
+    r0: float
+    base_values: dict
+    kw: dict
+    last: Params | None = None
+    previous: nlp.NlpSolution | None = None
+    hint: np.ndarray | None = None
+    rounds: list = field(default_factory=list)
+
+
+def _refuse_at_once(run: _Run, check0: CheckResult, c0: dict):
+    """``(result, d_unit, d0)``: a result when no free field can repair the set, else ``None``
+    with d of (eq. 5) per unit reference speed and the start's smallest pair distance."""
+    params, max_d = run.params, run.max_d
     d_unit = d_now = None
     W = params.reference.max_speed
     if max_d is not None:
@@ -368,133 +420,173 @@ def repair(params: Params, free: str | Sequence[str] | None = None,
 
         bound = certified_bound(params.tracking, W)
         if bound.status != PASS:
-            return result(False, params, check0, "tracking: no certified bound d for the "
-                          f"original gains ({bound.message}), so --max-d cannot be enforced", [])
+            return run.result(False, params, check0, "tracking: no certified bound d for the "
+                              f"original gains ({bound.message}), so --max-d cannot be "
+                              "enforced", []), None, None
         d_now = bound.d
         d_unit = bound.d / W if W > 0 else None
     # a random start with redraw_overlaps is separated by construction, whatever the region
     d0 = (initial_min_distance(params)
           if params.scenario.initial_state is None and not params.scenario.redraw_overlaps
           else None)
-    reasons = _pre_checks(params, free_list, c0, d0, max_d, d_now)
+    reasons = _pre_checks(params, run.free, c0, d0, max_d, d_now)
     if reasons:
-        return result(False, params, check0, "; ".join(reasons), [])
+        return run.result(False, params, check0, "; ".join(reasons), []), None, None
+    return None, d_unit, d0
 
-    margins = nlp.Margins(require_h_stability=_scalability_status(c0) != PASS)
-    P0 = _start_positions(params, c0)
-    r0 = (c0.get("pair") or {}).get("spacing") or math.sqrt(params.potential.l_r)
-    base_values = {f: field_value(params, f) for f in free_list}
-    best = (params, check0)
-    last = previous = hint = None
-    rounds = []
+
+def _run_rounds(run: _Run, st: _Rounds, max_rounds: int, time_budget_s: float | None,
+                d_unit: float | None) -> RepairResult:
+    """Solve, verify and tighten until ``check`` passes, the rounds or the time run out."""
+    params = run.params
     for round_no in range(max_rounds):
-        if time_budget_s is not None and time.perf_counter() - t_start > time_budget_s:
-            if best[0] is params and last is not None:
-                best = (last, full_check(last))
-            return result(False, best[0], best[1], f"time budget of {time_budget_s:g} s spent "
-                          f"after {round_no} round(s); failing: "
-                          + ", ".join(c.name for c in _failing(best[1])), rounds)
-        say(f"round {round_no + 1}: solving the repair NLP (margins {margins.to_dict()}) ...")
-        kw = dict(max_d=max_d if d_unit else None, d_unit=d_unit, initial_distance=d0)
-        analytic = nlp.solve_nlp(params, free_list, w, margins,
-                                 [nlp.Start({**base_values, "__r": r0}, None, "original")],
-                                 with_formation=False, **kw)
-        record = {"round": round_no + 1, "margins": margins.to_dict(),
-                  "analytic": {"status": analytic.status, "feasible": analytic.feasible,
-                               "violations": analytic.violations}}
-        rounds.append(record)
-        if not analytic.feasible:
-            reason = _explain(analytic, params)
-            return result(False, best[0], best[1], reason, rounds)
-        sol = analytic
-        if P0 is not None:
-            if hint is not None:
-                # the resting formation check found for the last candidate: constrain that one
-                try:
-                    P1, _ = nlp.relax_formation(with_values(params, analytic.values), hint)
-                except ParameterError:
-                    P1 = _continue_formation(params, free_list, analytic.values, P0)
-            else:
-                P1 = _continue_formation(params, free_list, analytic.values, P0)
-            try:
-                at_analytic = with_values(params, analytic.values)
-                open_groups = nlp.formation_violations(at_analytic, P1, margins)
-            except ParameterError:
-                open_groups = {"rules": True}
-            record["formation_at_analytic"] = open_groups
-        if P0 is not None and open_groups:
-            if hint is not None:
-                # only the formation check settles in, kept on its branch (the NLP could
-                # otherwise satisfy the constraints on another resting formation)
-                starts = [nlp.Start({**analytic.values, "__r": analytic.pair_spacing}, P1,
-                                    "analytic + check's formation", trust=TRUST_RADIUS
-                                    * (analytic.pair_spacing or r0))]
-            else:
-                starts = [nlp.Start({**analytic.values, "__r": analytic.pair_spacing}, P1,
-                                    "analytic + continued formation"),
-                          (nlp.Start({**base_values, "__r": r0}, P0, "original")
-                           if previous is None else
-                           nlp.Start({**previous.values, "__r": previous.pair_spacing},
-                                     previous.positions, "previous round's solution"))]
-            sol = nlp.solve_nlp(params, free_list, w, margins, starts, **kw)
-            record["nlp"] = {"status": sol.status, "feasible": sol.feasible,
-                             "objective": sol.objective, "violations": sol.violations,
-                             "starts": sol.starts}
-            if not sol.feasible:
-                reason = _explain(sol, params)
-                return result(False, best[0], best[1], reason, rounds)
-            previous = sol
+        if time_budget_s is not None and time.perf_counter() - run.t_start > time_budget_s:
+            if st.best[0] is params and st.last is not None:
+                st.best = (st.last, run.full_check(st.last))
+            return run.result(False, st.best[0], st.best[1], f"time budget of {time_budget_s:g} "
+                              f"s spent after {round_no} round(s); failing: "
+                              + ", ".join(c.name for c in _failing(st.best[1])), st.rounds)
+        run.say(f"round {round_no + 1}: solving the repair NLP (margins "
+                f"{st.margins.to_dict()}) ...")
+        sol = _solve_round(run, st, round_no)
+        if isinstance(sol, RepairResult):
+            return sol
+        record = st.rounds[-1]
         try:
             candidate = with_values(params, sol.values)
         except ParameterError as exc:
-            return result(False, best[0], best[1], f"the NLP's point breaks a rule: {exc}",
-                          rounds)
-        last = candidate
-        if d_unit is not None:
-            # the certified bound at the new gains (a proof, cheap after the first call)
-            from ..tracking.checks import certified_bound
+            return run.result(False, st.best[0], st.best[1],
+                              f"the NLP's point breaks a rule: {exc}", st.rounds)
+        st.last = candidate
+        if d_unit is not None and _tracking_tightened(run, st, candidate, record):
+            continue
+        done = _verify(run, st, candidate, sol, record)
+        if done is not None:
+            return done
+    if st.best[0] is params and st.last is not None:
+        st.best = (st.last, run.full_check(st.last))
+    return run.result(False, st.best[0], st.best[1], f"no passing set within {max_rounds} "
+                      "rounds; failing: " + ", ".join(c.name for c in _failing(st.best[1])),
+                      st.rounds)
 
-            bound = certified_bound(candidate.tracking, candidate.reference.max_speed)
-            record["tracking_d"] = bound.d
-            if bound.status == PASS and bound.d > max_d:
-                keep = (1 - margins.tracking) * max_d / bound.d * 0.99
-                margins = replace(margins, tracking=1 - keep)
-                continue
-        say("verifying: the scenario run ...")
-        calls["scenario"] += 1
-        screen = run_check(candidate, providers=_scenario_provider())
-        record["scenario"] = screen.verdict
-        record["candidate"] = dict(sol.values)
-        if screen.verdict != PASS:
-            tightened = _tighten(margins, screen, params)
-            if tightened is None:
-                best = (candidate, full_check(candidate))
-                return result(False, *best, "scenario.collisions: " + "; ".join(
-                    c.detail for c in _failing(screen)), rounds)
-            margins = tightened
-            continue
-        say("verifying: the whole check ...")
-        chk = full_check(candidate)
-        record["check"] = chk.verdict
-        record["failing"] = [c.name for c in _failing(chk)]
-        best = (candidate, chk)
-        if accepted(chk):
-            return result(True, candidate, chk, "", rounds)
-        if chk.verdict == PASS:   # passes, but its certified d is above --max-d
-            d = tracking_d(chk)
-            if d is None:
-                return result(False, candidate, chk, "tracking.d is not certified", rounds)
-            margins = replace(margins, tracking=1 - (1 - margins.tracking) * max_d / d * 0.99)
-            continue
-        pos = (chk.to_dict().get("formation") or {}).get("positions")
-        if pos is not None and P0 is not None and np.asarray(pos).shape == P0.shape:
-            hint = np.asarray(pos, dtype=float)
-        tightened = _tighten(margins, chk, params)
+
+def _solve_round(run: _Run, st: _Rounds, round_no: int):
+    """The round's NLP solution: the analytic NLP, then (when the formation carried there
+    breaks a constraint) the full NLP multi-start; a result when either is infeasible."""
+    params = run.params
+    analytic = nlp.solve_nlp(params, run.free, run.weights, st.margins,
+                             [nlp.Start({**st.base_values, "__r": st.r0}, None, "original")],
+                             with_formation=False, **st.kw)
+    record = {"round": round_no + 1, "margins": st.margins.to_dict(),
+              "analytic": {"status": analytic.status, "feasible": analytic.feasible,
+                           "violations": analytic.violations}}
+    st.rounds.append(record)
+    if not analytic.feasible:
+        return run.result(False, st.best[0], st.best[1], _explain(analytic, params), st.rounds)
+    if st.P0 is None:
+        return analytic
+    P1, open_groups = _formation_at(run, st, analytic)
+    record["formation_at_analytic"] = open_groups
+    if not open_groups:
+        return analytic
+    sol = nlp.solve_nlp(params, run.free, run.weights, st.margins, _starts(st, analytic, P1),
+                        **st.kw)
+    record["nlp"] = {"status": sol.status, "feasible": sol.feasible,
+                     "objective": sol.objective, "violations": sol.violations,
+                     "starts": sol.starts}
+    if not sol.feasible:
+        return run.result(False, st.best[0], st.best[1], _explain(sol, params), st.rounds)
+    st.previous = sol
+    return sol
+
+
+def _formation_at(run: _Run, st: _Rounds, analytic: nlp.NlpSolution):
+    """The resting formation at the analytic point and the constraint groups it breaks."""
+    params = run.params
+    if st.hint is not None:
+        # the resting formation check found for the last candidate: constrain that one
+        try:
+            P1, _ = nlp.relax_formation(with_values(params, analytic.values), st.hint)
+        except ParameterError:
+            P1 = _continue_formation(params, run.free, analytic.values, st.P0)
+    else:
+        P1 = _continue_formation(params, run.free, analytic.values, st.P0)
+    try:
+        at_analytic = with_values(params, analytic.values)
+        open_groups = nlp.formation_violations(at_analytic, P1, st.margins)
+    except ParameterError:
+        open_groups = {"rules": True}
+    return P1, open_groups
+
+
+def _starts(st: _Rounds, analytic: nlp.NlpSolution, P1: np.ndarray) -> list:
+    """The full NLP's starts."""
+    if st.hint is not None:
+        # only the formation check settles in, kept on its branch (the NLP could
+        # otherwise satisfy the constraints on another resting formation)
+        return [nlp.Start({**analytic.values, "__r": analytic.pair_spacing}, P1,
+                          "analytic + check's formation", trust=TRUST_RADIUS
+                          * (analytic.pair_spacing or st.r0))]
+    previous = st.previous
+    return [nlp.Start({**analytic.values, "__r": analytic.pair_spacing}, P1,
+                      "analytic + continued formation"),
+            (nlp.Start({**st.base_values, "__r": st.r0}, st.P0, "original")
+             if previous is None else
+             nlp.Start({**previous.values, "__r": previous.pair_spacing},
+                       previous.positions, "previous round's solution"))]
+
+
+def _tracking_tightened(run: _Run, st: _Rounds, candidate: Params, record: dict) -> bool:
+    """Tighten the tracking margin when the certified bound at the new gains (a proof, cheap
+    after the first call) exceeds --max-d."""
+    from ..tracking.checks import certified_bound
+
+    bound = certified_bound(candidate.tracking, candidate.reference.max_speed)
+    record["tracking_d"] = bound.d
+    if bound.status == PASS and bound.d > run.max_d:
+        keep = (1 - st.margins.tracking) * run.max_d / bound.d * 0.99
+        st.margins = replace(st.margins, tracking=1 - keep)
+        return True
+    return False
+
+
+def _verify(run: _Run, st: _Rounds, candidate: Params, sol: nlp.NlpSolution,
+            record: dict) -> RepairResult | None:
+    """The scenario screen, then the whole ``check``; a result, or ``None`` with the margins
+    tightened for another round."""
+    run.say("verifying: the scenario run ...")
+    run.calls["scenario"] += 1
+    screen = run_check(candidate, providers=_scenario_provider())
+    record["scenario"] = screen.verdict
+    record["candidate"] = dict(sol.values)
+    if screen.verdict != PASS:
+        tightened = _tighten(st.margins, screen, run.params)
         if tightened is None:
-            return result(False, candidate, chk, "checks that no margin addresses still fail: "
-                          + ", ".join(c.name for c in _failing(chk)), rounds)
-        margins = tightened
-    if best[0] is params and last is not None:
-        best = (last, full_check(last))
-    return result(False, best[0], best[1], f"no passing set within {max_rounds} rounds; "
-                  "failing: " + ", ".join(c.name for c in _failing(best[1])), rounds)
+            st.best = (candidate, run.full_check(candidate))
+            return run.result(False, *st.best, "scenario.collisions: " + "; ".join(
+                c.detail for c in _failing(screen)), st.rounds)
+        st.margins = tightened
+        return None
+    run.say("verifying: the whole check ...")
+    chk = run.full_check(candidate)
+    record["check"] = chk.verdict
+    record["failing"] = [c.name for c in _failing(chk)]
+    st.best = (candidate, chk)
+    if run.accepted(chk):
+        return run.result(True, candidate, chk, "", st.rounds)
+    if chk.verdict == PASS:   # passes, but its certified d is above --max-d
+        d = _tracking_d(chk)
+        if d is None:
+            return run.result(False, candidate, chk, "tracking.d is not certified", st.rounds)
+        st.margins = replace(st.margins,
+                             tracking=1 - (1 - st.margins.tracking) * run.max_d / d * 0.99)
+        return None
+    pos = (chk.to_dict().get("formation") or {}).get("positions")
+    if pos is not None and st.P0 is not None and np.asarray(pos).shape == st.P0.shape:
+        st.hint = np.asarray(pos, dtype=float)
+    tightened = _tighten(st.margins, chk, run.params)
+    if tightened is None:
+        return run.result(False, candidate, chk, "checks that no margin addresses still fail: "
+                          + ", ".join(c.name for c in _failing(chk)), st.rounds)
+    st.margins = tightened
+    return None

@@ -252,47 +252,13 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None,
     t_start = time.monotonic()
     out = prepare_output(out_dir, resume)
     points = generate_points(spec)
-    wanted = {p.key for p in points}
-    kept, stale = [], []
-    if resume:
-        for row in store_mod.read_rows(out):
-            (kept if row.get("point_key") in wanted else stale).append(row)
-    if stale:
-        old = out / "results.stale.parquet"
-        previous = store_mod.read_rows_file(old) if old.exists() else []
-        store_mod.write_parquet(old, previous + stale, {"note": "rows of other points or code"})
+    kept, stale = _resumed_rows(out, points, resume)
     metadata = _metadata(spec)
     rows = store_mod.RowStore(out, metadata, kept)
     todo: list[Point] = [p for p in points if p.key not in rows]
-    own_client = client is None
-    cluster = None
-    label = "local" if scheduler is None else scheduler
-    n_workers = 0
-    computed = 0
     progress = ProgressLine(len(points), progress)
-    stopped = None
-    try:
-        if todo:
-            if own_client:
-                client, cluster, label = _start(scheduler, workers)
-            n_workers = _check_workers(client, workers if scheduler else None)
-            try:
-                computed = _run_points(client, spec, todo, rows, n_workers, progress,
-                                       len(points) - len(todo))
-            except (OSError, TimeoutError, CancelledError) as exc:
-                # the cluster went away (CommClosedError is an OSError): keep what is stored
-                stopped = f"{type(exc).__name__}: {exc}"
-                computed = len(rows.rows) - len(kept)
-    finally:
-        try:
-            rows.flush(force=True)   # also on Ctrl-C: every finished row reaches the file
-        finally:
-            rows.close()
-        progress.close()
-        if own_client and client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+    label, n_workers, computed, stopped = _compute(client, spec, todo, rows, progress,
+                                                   len(kept), len(points), scheduler, workers)
     wall = time.monotonic() - t_start
     stored = list(rows.rows.values())
     verdicts = Counter(r["verdict"] for r in stored)
@@ -307,18 +273,72 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None,
         "analyses": list(spec.analyses), "axes": list(spec.fields),
         "code_version": code_version(),
     }
-    written: list[str] = []
-    if figures and stored:
-        from .figures import write_figures
-
-        try:
-            written = write_figures(out / store_mod.RESULTS, out / "figures")
-        except Exception as exc:  # noqa: BLE001 - the rows are the result; figures are extra
-            print(f"cno-analysis sweep: warning: figures not written: {type(exc).__name__}: "
-                  f"{exc}", file=sys.stderr)
+    written = _figures(out) if figures and stored else []
     summary["figures"] = [os.path.relpath(f, out) for f in written]
     _write_summary(out, summary)
     return SweepResult(summary, out, written)
+
+
+def _resumed_rows(out: Path, points: list[Point], resume: bool) -> tuple[list, list]:
+    """With ``resume``: the stored rows of this sweep's points (kept) and the others (stale,
+    appended to ``results.stale.parquet``)."""
+    wanted = {p.key for p in points}
+    kept, stale = [], []
+    if resume:
+        for row in store_mod.read_rows(out):
+            (kept if row.get("point_key") in wanted else stale).append(row)
+    if stale:
+        old = out / "results.stale.parquet"
+        previous = store_mod.read_rows_file(old) if old.exists() else []
+        store_mod.write_parquet(old, previous + stale, {"note": "rows of other points or code"})
+    return kept, stale
+
+
+def _compute(client, spec: SweepSpec, todo: list[Point], rows, progress: ProgressLine,
+             n_kept: int, n_points: int, scheduler: str | None, workers: int | None):
+    """Run ``todo`` (on a cluster of our own unless ``client`` is given); ``(label, n_workers,
+    computed, stopped)``. The rows reach the file and the cluster closes whatever happens."""
+    own_client = client is None
+    cluster = None
+    label = "local" if scheduler is None else scheduler
+    n_workers = 0
+    computed = 0
+    stopped = None
+    try:
+        if todo:
+            if own_client:
+                client, cluster, label = _start(scheduler, workers)
+            n_workers = _check_workers(client, workers if scheduler else None)
+            try:
+                computed = _run_points(client, spec, todo, rows, n_workers, progress,
+                                       n_points - len(todo))
+            except (OSError, TimeoutError, CancelledError) as exc:
+                # the cluster went away (CommClosedError is an OSError): keep what is stored
+                stopped = f"{type(exc).__name__}: {exc}"
+                computed = len(rows.rows) - n_kept
+    finally:
+        try:
+            rows.flush(force=True)   # also on Ctrl-C: every finished row reaches the file
+        finally:
+            rows.close()
+        progress.close()
+        if own_client and client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    return label, n_workers, computed, stopped
+
+
+def _figures(out: Path) -> list:
+    """The sweep's figures; a failure is a warning (the rows are the result)."""
+    from .figures import write_figures
+
+    try:
+        return write_figures(out / store_mod.RESULTS, out / "figures")
+    except Exception as exc:  # noqa: BLE001 - the rows are the result; figures are extra
+        print(f"cno-analysis sweep: warning: figures not written: {type(exc).__name__}: "
+              f"{exc}", file=sys.stderr)
+        return []
 
 
 def _run_points(client, spec: SweepSpec, todo: list[Point], rows, n_workers: int,

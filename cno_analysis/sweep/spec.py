@@ -26,12 +26,7 @@ from ..params.sections import SECTIONS
 __all__ = ["ANALYSES", "DEFAULT_ANALYSES", "SAMPLING_METHODS", "MAX_POINTS", "Axis",
            "Sampling", "SweepSpec", "sweepable_fields", "load", "loads", "from_dict"]
 
-#: ``check``'s analyses a sweep may run (the names of :data:`cno_analysis.check.PROVIDERS`),
-#: and two sweep-only ones: ``scalability.verdict``, the H-stability verdict of check's
-#: scalability section without its spacing curve
-#: (:func:`cno_analysis.sweep.task.scalability_verdict_section`), and ``tracking.analytic``,
-#: check's tracking section without the adversary simulation
-#: (:func:`cno_analysis.sweep.task.tracking_analytic_section`).
+#: check's analyses (``check.PROVIDERS``) plus two cheap parts of them, run by ``sweep.task``.
 ANALYSES = ("audit", "pair", "theorem1", "tracking", "formation", "scalability", "scenario",
             "scalability.verdict", "tracking.analytic")
 #: The default of ``sweep.analyses`` (docs/interface.md s. 8).
@@ -279,52 +274,9 @@ def from_dict(data: dict, *, source_dir: Path | None = None, source_text: str = 
     InputError
         The base parameter file cannot be read.
     """
-    for name, value in data.items():
-        if name not in ("sweep", "axes", "sampling"):
-            raise ParameterError(name, value, "is not a known section of a sweep SPEC (sweep, "
-                                 "axes, sampling)"
-                                 + suggest(name, ["sweep", "axes", "sampling"]))
-    sweep = data.get("sweep", {})
-    if not isinstance(sweep, dict):
-        raise ParameterError("sweep", sweep, "must be a table ([sweep])")
-    for key in sweep:
-        if key not in _SWEEP_KEYS:
-            raise ParameterError(f"sweep.{key}", sweep[key], "is not a known key of [sweep]"
-                                 + suggest(key, list(_SWEEP_KEYS)))
-    base_path = sweep.get("base")
-    if base_path is not None:
-        if not isinstance(base_path, str) or not base_path:
-            raise ParameterError("sweep.base", base_path, "must be a path to a parameter file")
-        resolved = Path(base_path)
-        if not resolved.is_absolute() and source_dir is not None:
-            resolved = source_dir / resolved   # relative to the SPEC, like an include
-        try:
-            base = params_mod.load(resolved)
-        except ParameterError as exc:
-            raise ParameterError(f"sweep.base ({resolved}): {exc.field}", exc.value,
-                                 exc.rule) from None
-        except InputError as exc:
-            raise InputError(f"sweep.base: {exc}") from None
-        base_path = str(resolved)
-    else:
-        base = params_mod.DEFAULT
-    analyses = sweep.get("analyses", list(DEFAULT_ANALYSES))
-    if not isinstance(analyses, list) or not analyses:
-        raise ParameterError("sweep.analyses", analyses, "must be a non-empty list of "
-                             + ", ".join(f'"{a}"' for a in ANALYSES))
-    for i, a in enumerate(analyses):
-        if a not in ANALYSES:
-            raise ParameterError(f"sweep.analyses[{i}]", a, "must be one of "
-                                 + ", ".join(f'"{x}"' for x in ANALYSES)
-                                 + (suggest(a, list(ANALYSES))
-                                    if isinstance(a, str) else ""))
-    if len(set(analyses)) != len(analyses):
-        raise ParameterError("sweep.analyses", analyses, "must not repeat an analysis")
-    for whole, part in (("scalability", "scalability.verdict"),
-                        ("tracking", "tracking.analytic")):
-        if whole in analyses and part in analyses:
-            raise ParameterError("sweep.analyses", analyses, f'must not hold both "{whole}" '
-                                 f'and "{part}" (the first includes the second)')
+    sweep = _sweep_table(data)
+    base, base_path = _base(sweep.get("base"), source_dir)
+    analyses = _analyses(sweep.get("analyses", list(DEFAULT_ANALYSES)))
     seed = sweep.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ParameterError("sweep.seed", seed, "must be an integer >= 0")
@@ -351,6 +303,66 @@ def from_dict(data: dict, *, source_dir: Path | None = None, source_text: str = 
     return SweepSpec(base=base, base_path=base_path, analyses=ordered, seed=seed,
                      timeout=float(timeout), axes=axes, sampling=sampling,
                      source_text=source_text)
+
+
+def _sweep_table(data: dict) -> dict:
+    """The ``[sweep]`` table, after refusing unknown sections and keys."""
+    for name, value in data.items():
+        if name not in ("sweep", "axes", "sampling"):
+            raise ParameterError(name, value, "is not a known section of a sweep SPEC (sweep, "
+                                 "axes, sampling)"
+                                 + suggest(name, ["sweep", "axes", "sampling"]))
+    sweep = data.get("sweep", {})
+    if not isinstance(sweep, dict):
+        raise ParameterError("sweep", sweep, "must be a table ([sweep])")
+    for key in sweep:
+        if key not in _SWEEP_KEYS:
+            raise ParameterError(f"sweep.{key}", sweep[key], "is not a known key of [sweep]"
+                                 + suggest(key, list(_SWEEP_KEYS)))
+    return sweep
+
+
+def _base(base_path: Any, source_dir: Path | None) -> tuple[params_mod.Params, str | None]:
+    """The base parameter set of ``sweep.base`` (the default without one) and its path."""
+    if base_path is not None:
+        if not isinstance(base_path, str) or not base_path:
+            raise ParameterError("sweep.base", base_path, "must be a path to a parameter file")
+        resolved = Path(base_path)
+        if not resolved.is_absolute() and source_dir is not None:
+            resolved = source_dir / resolved   # relative to the SPEC, like an include
+        try:
+            base = params_mod.load(resolved)
+        except ParameterError as exc:
+            raise ParameterError(f"sweep.base ({resolved}): {exc.field}", exc.value,
+                                 exc.rule) from None
+        except InputError as exc:
+            raise InputError(f"sweep.base: {exc}") from None
+        base_path = str(resolved)
+    else:
+        base = params_mod.DEFAULT
+    return base, base_path
+
+
+def _analyses(analyses: Any) -> list:
+    """``sweep.analyses``: a non-empty list of :data:`ANALYSES`, none repeated or included in
+    another."""
+    if not isinstance(analyses, list) or not analyses:
+        raise ParameterError("sweep.analyses", analyses, "must be a non-empty list of "
+                             + ", ".join(f'"{a}"' for a in ANALYSES))
+    for i, a in enumerate(analyses):
+        if a not in ANALYSES:
+            raise ParameterError(f"sweep.analyses[{i}]", a, "must be one of "
+                                 + ", ".join(f'"{x}"' for x in ANALYSES)
+                                 + (suggest(a, list(ANALYSES))
+                                    if isinstance(a, str) else ""))
+    if len(set(analyses)) != len(analyses):
+        raise ParameterError("sweep.analyses", analyses, "must not repeat an analysis")
+    for whole, part in (("scalability", "scalability.verdict"),
+                        ("tracking", "tracking.analytic")):
+        if whole in analyses and part in analyses:
+            raise ParameterError("sweep.analyses", analyses, f'must not hold both "{whole}" '
+                                 f'and "{part}" (the first includes the second)')
+    return analyses
 
 
 def loads(text: str, source: str = "<string>", source_dir: Path | None = None) -> SweepSpec:

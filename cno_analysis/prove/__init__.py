@@ -56,7 +56,6 @@ __all__ = [
     "run_all",
     "emit",
     "unavailable",
-    "json_safe",
     "format_table",
 ]
 

@@ -62,7 +62,7 @@ from cno_analysis import params as params_mod  # noqa: E402
 from cno_analysis.model import numeric as num  # noqa: E402
 from cno_analysis.params import DEFAULT  # noqa: E402
 from cno_analysis.simulate import simulate  # noqa: E402
-from cno_analysis.simulate.engine import initial_state  # noqa: E402
+from cno_analysis.simulate.initial import initial_state  # noqa: E402
 
 DENSITY = 1.25
 DT = 0.01
@@ -155,7 +155,7 @@ def time_step_only(p, threads: int, reps: int = 5) -> tuple[float, float]:
     """(wall, CPU) seconds of one compiled RK4 step at the scenario's initial state, in the
     engine's Morton order; best of 5 rounds of ``reps`` steps."""
     from cno_analysis.simulate.backends import CompiledBackend, make_par
-    from cno_analysis.simulate.engine import spatial_order
+    from cno_analysis.simulate.ordering import spatial_order
     q = initial_state(p, np.random.default_rng(np.random.SeedSequence(p.scenario.seed).spawn(2)[0]))
     q = np.ascontiguousarray(q[spatial_order(q[:, :2], p.potential.sensing_distance, False)])
     n = q.shape[0]

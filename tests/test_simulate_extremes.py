@@ -78,11 +78,11 @@ def test_a_repulsion_length_below_the_normal_range_diverges_with_one_line(tmp_pa
 
 
 def test_the_divergence_test_flags_exactly_the_first_unbounded_or_non_finite_robot():
-    """``_bad_robot`` (after every step): its fast path (every component within the bound) and
+    """``bad_robot`` (after every step): its fast path (every component within the bound) and
     its exact path against the definition, on random states with headings past the bound
     (not divergence: only positions are bounded), NaN, inf and positions on the bound."""
     from cno_analysis.simulate import tolerances as tol
-    from cno_analysis.simulate.engine import _bad_robot
+    from cno_analysis.simulate.loop import bad_robot
 
     bound = tol.DIVERGENCE_BOUND
     rng = np.random.default_rng(5)
@@ -95,8 +95,8 @@ def test_the_divergence_test_flags_exactly_the_first_unbounded_or_non_finite_rob
             q[rng.integers(n), rng.integers(3)] = specials[rng.integers(len(specials))]
         bad = ~np.isfinite(q).all(axis=1) | (np.abs(q[:, :2]) > bound).any(axis=1)
         want = int(np.flatnonzero(bad)[0]) if bad.any() else -1
-        assert _bad_robot(q) == want, q
-    assert _bad_robot(np.zeros((0, 3))) == -1
+        assert bad_robot(q) == want, q
+    assert bad_robot(np.zeros((0, 3))) == -1
 
 
 def test_the_collision_keys_are_merged_as_np_unique_merges_them():

@@ -47,7 +47,7 @@ def test_initial_state_follows_the_region_and_heading_rule():
 
 
 def _start(p):
-    from cno_analysis.simulate.engine import initial_state
+    from cno_analysis.simulate.initial import initial_state
     return initial_state(p, np.random.default_rng(np.random.SeedSequence(p.scenario.seed).spawn(2)[0]))
 
 
@@ -332,15 +332,16 @@ def test_whole_run_compiled_matches_casadi_backend_through_encounters(mode):
 def test_spatial_reordering_of_large_swarms_is_invisible(monkeypatch, leader):
     """A large swarm runs internally in Morton order; the caller sees its own robot order,
     and the run equals the unsorted one up to the summation order's round-off."""
-    from cno_analysis.simulate import engine
+    from cno_analysis.simulate.initial import initial_state
+    from cno_analysis.simulate.ordering import spatial_order
     n = 5000
     half = 0.5 * math.sqrt(n / 1.25)
     p = DEFAULT.replace(formation={"n_robots": n}, tracking={"v_max": 1.0},
                         leader={"enabled": leader},
                         scenario={"duration": 0.05, "initial_region": [-half, half, -half, half]})
     assert n >= tol.REORDER_MIN_N
-    q0 = engine.initial_state(p, np.random.default_rng(np.random.SeedSequence(0).spawn(2)[0]))
-    order = engine.spatial_order(q0[:, :2], 2.0, leader)
+    q0 = initial_state(p, np.random.default_rng(np.random.SeedSequence(0).spawn(2)[0]))
+    order = spatial_order(q0[:, :2], 2.0, leader)
     assert sorted(order) == list(range(n)) and (not leader or order[0] == 0)
     a = simulate(p)
     monkeypatch.setattr(tol, "REORDER_MIN_N", 10 ** 9)
@@ -459,33 +460,33 @@ def test_default_thread_count_is_two_for_large_swarms_unless_the_other_core_is_b
         monkeypatch):
     """Two threads from PARALLEL_FROM_N robots on, one below; one when every other core has a
     runnable process (a second thread would wait for its turn); unknown load: two."""
-    from cno_analysis.simulate import engine
+    from cno_analysis.simulate import host
 
-    monkeypatch.setattr(engine.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(host.os, "cpu_count", lambda: 2)
     for running, want in ((1, 2), (2, 1), (5, 1), (None, 2)):
-        monkeypatch.setattr(engine, "runnable_processes", lambda r=running: r)
-        assert engine.default_threads(engine.PARALLEL_FROM_N) == want
-        assert engine.default_threads(engine.PARALLEL_FROM_N - 1) == 1
+        monkeypatch.setattr(host, "runnable_processes", lambda r=running: r)
+        assert host.default_threads(host.PARALLEL_FROM_N) == want
+        assert host.default_threads(host.PARALLEL_FROM_N - 1) == 1
     # one quiet look among the three is enough: a short-lived process does not count
     looks = iter([3, 1, 3])
-    monkeypatch.setattr(engine, "runnable_processes", lambda: next(looks))
-    assert engine.default_threads(10 ** 5) == 2
-    monkeypatch.setattr(engine.os, "cpu_count", lambda: 1)
-    assert engine.default_threads(10 ** 5) == 1
+    monkeypatch.setattr(host, "runnable_processes", lambda: next(looks))
+    assert host.default_threads(10 ** 5) == 2
+    monkeypatch.setattr(host.os, "cpu_count", lambda: 1)
+    assert host.default_threads(10 ** 5) == 1
     monkeypatch.undo()
-    running = engine.runnable_processes()   # this process is running: at least 1 on Linux
+    running = host.runnable_processes()   # this process is running: at least 1 on Linux
     assert running is None or running >= 1
 
 
 def test_the_loop_collects_young_cyclic_garbage_and_restores_the_collector():
-    """The RK4 loop runs without the cyclic collector's full passes (engine.
-    _young_collections_only) but still frees cyclic garbage made during the run (here by the
+    """The RK4 loop runs without the cyclic collector's full passes (host.
+    young_collections_only) but still frees cyclic garbage made during the run (here by the
     reference callable, 3 cycles a step over 1000 steps: at most GC_YOUNG_OBJECTS of them alive
     at once, not all 3000), and leaves the collector enabled or disabled as it found it."""
     import gc
     import weakref
 
-    from cno_analysis.simulate import engine
+    from cno_analysis.simulate import host
 
     alive = []
 
@@ -500,7 +501,7 @@ def test_the_loop_collects_young_cyclic_garbage_and_restores_the_collector():
 
     p = DEFAULT.replace(formation={"n_robots": 3}, scenario={"duration": 10.0, "dt": 0.01})
     peak = 0
-    original = engine.young_collection
+    original = host.young_collection
 
     def watched():
         nonlocal peak
@@ -512,11 +513,11 @@ def test_the_loop_collects_young_cyclic_garbage_and_restores_the_collector():
         peak = 0
         (gc.enable if enabled else gc.disable)()
         try:
-            engine.young_collection = watched
+            host.young_collection = watched
             r = simulate(p, reference=reference)
             assert gc.isenabled() == enabled
         finally:
-            engine.young_collection = original
+            host.young_collection = original
             gc.enable()
         assert r.status == "ok" and len(alive) >= 3000
-        assert 0 < peak <= engine.GC_YOUNG_OBJECTS + 10
+        assert 0 < peak <= host.GC_YOUNG_OBJECTS + 10

@@ -99,10 +99,10 @@ class RepairResult:
 def initial_min_distance(params: Params) -> float | None:
     """Smallest pair distance of the scenario's start (the run's first sample), or ``None``
     for one robot. The random start is drawn as the simulator draws it
-    (cno_analysis/simulate/engine.py: the first of two seeds spawned from ``scenario.seed``)."""
+    (cno_analysis/simulate/loop.py: the first of two seeds spawned from ``scenario.seed``)."""
     from scipy.spatial.distance import pdist
 
-    from ..simulate.engine import initial_state
+    from ..simulate.initial import initial_state
 
     if params.formation.n_robots < 2:
         return None

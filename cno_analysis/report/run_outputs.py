@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import InputError
 from ..jsonio import dumps
 from ..outdir import SIM_TMP_TAG, OutputLock, check_output_dir, exchange_directories
-from ..simulate.engine import SimulationResult, add_output_time
+from ..simulate.result import SimulationResult, add_output_time
 
 __all__ = ["write_outputs", "GIF_NAME", "OUTPUT_NAMES"]
 

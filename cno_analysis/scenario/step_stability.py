@@ -169,7 +169,7 @@ def attach(result) -> dict | None:
 
     Returns the ``step_stability`` object.
     """
-    from ..simulate.engine import add_output_time
+    from ..simulate.result import add_output_time
 
     if result.summary.get("step_stability") is not None:  # attached already
         return result.summary["step_stability"]

@@ -1,6 +1,8 @@
 """Reference simulator of the CNO swarm (docs/interface.md s. 3): the independent witness.
 
-Public index; the work is in private modules, one job each: ``engine`` (the loop),
+Public index; the work is in modules of one job each: ``loop`` (the run loop), ``initial``
+(the start), ``frames`` (the recorded trajectory), ``ivp`` (the solve_ivp integrator),
+``ordering`` (Morton order), ``host`` (thread count, garbage collector), ``result``,
 ``backends`` / ``compiled`` / ``kernels`` / ``driver.c`` (the right-hand side, from the CasADi
 model; the neighbour search is in the C), ``neighbours`` (the same pairs in Python),
 ``references``, ``obstacles``, ``metrics``, ``progress``, ``tolerances``. This package imports
@@ -9,6 +11,7 @@ with its figures is written by :func:`cno_analysis.report.write_outputs`, and th
 diagnostic is :mod:`cno_analysis.scenario.step_stability`.
 """
 
-from .engine import DIVERGED, OK, SimulationResult, simulate
+from .loop import simulate
+from .result import DIVERGED, OK, SimulationResult
 
 __all__ = ["simulate", "SimulationResult", "OK", "DIVERGED"]

@@ -63,10 +63,10 @@ class CompiledBackend:
         OpenMP threads (the result does not depend on it).
     cell : float, optional
         Strip height and search radius of the neighbour search, at least the sensing distance
-        (default: it); the engine
+        (default: it); the loop
         passes max(s_d, 2 robot_radius), the distance below which ``near2`` is exact.
     collide : float, optional
-        List, with every ``near2``, the pairs closer than this (at most ``cell``; the engine
+        List, with every ``near2``, the pairs closer than this (at most ``cell``; the loop
         passes 2 robot_radius): :meth:`collisions`. Default: none listed.
     """
 

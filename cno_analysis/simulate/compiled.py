@@ -70,11 +70,7 @@ def generate_source() -> str:
     return cg.dump() + "\n" + macros + "\n" + pair + "\n" + stage + "\n" + driver
 
 
-#: The pair kernel on two pairs at once (SSE2 vectors, glibc's libmvec exp): CasADi's generated
-#: code for ``pair_force`` with ``double`` replaced by a two-lane vector type, so the arithmetic
-#: is the generated code's, operation for operation. Every lane's result depends only on that
-#: lane's input (libmvec computes lanes independently), so a pair's f and J do not depend on
-#: which pair shares its vector; they may differ from the scalar kernel by an ulp of exp.
+#: ``pair_force`` on two pairs per SSE2 vector, lanes independent (docs/simulator.md, "Kernels").
 V2_PRELUDE = """typedef double cno_v2d __attribute__((vector_size(16)));
 extern cno_v2d _ZGVbN2v_exp(cno_v2d);
 static inline cno_v2d cno_vexp(cno_v2d x) { return _ZGVbN2v_exp(x); }
@@ -156,10 +152,7 @@ static inline CNO_AVX2 cno_v4d cno_vsq4(cno_v4d x) { return x * x; }
 """
 
 
-#: OpenMP parallelises the loops over pairs and robots; ``simulate(..., threads=...)`` sets the
-#: count (default ``$CNO_ANALYSIS_THREADS`` or 1: on a machine shared with other jobs, spinning
-#: OpenMP threads cost more than they give). Results do not depend on the thread count
-#: (driver.c, "Determinism").
+#: OpenMP over pairs and robots; results do not depend on the thread count (driver.c).
 OPENMP = ("-fopenmp",)
 
 
@@ -212,14 +205,7 @@ class CompiledKernels:
 
     def __init__(self, path: Path):
         self.path = path
-        # libgomp reads its wait policy when it is loaded. Its default spins up to 3e5
-        # iterations at every barrier, which on a machine shared with other jobs burns this
-        # process's CPU share while a descheduled thread holds the barrier (measured: 2 threads
-        # 3.7x the CPU time of 1 per step); sleeping at once (PASSIVE) pays a wake-up at each of
-        # the ~28 barriers of a step. A short spin, then sleep, is faster on an idle machine
-        # (fig5, N = 1e4, interleaved whole runs: median 6.0e5 against 5.1e5 robot-steps/s);
-        # on a busy one the engine runs one thread (engine.default_threads). The caller's own
-        # $OMP_WAIT_POLICY or $GOMP_SPINCOUNT wins. Results do not depend on it.
+        # set before libgomp loads: a short spin beats its default (docs/simulator.md, "OpenMP")
         if "OMP_WAIT_POLICY" not in os.environ:
             os.environ.setdefault("GOMP_SPINCOUNT", str(GOMP_SPINCOUNT))
         lib = ctypes.CDLL(str(path))
@@ -336,13 +322,7 @@ def load() -> CompiledKernels:
     return CompiledKernels(_build(generate_source(), find_compiler()))
 
 
-#: The tracking law ``stage_lin`` (eq. 3, 4, 8, 10) on four robots at once: CasADi's generated
-#: code with ``double`` replaced by the AVX2 vector type, operation for operation. The scalar
-#: code's truth values (0.0 / 1.0 doubles) stay 0.0 / 1.0 vectors: ``c?x:0`` keeps x where c is
-#: non-zero (NaN included, as C's ``?:``), ``!c`` and the comparisons give 1.0 or 0.0, fmax,
-#: fmin and sqrt are the scalar functions lane by lane (bitwise the scalar code's), and atan2,
-#: sin, cos are libmvec's (within a few ulp of the scalar libm; every lane independent of the
-#: others, so a robot's values do not depend on the robots sharing its vector).
+#: ``stage_lin`` (eq. 3, 4, 8, 10) on four robots per AVX2 vector (docs/simulator.md, "Kernels").
 STAGE_V4_PRELUDE = """typedef long long cno_v4l __attribute__((vector_size(32)));
 extern cno_v4d _ZGVdN4vv_atan2(cno_v4d, cno_v4d);
 extern cno_v4d _ZGVdN4v_sin(cno_v4d);

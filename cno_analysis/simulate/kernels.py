@@ -42,7 +42,7 @@ __all__ = ["obstacle_offset", "stage_a", "stage_c", "stage_lin", "pair_force", "
 def _offset_expr(P, P_r, F, rot_o, literal, alpha1):
     """P_oi of (eq. 8): R(theta) applied to P (literal) or to P_r + alpha1 F - P (direction).
 
-    ``rot_o`` = (cos theta_oi, sin theta_oi); the engine evaluates them once per encounter."""
+    ``rot_o`` = (cos theta_oi, sin theta_oi); the loop evaluates them once per encounter."""
     c, s = rot_o[0], rot_o[1]
     rot = ca.vertcat(ca.horzcat(c, s), ca.horzcat(-s, c))
     base = ca.if_else(literal, P, P_r + alpha1 * F - P)

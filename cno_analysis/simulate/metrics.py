@@ -147,7 +147,7 @@ class Metrics:
     def summary(self, n: int, duration: float, steps: int, q_final: np.ndarray,
                 near2_final: np.ndarray | None = None) -> dict:
         """The summary.json mapping of the run's metrics: :data:`SUMMARY_KEYS` but the timings
-        (the engine adds them) and ``step_stability`` (None: the step-size diagnostic,
+        (the loop adds them) and ``step_stability`` (None: the step-size diagnostic,
         :mod:`cno_analysis.scenario.step_stability`, is run by the commands that report it).
         ``near2_final``: the backend's near2 at ``q_final`` (same order), if known."""
         nearest = exact_nearest(q_final, near2_final, self.radius2)
@@ -163,7 +163,7 @@ class Metrics:
             "max_tracking_error_final": self._max_rho_final(duration),
             "collisions": self._count_colliding(),
             "obstacle_intrusions": int(self.intrusions),
-            "wall_time_s": None,   # the timings are filled in by the engine
+            "wall_time_s": None,   # the timings are filled in by the loop
             "step_stability": None,
             "setup_time_s": None,
             "stepping_time_s": None,

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["Reference", "from_params", "checked"]
+__all__ = ["Reference", "from_params", "checked", "pack"]
 
 Reference = Callable[[float], tuple[np.ndarray, np.ndarray]]
 
@@ -104,3 +104,9 @@ def checked(reference: Reference) -> Reference:
                              f"{p.shape}, {v.shape} at t = {t}")
         return p, v
     return ref
+
+
+def pack(ref: Reference, t: float) -> np.ndarray:
+    """P_r(t) and dP_r/dt(t) of ``ref`` as one (4,) array (the backends' reference input)."""
+    p, v = ref(t)
+    return np.concatenate([p, v])

@@ -1,6 +1,6 @@
 """Every tolerance and numerical threshold of the simulator, named and justified in one place.
 
-The engine and the tests import these names; no other module of :mod:`cno_analysis.simulate`
+The loop and the tests import these names; no other module of :mod:`cno_analysis.simulate`
 or ``tests/test_simulate*.py`` writes a bare threshold.
 """
 
@@ -13,14 +13,10 @@ from ..params import COORDINATE_BOUND
 #: below where float64 loses the unit-scale resolution of the dynamics).
 DIVERGENCE_BOUND = COORDINATE_BOUND
 
-#: Memory the compiled backend may use for the pair Jacobians of its neighbour rows (all
-#: threads together; 32 bytes per sensed robot-neighbour entry). Within it phase A stores each
-#: J for phase C; beyond it (a swarm collapsed so that every robot senses thousands of others)
-#: a row keeps only its neighbours' indices and phase C evaluates J again, bitwise the same, so
-#: memory stays O(N x neighbours x 4 bytes) at the price of a second kernel call per pair.
+#: Memory for the stored pair Jacobians (beyond it phase C re-evaluates J, bitwise the same).
 ROW_JACOBIAN_BUDGET_BYTES = 512 << 20
 
-#: Memory allowed for the recorded frames (state, desired) before the engine records every
+#: Memory allowed for the recorded frames (state, desired) before the loop records every
 #: k-th step instead of every step (the metrics are still computed at every step).
 RECORD_BUDGET_BYTES = 1 << 30
 

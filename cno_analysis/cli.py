@@ -267,7 +267,7 @@ def _cmd_report(args) -> int:
         from .report.sweep_section import check_sweep_dir
 
         check_sweep_dir(args.sweep)   # a bad DIR is refused before the analyses
-    from .report.build import build_report
+    from .report.write import build_report
     from .status import PASS
 
     report = build_report(params, args.out, progress=_progress_printer(args),

@@ -121,7 +121,7 @@ def test_a_section_function_refuses_the_whole_set_naming_the_section(section, ca
 
 def _whole_set_functions():
     from cno_analysis import audit, check, formation, pair, params, testing, tracking
-    from cno_analysis.report import build
+    from cno_analysis.report import assemble
     from cno_analysis.simulate import simulate
 
     return [
@@ -136,7 +136,7 @@ def _whole_set_functions():
         lambda v: tracking.analyse_tracking(v, simulate=False),
         lambda v: testing.certified_tracking_bound(v),
         lambda v: testing.compare_spacing_with_simulation(v),
-        lambda v: build.gather(v),
+        lambda v: assemble.gather(v),
         lambda v: params.to_toml(v),
         lambda v: simulate(v),
     ]
@@ -152,7 +152,7 @@ def test_a_whole_set_function_refuses_a_section_naming_params(call):
 def _long_running():
     from cno_analysis import check, prove, repair
     from cno_analysis.formation import scalability
-    from cno_analysis.report import build, regenerate
+    from cno_analysis.report import assemble, regenerate, write
     from cno_analysis.simulate import simulate
     from cno_analysis.sweep.runner import run_sweep
     from cno_analysis.sweep.spec import loads
@@ -161,8 +161,8 @@ def _long_running():
     return [
         ("run_check", lambda p: check.run_check(DEFAULT, providers=[], progress=p)),
         ("simulate", lambda p: simulate(DEFAULT, progress=p)),
-        ("gather", lambda p: build.gather(DEFAULT, progress=p)),
-        ("build_report", lambda p: build.build_report(DEFAULT, "unused", progress=p)),
+        ("gather", lambda p: assemble.gather(DEFAULT, progress=p)),
+        ("build_report", lambda p: write.build_report(DEFAULT, "unused", progress=p)),
         ("regenerate", lambda p: regenerate.regenerate([], progress=p)),
         ("run_all", lambda p: prove.run_all(progress=p)),
         ("repair", lambda p: repair.repair(DEFAULT, progress=p)),

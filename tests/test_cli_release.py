@@ -93,11 +93,11 @@ def test_report_out_in_an_unwritable_place_is_refused_before_the_work(tmp_path, 
     out = _unwritable_place(tmp_path)
     if out is None:
         pytest.skip("no unwritable place can be made here (root without /proc)")
-    from cno_analysis.report import build
+    from cno_analysis.report import write
 
     def no_work(*args, **kwargs):
         raise AssertionError("the report was built before --out was refused")
-    monkeypatch.setattr(build, "build_report", no_work)
+    monkeypatch.setattr(write, "build_report", no_work)
     assert cli.main(["report", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"cno-analysis report: --out {str(out)!r}: ")
@@ -105,14 +105,14 @@ def test_report_out_in_an_unwritable_place_is_refused_before_the_work(tmp_path, 
 
 
 def test_report_out_probe_leaves_nothing_behind(tmp_path, monkeypatch):
-    from cno_analysis.report import build
+    from cno_analysis.report import write
 
     class Done(Exception):
         pass
 
     def stop(*args, **kwargs):
         raise Done
-    monkeypatch.setattr(build, "build_report", stop)
+    monkeypatch.setattr(write, "build_report", stop)
     with pytest.raises(Done):   # the probe passed: the work would start now
         cli.main(["report", "--out", str(tmp_path / "new" / "report")])
     assert list(tmp_path.iterdir()) == []

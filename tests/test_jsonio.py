@@ -25,7 +25,7 @@ def test_the_rule():
 
 def test_check_and_report_agree_on_nan():
     """check --json and report.json (which embeds the check object) write one NaN the same way."""
-    from cno_analysis.report.build import Report
+    from cno_analysis.report.assemble import Report
 
     result = CheckResult(PASS, [Check("s", PASS, "")], {"s": {"d": math.nan, "e": math.inf}})
     rep = Report(params=None, source=None, check=result, sections=[], figures={}, captions={})

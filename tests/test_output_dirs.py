@@ -18,7 +18,7 @@ import pytest
 from cno_analysis import outdir, params
 from cno_analysis.errors import InputError
 from cno_analysis.outdir import check_output_dir
-from cno_analysis.report import build
+from cno_analysis.report import assemble, sections_check, write
 from cno_analysis.report import run_outputs as outputs, write_outputs
 from cno_analysis.simulate import simulate
 
@@ -32,17 +32,17 @@ TINY = params.DEFAULT.replace(formation={"n_robots": 3}, scenario={"duration": 0
 _RUNNER = textwrap.dedent("""
     import runpy, sys
     mode = sys.argv.pop(1)
-    from cno_analysis.report import build
+    from cno_analysis.report import assemble, sections_check, write
     import cno_analysis.simulate as sim
     if mode == "guard":
         def work(*a, **k):
             sys.exit(99)
-        build.gather = work
+        write.gather = work
         sim.simulate = work
     elif mode == "cheap":
         from cno_analysis import check
-        build.SECTION_BUILDERS = [("verdict", build._section_verdict)]
-        build.run_check = lambda p: check.run_check(p, providers=check.PROVIDERS[:3])
+        assemble.SECTION_BUILDERS = [("verdict", sections_check.section_verdict)]
+        assemble.run_check = lambda p: check.run_check(p, providers=check.PROVIDERS[:3])
     sys.argv[0] = "cno-analysis"
     runpy.run_module("cno_analysis", run_name="__main__", alter_sys=True)
 """)
@@ -88,11 +88,11 @@ def cheap_report():
     from cno_analysis import check
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(build, "SECTION_BUILDERS", [("verdict", build._section_verdict)])
-    mp.setattr(build, "run_check",
+    mp.setattr(assemble, "SECTION_BUILDERS", [("verdict", sections_check.section_verdict)])
+    mp.setattr(assemble, "run_check",
                lambda p: check.run_check(p, providers=check.PROVIDERS[:3]))
     try:
-        yield build.gather(params.DEFAULT)
+        yield assemble.gather(params.DEFAULT)
     finally:
         mp.undo()
 
@@ -228,14 +228,14 @@ def test_write_report_refuses_what_check_output_dir_refuses(tmp_path, monkeypatc
                                                            cheap_report):
     before = _snapshot(proj)
     with pytest.raises(InputError, match="is not empty"):
-        build.write_report(cheap_report, proj)
+        write.write_report(cheap_report, proj)
     assert _snapshot(proj) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["proj"]  # no temporary left behind
     monkeypatch.chdir(proj)
     with pytest.raises(InputError, match="current directory"):
-        build.write_report(cheap_report, ".")
+        write.write_report(cheap_report, ".")
     with pytest.raises(InputError, match="must not be empty"):
-        build.write_report(cheap_report, "")
+        write.write_report(cheap_report, "")
     assert _snapshot(proj) == before
 
 
@@ -243,10 +243,10 @@ def test_write_report_refuses_the_directory_of_its_source(tmp_path, cheap_report
     out = _fake_report_dir(tmp_path / "r")
     src = out / "params.toml"
     src.write_text("")
-    rep = build.Report(cheap_report.params, str(src), cheap_report.check,
+    rep = assemble.Report(cheap_report.params, str(src), cheap_report.check,
                        cheap_report.sections, cheap_report.figures, cheap_report.captions)
     with pytest.raises(InputError, match="holds the input file"):
-        build.write_report(rep, out)
+        write.write_report(rep, out)
     assert src.exists()
 
 
@@ -254,7 +254,7 @@ def test_write_report_replaces_an_earlier_report_with_the_umask_modes(tmp_path, 
                                                                       umask027):
     out = _fake_report_dir(tmp_path / "r")
     (out / "stale.png").write_text("old")
-    assert build.write_report(cheap_report, out) == out.resolve()
+    assert write.write_report(cheap_report, out) == out.resolve()
     assert not (out / "stale.png").exists() and (out / "report.html").read_text() != "old"
     assert outdir.is_report_dir(out)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # no .tmp / .old left
@@ -262,7 +262,7 @@ def test_write_report_replaces_an_earlier_report_with_the_umask_modes(tmp_path, 
     assert stat.S_IMODE((out / "figures").stat().st_mode) == 0o750
     for name in ("report.html", "report.md", "report.json"):
         assert stat.S_IMODE((out / name).stat().st_mode) == 0o640, name
-    build.write_report(cheap_report, out)  # and again over its own output
+    write.write_report(cheap_report, out)  # and again over its own output
     assert outdir.is_report_dir(out)
 
 
@@ -276,9 +276,9 @@ def test_write_report_restores_the_earlier_report_when_the_swap_fails(tmp_path, 
         if Path(src).name.endswith(".tmp"):
             raise OSError(5, "simulated failure")
         return real_rename(src, dst)
-    monkeypatch.setattr(build.os, "rename", rename)
+    monkeypatch.setattr(write.os, "rename", rename)
     with pytest.raises(OSError, match="simulated failure"):
-        build.write_report(cheap_report, out)
+        write.write_report(cheap_report, out)
     monkeypatch.undo()
     assert _snapshot(out) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]

@@ -17,7 +17,8 @@ import pytest
 from cno_analysis import params as params_mod
 from cno_analysis.check import run_check
 from cno_analysis.jsonio import json_safe
-from cno_analysis.report import build, regenerate
+from cno_analysis.report import (assemble, context, regenerate, sections_check, sections_tracking,
+                                 write)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -27,7 +28,7 @@ def small(tmp_path_factory):
     """A quick report: the paper's Fig. 5 set, 6 robots for 1 s, no paper scenarios."""
     p = params_mod.DEFAULT.replace(formation={"n_robots": 6}, scenario={"duration": 1.0})
     out = tmp_path_factory.mktemp("rep") / "report"
-    rep = build.build_report(p, out, paper_scenarios=False)
+    rep = write.build_report(p, out, paper_scenarios=False)
     return p, out, rep
 
 
@@ -73,7 +74,7 @@ def test_json_is_the_check_object_plus_the_report(small):
     assert [c["name"] for c in d["checks"]] == [c["name"] for c in again["checks"]]
     for key in ("audit", "pair", "theorem1"):
         assert d[key] == again[key]
-    assert d["report"]["schema"] == build.REPORT_SCHEMA
+    assert d["report"]["schema"] == assemble.REPORT_SCHEMA
     secs = d["report"]["sections"]
     assert secs["verdict"]["data"]["verdict"] == d["verdict"]
     assert secs["pair"]["data"]["spacing"] == d["pair"]["spacing"]
@@ -101,37 +102,37 @@ def cheap_check(monkeypatch):
     """``check`` reduced to its pairwise analyses, for tests of the report machinery."""
     from cno_analysis import check
 
-    monkeypatch.setattr(build, "run_check",
+    monkeypatch.setattr(assemble, "run_check",
                         lambda p: run_check(p, providers=check.PROVIDERS[:3]))
 
 
 def test_missing_analysis_says_not_available(tmp_path, monkeypatch, cheap_check):
     def broken(ctx):
         raise RuntimeError("no such analysis")
-    monkeypatch.setattr(build, "SECTION_BUILDERS",
-                        [("verdict", build._section_verdict), ("pair", broken)])
-    rep = build.gather(params_mod.DEFAULT)
+    monkeypatch.setattr(assemble, "SECTION_BUILDERS",
+                        [("verdict", sections_check.section_verdict), ("pair", broken)])
+    rep = assemble.gather(params_mod.DEFAULT)
     pair = rep.sections[1]
     assert not pair.available and "no such analysis" in pair.reason
     assert "not available" in rep.sections[0].text[-1]
-    build.write_report(rep, tmp_path / "r")
+    write.write_report(rep, tmp_path / "r")
     assert "not available: the analysis raised RuntimeError" in (tmp_path / "r" / "report.html").read_text()
 
 
 def test_write_is_atomic_and_replaces_the_directory(tmp_path, monkeypatch, cheap_check):
-    monkeypatch.setattr(build, "SECTION_BUILDERS", [("verdict", build._section_verdict)])
-    rep = build.gather(params_mod.DEFAULT)
+    monkeypatch.setattr(assemble, "SECTION_BUILDERS", [("verdict", sections_check.section_verdict)])
+    rep = assemble.gather(params_mod.DEFAULT)
     out = tmp_path / "r"
-    build.write_report(rep, out)             # an earlier report ...
+    write.write_report(rep, out)             # an earlier report ...
     (out / "stale.txt").write_text("old")    # ... with a leftover in it
-    build.write_report(rep, out)
+    write.write_report(rep, out)
     assert not (out / "stale.txt").exists()
     assert [x.name for x in tmp_path.iterdir()] == ["r"]  # no temporary left behind
     bad = tmp_path / "file"
     bad.write_text("x")
     from cno_analysis.errors import InputError
     with pytest.raises(InputError):
-        build.write_report(rep, bad)
+        write.write_report(rep, bad)
 
 
 def test_cli_report_bad_input_is_one_line_exit_2(tmp_path):
@@ -237,18 +238,18 @@ def test_a_loop_without_a_certificate_gets_no_proved_bound_drawn(tracking):
 
     p = params_mod.DEFAULT.replace(tracking=tracking)
     result = run_check(p, providers=[e for e in PROVIDERS if e[0] == "tracking"])
-    ctx = build._Context(p, result, None)
+    ctx = context.Context(p, result, None)
     t = np.linspace(0.0, 1.0, 11)
     state = np.stack([np.column_stack([t, 0 * t, 0 * t])] * 3, axis=1)   # (steps, robots, 3)
     ctx.cache["scenario_run"] = SimpleNamespace(state=state, desired=state[:, :, :2] + 0.1)
-    assert build._lyapunov_figure(ctx) is None
-    methods = build._section_tracking(ctx).data["methods"]
+    assert sections_tracking.lyapunov_figure(ctx) is None
+    methods = sections_tracking.section_tracking(ctx).data["methods"]
     assert all(m["status"] != "pass" for m in methods)
     # the positive control: the same context with the default loop draws the level sets
-    ctx_default = build._Context(params_mod.DEFAULT, run_check(
+    ctx_default = context.Context(params_mod.DEFAULT, run_check(
         params_mod.DEFAULT, providers=[e for e in PROVIDERS if e[0] == "tracking"]), None)
     ctx_default.cache["scenario_run"] = ctx.cache["scenario_run"]
-    assert build._lyapunov_figure(ctx_default) == "lyapunov_levels"
-    default_methods = build._section_tracking(ctx_default).data["methods"]
+    assert sections_tracking.lyapunov_figure(ctx_default) == "lyapunov_levels"
+    default_methods = sections_tracking.section_tracking(ctx_default).data["methods"]
     assert [m["status"] == "pass" for m in default_methods] == [True, False, False]
     assert default_methods[0]["d"] == ctx_default.checks["tracking"]["d"]

@@ -20,7 +20,7 @@ import pytest
 from cno_analysis import params as params_mod
 from cno_analysis import check as check_mod
 from cno_analysis.check import run_check
-from cno_analysis.report import build
+from cno_analysis.report import assemble, sections_check, write
 from cno_analysis.report.sweep_section import check_sweep_dir, sweep_data
 from cno_analysis.sweep import generate_points, loads
 from cno_analysis.sweep import store
@@ -54,10 +54,10 @@ def sweep_dir(tmp_path_factory):
 @pytest.fixture
 def cheap_report(monkeypatch):
     """check reduced to its pairwise analyses and the report to its verdict and check list."""
-    monkeypatch.setattr(build, "run_check",
+    monkeypatch.setattr(assemble, "run_check",
                         lambda p: run_check(p, providers=check_mod.PROVIDERS[:3]))
-    monkeypatch.setattr(build, "SECTION_BUILDERS", [("verdict", build._section_verdict),
-                                                    ("checks", build._section_checks)])
+    monkeypatch.setattr(assemble, "SECTION_BUILDERS", [("verdict", sections_check.section_verdict),
+                                                    ("checks", sections_check.section_checks)])
 
 
 def test_counts_are_check_s_verdicts_of_every_point(sweep_dir):
@@ -83,13 +83,13 @@ def test_report_embeds_the_phase_diagrams_and_counts(sweep_dir, cheap_report, tm
     from cno_analysis.sweep.figures import phase_figures
 
     _, out = sweep_dir
-    rep = build.gather(params_mod.DEFAULT, sweep=out)
+    rep = assemble.gather(params_mod.DEFAULT, sweep=out)
     assert [s.key for s in rep.sections] == ["verdict", "sweep", "checks"]   # checks last
     sec = rep.sections[1]
     assert sec.available, sec.reason
     expected = {f"sweep_{n[:-4]}" for n in phase_figures(out / store.RESULTS)}
     assert set(sec.figures) == expected and "sweep_h_stability_c_r_l_r" in expected
-    build.write_report(rep, tmp_path / "r")
+    write.write_report(rep, tmp_path / "r")
     d = json.loads((tmp_path / "r" / "report.json").read_text())
     # the cheap check lacks sections check's schema requires: validate the sweep section alone
     from jsonschema import validate

@@ -4,7 +4,8 @@ Public index (the work is in the submodules, each imported on first use, PEP 562
 
 - :func:`build_report` -- gather every analysis of a parameter set and write report.html,
   report.md, report.json and figures/ (``cno-analysis report``)
-- :func:`gather` / :func:`write_report` -- the two halves of it; :class:`Report`, :class:`Section`
+- :func:`gather` / :func:`write_report` -- the two halves of it (:mod:`.assemble`, :mod:`.write`;
+  the sections in ``sections_*``); :class:`Report`, :class:`Section`
 - :func:`write_outputs` -- a simulation run's output folder (``cno-analysis simulate --out``)
 - :mod:`.figures` -- the analysis figures; :mod:`.sim_figures` -- figures of a simulation run
 - :mod:`.regenerate` -- ``python -m cno_analysis.report.regenerate`` rebuilds ``reports/``
@@ -16,8 +17,8 @@ import importlib
 
 __all__ = ["Report", "Section", "build_report", "gather", "write_report", "write_outputs"]
 
-_WHERE = {"Report": "build", "Section": "build", "build_report": "build", "gather": "build",
-          "write_report": "build", "write_outputs": "run_outputs"}
+_WHERE = {"Report": "assemble", "Section": "section", "build_report": "write",
+          "gather": "assemble", "write_report": "write", "write_outputs": "run_outputs"}
 
 
 def __getattr__(name: str):

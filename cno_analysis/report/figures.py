@@ -1,7 +1,7 @@
 """Figures of the analysis report (matplotlib lives only in :mod:`cno_analysis.report`).
 
 Every function draws numbers it is given (computed by the analyses and gathered in
-:mod:`cno_analysis.report.build`) and returns a :class:`matplotlib.figure.Figure`; none calls
+:mod:`cno_analysis.report.assemble`) and returns a :class:`matplotlib.figure.Figure`; none calls
 ``plt.show()`` or keeps global pyplot state. :func:`to_png` renders a figure to PNG bytes.
 """
 

@@ -1,6 +1,6 @@
 """``report.html``: one self-contained page (inline CSS, figures embedded as base64 PNG).
 
-Thin: it lays out the :class:`~cno_analysis.report.build.Report` it is given and computes
+Thin: it lays out the :class:`~cno_analysis.report.assemble.Report` it is given and computes
 nothing. No script, no external stylesheet, font or image: the file opens offline.
 """
 

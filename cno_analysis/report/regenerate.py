@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .. import params as params_mod
 from ..progress import Progress, checked, to_stderr
-from .build import build_report
+from .write import build_report
 
 __all__ = ["ROOT", "REPORTS", "regenerate", "write_index", "render_index", "main"]
 
@@ -77,12 +77,12 @@ def regenerate(names: Sequence[str] | None = None, *, out_root: Path | None = No
     out_root : Path, optional
         Default the repository's ``reports/``.
     progress : callable, optional
-        Passed to :func:`~cno_analysis.report.build.build_report`; ``None`` is silent.
+        Passed to :func:`~cno_analysis.report.write.build_report`; ``None`` is silent.
 
     Returns
     -------
     dict
-        name -> :class:`~cno_analysis.report.build.Report`, or the reason it was skipped
+        name -> :class:`~cno_analysis.report.assemble.Report`, or the reason it was skipped
         (its parameter file does not exist yet).
 
     Raises

@@ -1,5 +1,5 @@
-"""One section of a report: text, a table and figures (filled by :mod:`.build` and by the
-sections of other products, such as :mod:`.sweep_section`)."""
+"""One section of a report: text, a table and figures (filled by the ``sections_*`` modules
+and by the sections of other products, such as :mod:`.sweep_section`)."""
 
 from __future__ import annotations
 

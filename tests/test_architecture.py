@@ -169,3 +169,22 @@ def test_every_interface_citation_resolves():
              for p in root.glob(pattern)
              if p.is_file() and "CONTRACT" + ".md" in p.read_text(encoding="utf-8", errors="replace")]
     assert not cited, cited
+
+
+def _comment_blocks(path: Path):
+    """(first line, length) of each run of consecutive ``#`` comment lines."""
+    run = []
+    for i, line in enumerate(path.read_text(encoding="utf-8").splitlines() + [""], 1):
+        if line.strip().startswith("#"):
+            run.append(i)
+        else:
+            if run:
+                yield run[0], len(run)
+            run = []
+
+
+@pytest.mark.parametrize("path", sorted(PACKAGE.rglob("*.py")), ids=lambda p: p.relative_to(PACKAGE).as_posix())
+def test_comments_stay_short(path):
+    """Comments say why in a line or three; measurements and history live in docs/ and git log."""
+    long = [f"line {first} ({n} lines)" for first, n in _comment_blocks(path) if n >= 4]
+    assert not long, f"{path.name}: comment blocks of 4+ lines: {long}"

@@ -17,7 +17,7 @@ import dataclasses
 import time
 
 from cno_analysis.params import DEFAULT
-from cno_analysis.tracking import adversary, checks
+from cno_analysis.tracking import adversary, analysis as checks
 
 
 def main(argv=None):

@@ -18,9 +18,9 @@ import argparse
 import math
 
 from cno_analysis import closed_loop
-from cno_analysis.formation import formation_section
+from cno_analysis.check.formation_section import formation_section
 from cno_analysis.params import DEFAULT
-from cno_analysis.tracking.checks import certified_bound
+from cno_analysis.tracking.analysis import certified_bound
 
 
 def tracking_rows(gammas, ks):

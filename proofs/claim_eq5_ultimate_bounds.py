@@ -32,7 +32,7 @@ def main() -> ClaimVerdict:
     try:
         from cno_analysis.tracking.adversary import passthrough_run
         from cno_analysis.tracking.bounds import passthrough_worst_case
-        from cno_analysis.tracking.checks import certified_bound
+        from cno_analysis.tracking.analysis import certified_bound
     except ImportError as exc:
         return unavailable(ID, STATEMENT, f"the tracking analysis is not available ({exc})")
     W = DEFAULT.reference.max_speed

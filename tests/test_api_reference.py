@@ -120,7 +120,8 @@ def test_a_section_function_refuses_the_whole_set_naming_the_section(section, ca
 
 
 def _whole_set_functions():
-    from cno_analysis import audit, check, formation, pair, params, testing, tracking
+    from cno_analysis import audit, check, pair, params, testing, tracking
+    from cno_analysis.check import formation_section, scalability_section, tracking_section
     from cno_analysis.report import build
     from cno_analysis.simulate import simulate
 
@@ -129,10 +130,10 @@ def _whole_set_functions():
         lambda v: pair.check_section(v),
         lambda v: pair.theorem1_check_section(v),
         lambda v: audit.check_section(v),
-        lambda v: formation.formation_section(v),
-        lambda v: formation.scalability_section(v, ns=(2,)),
-        lambda v: formation.check_section(v),
-        lambda v: tracking.check_section(v),
+        lambda v: formation_section.formation_section(v),
+        lambda v: scalability_section.scalability_section(v, ns=(2,)),
+        lambda v: scalability_section.formation_and_scalability(v),
+        lambda v: tracking_section.check_section(v),
         lambda v: tracking.analyse_tracking(v, simulate=False),
         lambda v: testing.certified_tracking_bound(v),
         lambda v: testing.compare_spacing_with_simulation(v),

@@ -16,7 +16,7 @@ from cno_analysis.certify.verify import prove
 from cno_analysis.params import DEFAULT
 from cno_analysis.status import INCONCLUSIVE, PASS
 from cno_analysis.tracking import adversary, bounds
-from cno_analysis.tracking.checks import check_section
+from cno_analysis.check.tracking_section import check_section
 from cno_analysis.tracking.tolerances import STEADY_RTOL
 
 
@@ -94,7 +94,7 @@ def test_check_certifies_a_formerly_inconclusive_set():
 def test_gains_beyond_both_builders_are_inconclusive_not_an_error(k, g):
     # the LP proposal fails its proof and the SOS program's polynomial fit of the model fails
     # at these gains (it raised ValueError out of check's tracking section before)
-    from cno_analysis.tracking.checks import certified_bound
+    from cno_analysis.tracking.analysis import certified_bound
 
     tr = dataclasses.replace(DEFAULT.tracking, k=k, gamma=g, feedforward="none")
     b = certified_bound(tr, 1.0)

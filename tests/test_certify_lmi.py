@@ -11,7 +11,7 @@ from scipy.integrate import solve_ivp
 from cno_analysis.certify import lmi, validate
 from cno_analysis.params import DEFAULT
 from cno_analysis.status import INCONCLUSIVE, PASS
-from cno_analysis.tracking.checks import lmi_bounds
+from cno_analysis.tracking.analysis import lmi_bounds
 
 #: The LMI's optimum in alpha is found by golden section to ~1e-3 relative of the bracket; the
 #: extent is flat near the optimum (quadratic), so 1e-5 relative.

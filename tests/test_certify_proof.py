@@ -26,7 +26,8 @@ from cno_analysis.certify.verify import (EnvelopeCertificate, certificate_from_j
 from cno_analysis.errors import ParameterError
 from cno_analysis.params import DEFAULT
 from cno_analysis.status import INCONCLUSIVE, PASS
-from cno_analysis.tracking import adversary, bounds, checks
+from cno_analysis.check import tracking_section
+from cno_analysis.tracking import adversary, analysis, bounds
 
 #: The simulated pass-through restarts dphi at pi - PASS_SWITCH_DPHI (1e-4) and integrates at
 #: rtol 1e-9: its peak lies within 1e-4 relative of the ODE envelope, below it.
@@ -86,7 +87,7 @@ def test_full_unicycle_passthrough_matches_the_reduced_model(k):
 
 
 def test_default_certificate_covers_the_passthrough(default_envelope):
-    b = checks.certified_bound(DEFAULT.tracking, 1.0)
+    b = analysis.certified_bound(DEFAULT.tracking, 1.0)
     assert b.status == PASS and b.kind == "envelope"
     worst = bounds.passthrough_worst_case(5.0, 5.0, 1.0)[0]
     sim = adversary.passthrough_run(DEFAULT.tracking, 1.0, cycles=2)["limsup_rho"]
@@ -101,7 +102,7 @@ def test_h_stable_set_of_the_issue_reports_the_passthrough_bound():
     from cno_analysis.params import load
 
     p = load("reports/sources/h_stable.toml")
-    sec = checks.check_section(p)
+    sec = tracking_section.check_section(p)
     assert sec.data["d"] >= 0.2535 and sec.data["delta"] == math.pi
     assert {c.name: c.status for c in sec.checks}["tracking.simulation"] == PASS
 
@@ -127,7 +128,7 @@ def test_slow_heading_loops_get_a_certificate_within_the_tightness_check(log_rat
     worst = bounds.passthrough_worst_case(k, gamma, 1.0)[0]
     cert, proof, _ = certify_envelope(unit(k, gamma), target=worst)
     assert proof is not None and proof.status == PASS, proof.message if proof else None
-    assert worst <= proof.d <= worst * (1 + checks.ENVELOPE_TIGHTNESS)
+    assert worst <= proof.d <= worst * (1 + tracking_section.ENVELOPE_TIGHTNESS)
 
 
 @settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -136,12 +137,12 @@ def test_certified_d_never_below_the_adversary(ratio):
     # both variants: the certified d (when proved) is >= every simulated strategy's lim sup
     for ff in ("exact", "none"):
         tr = dataclasses.replace(DEFAULT.tracking, k=5.0 * ratio, gamma=5.0, feedforward=ff)
-        b = checks.certified_bound(tr, 1.0)
+        b = analysis.certified_bound(tr, 1.0)
         if b.status != PASS:
             assert ff == "none" and b.d is None
             continue
         worst = adversary.worst_case_search(tr, 1.0, n_circles=3)
-        assert b.d >= worst.limsup_rho * (1 - checks.SOUNDNESS_RTOL)
+        assert b.d >= worst.limsup_rho * (1 - tracking_section.SOUNDNESS_RTOL)
 
 
 # ----------------------------------------------------------------------------- tampering
@@ -202,12 +203,12 @@ def test_lmi_recheck_demands_strict_negativity():
 # ----------------------------------------------------------------------------- API hygiene
 
 def test_results_cannot_be_edited():
-    b = checks.certified_bound(DEFAULT.tracking, 1.0)
+    b = analysis.certified_bound(DEFAULT.tracking, 1.0)
     with pytest.raises(dataclasses.FrozenInstanceError):
         b.d = 0.215
     with pytest.raises(dataclasses.FrozenInstanceError):
         b.certificate.d_unit = 0.1
-    assert checks.certified_bound(DEFAULT.tracking, 1.0).d == b.d
+    assert analysis.certified_bound(DEFAULT.tracking, 1.0).d == b.d
 
 
 @pytest.mark.parametrize("tracking,W,field", [
@@ -218,7 +219,7 @@ def test_results_cannot_be_edited():
 ])
 def test_arguments_are_checked_with_field_names(tracking, W, field):
     with pytest.raises(ParameterError) as exc:
-        checks.certified_bound(tracking, W)
+        analysis.certified_bound(tracking, W)
     assert exc.value.field == field
     with pytest.raises(ParameterError):
         tracking_problem(tracking, W)
@@ -227,9 +228,9 @@ def test_arguments_are_checked_with_field_names(tracking, W, field):
 def test_static_target_is_exact():
     # W = 0: d = 0 (the unit certificate proves W' d_unit for every W' > 0), delta = 0 with
     # exact feed-forward (rho never reaches 0, dphi = dphi0 e^{-kt})
-    b = checks.certified_bound(DEFAULT.tracking, 0.0)
+    b = analysis.certified_bound(DEFAULT.tracking, 0.0)
     assert b.status == PASS and b.d == 0.0 and b.delta == 0.0
-    nf = checks.certified_bound(dataclasses.replace(DEFAULT.tracking, feedforward="none"), 0.0)
+    nf = analysis.certified_bound(dataclasses.replace(DEFAULT.tracking, feedforward="none"), 0.0)
     assert nf.status == PASS and nf.d == 0.0 and nf.delta == math.pi
 
 
@@ -243,7 +244,7 @@ def test_extreme_gain_ratios_are_proved_or_inconclusive_quickly():
     # k / gamma = 1e6 is proved (the line, W / gamma, is the worst case); 1e-6 is beyond the
     # series' reach: inconclusive, never a pass below the exact worst case
     for k, g in ((1e3, 1e-3), (1e-3, 1e3)):
-        b = checks.certified_bound(dataclasses.replace(DEFAULT.tracking, k=k, gamma=g), 1.0)
+        b = analysis.certified_bound(dataclasses.replace(DEFAULT.tracking, k=k, gamma=g), 1.0)
         worst = bounds.passthrough_worst_case(k, g, 1.0)[0]
         assert b.status == INCONCLUSIVE or b.d >= worst
     assert adversary.simulation_out_of_budget(
@@ -259,7 +260,7 @@ def test_periodic_bang_bang_strategies_stay_below_the_certificate():
     tr = dataclasses.replace(DEFAULT.tracking, feedforward="none")
     best = adversary.optimise_periodic(tr, 1.0, starts=1, max_evals=6, seed=1)
     assert math.isfinite(best["limsup_rho"]) and best["evaluations"] >= 6
-    assert best["limsup_rho"] <= checks.certified_bound(tr, 1.0).d
+    assert best["limsup_rho"] <= analysis.certified_bound(tr, 1.0).d
     # flee-and-charge as a periodic strategy reproduces the pass-through worst case
     r = adversary.periodic_run(DEFAULT.tracking, 1.0, [0.0, math.pi], 1.0)
     assert r <= bounds.passthrough_worst_case(5.0, 5.0)[0] * (1 + 1e-6)

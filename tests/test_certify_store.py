@@ -10,7 +10,7 @@ import pytest
 from cno_analysis.certify import store
 from cno_analysis.params import DEFAULT
 from cno_analysis.status import PASS
-from cno_analysis.tracking import checks
+from cno_analysis.tracking import analysis as checks
 
 
 @pytest.fixture

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from cno_analysis import closed_loop, params
-from cno_analysis.formation import formation_section
+from cno_analysis.check.formation_section import assess_closed_loop, formation_section
 from cno_analysis.simulate import simulate
 from cno_analysis.status import FAIL, INCONCLUSIVE, PASS
 
@@ -48,10 +48,10 @@ def _equilibrium(p):
 
 def test_certificate_passes_for_a_stable_unsaturated_formation():
     section, _ = _equilibrium(SCALABLE)
-    check, info = closed_loop.assess_closed_loop(SCALABLE, section.data)
+    check, info = assess_closed_loop(SCALABLE, section.data)
     # the rigid translation's error is one robot's: the certified single-robot d, which covers
     # a reference reversing through the robots (not W/gamma = 0.2, which needs no pass)
-    from cno_analysis.tracking.checks import certified_bound
+    from cno_analysis.tracking.analysis import certified_bound
 
     d = certified_bound(SCALABLE.tracking, SCALABLE.reference.max_speed).d
     assert check.status == PASS and info["tracking_bound"] == d and d >= 0.2535
@@ -67,7 +67,7 @@ def test_certificate_passes_for_a_stable_unsaturated_formation():
 def test_certificate_refuses_outside_its_assumptions(change, reason):
     p = SCALABLE.replace(**change)
     section, _ = _equilibrium(p)
-    check, info = closed_loop.assess_closed_loop(p, section.data)
+    check, info = assess_closed_loop(p, section.data)
     assert check.status == INCONCLUSIVE
     assert any(reason in r for r in info["local_conditions_unmet"])
 
@@ -77,10 +77,10 @@ def test_saddle_fails_and_a_degenerate_or_unresolved_minimum_is_inconclusive():
     # the second-order test undecided (a quartic minimum is stable, not asymptotically)
     section, _ = _equilibrium(SCALABLE)
     saddle = {**section.data, "stable": False, "stability": "saddle"}
-    assert closed_loop.assess_closed_loop(SCALABLE, saddle)[0].status == FAIL
+    assert assess_closed_loop(SCALABLE, saddle)[0].status == FAIL
     for kind in ("degenerate", "unresolved"):
         data = {**section.data, "stable": False, "stability": kind, "stability_evidence": "x"}
-        assert closed_loop.assess_closed_loop(SCALABLE, data)[0].status == INCONCLUSIVE
+        assert assess_closed_loop(SCALABLE, data)[0].status == INCONCLUSIVE
 
 
 def test_simulated_formation_translates_rigidly_at_the_predicted_lag():

@@ -15,7 +15,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from cno_analysis.check import run_check
-from cno_analysis.formation import checks as C
+from cno_analysis.check import scalability_section as C
 from cno_analysis.formation import equilibrium as E
 from cno_analysis.formation.search import collapse_curvature
 from cno_analysis import params
@@ -33,7 +33,7 @@ def by_name(section):
 
 @pytest.fixture(scope="module")
 def fig5_sections():
-    return C.check_section(DEFAULT)
+    return C.formation_and_scalability(DEFAULT)
 
 
 def test_contract_keys(fig5_sections):
@@ -88,7 +88,7 @@ def test_unconverged_solve_is_inconclusive_never_pass(monkeypatch):
 
 
 def test_provider_is_registered():
-    res = run_check(DEFAULT, providers=[("formation", C.check_section)])
+    res = run_check(DEFAULT, providers=[("formation", C.formation_and_scalability)])
     assert set(res.sections) == {"formation", "scalability"}
     assert res.verdict == "fail"      # catastrophic
 
@@ -96,7 +96,7 @@ def test_provider_is_registered():
 def test_collinear_saddle_fails_the_equilibrium_check():
     # three robots on a line are stationary by symmetry and a saddle (bending lowers Phi)
     from cno_analysis.formation import equilibrium as eqm
-    from cno_analysis.formation.checks import formation_section
+    from cno_analysis.check.formation_section import formation_section
 
     p = params.DEFAULT.replace(formation={"n_robots": 3})
     start = np.array([[-0.45, 0.0], [0.0, 0.0], [0.45, 0.0]])
@@ -115,14 +115,14 @@ def test_soft_fig5_formations_are_not_passed_as_strict_minima(n, n_starts, kind)
     # equilibrium's is 6e-8, below the zero threshold; the Newton step exposes it, and the
     # default 16 starts reach that point itself (degenerate). At N = 30 the lowest minimum has a
     # flat (quartic) mode. Neither may pass formation.equilibrium or formation.closed_loop.
-    from cno_analysis import closed_loop
+    from cno_analysis.check.formation_section import assess_closed_loop
     from cno_analysis.formation import equilibrium as eqm
-    from cno_analysis.formation.checks import formation_section
+    from cno_analysis.check.formation_section import formation_section
 
     p = params.DEFAULT.replace(formation={"n_robots": n})
     eq = eqm.solve_equilibrium(p.potential, n, 0.5, (0.0, 0.0), n_starts=n_starts)
     sec = formation_section(p, eq)
-    check, _ = closed_loop.assess_closed_loop(p, sec.data)
+    check, _ = assess_closed_loop(p, sec.data)
     status = {c.name: c.status for c in sec.checks}
     # which of the two undecided kinds depends on the exact point a start ends at (the
     # diverse starts of issue 11 reach the N = 24 point itself: degenerate); neither passes
@@ -134,7 +134,7 @@ def test_soft_fig5_formations_are_not_passed_as_strict_minima(n, n_starts, kind)
 def test_small_swarms_find_the_unsafe_resting_formation():
     # N = 24, Fig. 5 set: the lowest-Phi minimum is safe (0.127) but another stable minimum
     # has robots 0.0993 apart (the audit's and ours agree); 16 starts find it
-    from cno_analysis.formation.checks import formation_section
+    from cno_analysis.check.formation_section import formation_section
 
     sec = formation_section(params.DEFAULT.replace(formation={"n_robots": 24}))
     assert sec.data["min_spacing"] == pytest.approx(0.127, abs=5e-4)
@@ -144,7 +144,7 @@ def test_small_swarms_find_the_unsafe_resting_formation():
 
 def test_unconverged_formation_reports_no_spacing():
     from cno_analysis.formation import equilibrium as eqm
-    from cno_analysis.formation.checks import formation_section
+    from cno_analysis.check.formation_section import formation_section
 
     p = params.DEFAULT.replace(formation={"n_robots": 6})
     start = np.random.default_rng(0).uniform(-1, 1, (6, 2))
@@ -224,7 +224,7 @@ def test_an_undetermined_sparse_spectrum_leaves_the_stability_unresolved(monkeyp
     import scipy.sparse.linalg as spla
 
     from cno_analysis.formation import spectrum as spm
-    from cno_analysis.formation.checks import formation_section
+    from cno_analysis.check.formation_section import formation_section
 
     monkeypatch.setattr(spm, "DENSE_SPECTRUM_MAX", 20)
     if failure == "no_inertia":     # LDL^T does not prove H + tau I positive definite
@@ -270,7 +270,7 @@ def test_the_lowest_minimum_is_never_above_a_stable_collapse(pot, n, s_d):
 
 def test_one_robot_has_no_separation_to_report():
     """interface.md s. 2: safe_separation is null for one robot (no pair), like min_spacing."""
-    from cno_analysis.formation.checks import formation_section
+    from cno_analysis.check.formation_section import formation_section
     from cno_analysis.params import Params
 
     s = formation_section(Params().replace(formation={"n_robots": 1}))

@@ -19,7 +19,8 @@ from cno_analysis.formation import closed_forms as cf
 from cno_analysis.formation import cutoff as cfm
 from cno_analysis.formation import equilibrium as E
 from cno_analysis.formation import local
-from cno_analysis.formation.checks import formation_section, scalability_section
+from cno_analysis.check.formation_section import formation_section
+from cno_analysis.check.scalability_section import scalability_section
 from cno_analysis.params import DEFAULT
 
 #: Issue 11, item 1: the pair rests at exactly s_d = 0.6.

@@ -9,7 +9,8 @@ from cno_analysis import check
 from cno_analysis.params import DEFAULT
 from cno_analysis.status import FAIL, INCONCLUSIVE, PASS
 from cno_analysis.tracking import bounds
-from cno_analysis.tracking.checks import analyse_tracking, check_section
+from cno_analysis.check.tracking_section import check_section
+from cno_analysis.tracking.analysis import analyse_tracking
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +92,7 @@ def test_static_target_bound_is_exact():
     # W' > 0), and the analytic check compares with the exact worst case 0
     from cno_analysis.params import DEFAULT
     from cno_analysis.status import PASS
-    from cno_analysis.tracking import check_section
+    from cno_analysis.check.tracking_section import check_section
 
     sec = check_section(DEFAULT.replace(reference={"max_speed": 0.0}))
     by = {c.name: c for c in sec.checks}
@@ -102,7 +103,7 @@ def test_static_target_bound_is_exact():
 
 def test_closed_forms_kept_per_tracking_section_are_copies_of_a_fresh_computation():
     from cno_analysis.params import DEFAULT
-    from cno_analysis.tracking import checks
+    from cno_analysis.tracking import analysis as checks
 
     tr = DEFAULT.tracking.__class__(k=3.0, gamma=4.0, sample_period=0.02)
     first = checks._closed_forms(tr, 1.5, True)
@@ -116,7 +117,7 @@ def test_a_static_target_bound_of_zero_is_not_contradicted_by_round_off():
     # reference.max_speed = 0: d = 0; the witnesses end at rho ~ 1e-14 (round-off), which is no
     # contradiction, and the certificate's detail says the unit bound was scaled to W = 0
     from cno_analysis.params import DEFAULT
-    from cno_analysis.tracking import check_section
+    from cno_analysis.check.tracking_section import check_section
     sec = check_section(DEFAULT.replace(reference={"max_speed": 0.0}))
     by = {c.name: c for c in sec.checks}
     assert sec.data["d"] == 0.0
@@ -138,7 +139,7 @@ def test_the_tail_contraction_tells_a_decay_from_a_cycle():
 
 
 def test_the_simulation_check_never_passes_on_a_nan():
-    from cno_analysis.tracking.checks import simulation_check
+    from cno_analysis.check.tracking_section import simulation_check
     assert simulation_check(float("nan"), 0.26, None, "line").status == INCONCLUSIVE
     assert simulation_check(float("nan"), 0.0, 0.1, "line").status == INCONCLUSIVE
     assert simulation_check(0.0, 0.26, None, "line").status == PASS
@@ -148,7 +149,7 @@ def test_the_simulation_check_never_passes_on_a_nan():
 
 
 def test_a_run_still_settling_above_d_is_inconclusive_a_settled_one_fails():
-    from cno_analysis.tracking.checks import TAIL_SETTLED, simulation_check
+    from cno_analysis.check.tracking_section import TAIL_SETTLED, simulation_check
     assert simulation_check(0.3, 0.26, 0.9, "circle").status == INCONCLUSIVE   # transient
     assert simulation_check(0.3, 0.26, 1.0, "circle").status == FAIL           # steady, above d
     assert simulation_check(0.3, 0.26, 1.0 - TAIL_SETTLED / 2, "line").status == FAIL
@@ -166,7 +167,7 @@ def test_the_witnesses_of_a_slow_loop_settle_before_their_lim_sup_is_read():
     circle closed form of docs/simulator.md) to 1e-4 relative, the tail has settled, and the
     worst stays at or below the pass-through worst case."""
     from cno_analysis.tracking import adversary
-    from cno_analysis.tracking.checks import TAIL_SETTLED
+    from cno_analysis.check.tracking_section import TAIL_SETTLED
     p = DEFAULT.replace(tracking=SLOW_LOOP, reference={"max_speed": 0.48788})
     tr, W = p.tracking, p.reference.max_speed
     assert adversary.witness_duration(tr) == pytest.approx(adversary.WITNESS_SETTLE / tr.k)

@@ -11,7 +11,7 @@ from cno_analysis.params import DEFAULT
 from cno_analysis.simulate import simulate
 from cno_analysis.testing import bounds as tb
 from cno_analysis.tracking import adversary, bounds
-from cno_analysis.tracking.checks import certified_bound
+from cno_analysis.tracking.analysis import certified_bound
 from cno_analysis.tracking.tolerances import SIMULATOR_RTOL
 
 

@@ -14,9 +14,8 @@ from collections.abc import Sequence
 from typing import Any, Callable
 
 from .. import audit, pair
-from .. import closed_loop, tracking
 from ..scenario import run as scenario_run
-from ..formation.checks import scalability_section
+from . import formation_section, scalability_section, tracking_section
 from ..interrupt import reraise_if_interrupted
 from ..jsonio import json_safe
 from ..params import Params, require_params
@@ -34,9 +33,9 @@ PROVIDERS: list[tuple[str, Callable[[Params], Any], tuple[str, ...]]] = [
     ("audit", audit.check_section, ("audit",)),
     ("pair", pair.check_section, ("pair",)),
     ("theorem1", pair.theorem1_check_section, ("theorem1",)),
-    ("tracking", tracking.check_section, ("tracking",)),
-    ("formation", closed_loop.check_section, ("formation",)),  # + formation.closed_loop
-    ("scalability", scalability_section, ("scalability",)),
+    ("tracking", tracking_section.check_section, ("tracking",)),
+    ("formation", formation_section.check_section, ("formation",)),  # + formation.closed_loop
+    ("scalability", scalability_section.scalability_section, ("scalability",)),
     ("scenario", scenario_run.check_section, ("scenario",)),   # the file's own run
 ]
 

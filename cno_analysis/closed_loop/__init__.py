@@ -22,17 +22,19 @@ Two certificates, either of which settles the ``formation.closed_loop`` check:
 2. **Small gain** (:mod:`cno_analysis.tracking.coupled`, proofs/tracking.md s. 7): global under
    its assumptions, but far from met for formations that keep safe separation.
 
-Neither applying is ``inconclusive``, never ``pass``.
+Neither applying is ``inconclusive``, never ``pass``. This module computes the conditions and
+numbers; the ``formation.closed_loop`` check judges them
+(:func:`cno_analysis.check.formation_section.assess_closed_loop`).
 """
 
 from __future__ import annotations
 
 import math
 
-from ..status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
+from ..status import PASS
 
 __all__ = ["RK4_REAL_STABILITY", "step_limits", "rk4_limit", "local_certificate_conditions",
-           "assess_closed_loop", "check_section"]
+           "small_gain_fallback"]
 
 
 def local_certificate_conditions(params, formation_data: dict) -> list[str]:
@@ -86,81 +88,20 @@ def rk4_limit(params, lambda_max: float | None) -> dict:
     return {"lambda_max": lambda_max, "stiffest_rate": a, "rk4_dt_limit": RK4_REAL_STABILITY / a}
 
 
-def assess_closed_loop(params, formation_data: dict) -> tuple[Check, dict]:
-    """The ``formation.closed_loop`` check and its evidence."""
-    W = params.reference.max_speed
-    gamma = params.tracking.gamma
-    reasons = local_certificate_conditions(params, formation_data)
-    info: dict = {"max_speed": W, "local_conditions_unmet": reasons}
-    limits = step_limits(params, formation_data)
-    info.update(limits)
-    if not reasons and not formation_data.get("stable", False):
-        info["method"] = None
-        if formation_data.get("stability") == "saddle":
-            return Check("formation.closed_loop", FAIL,
-                         "the formation equilibrium is a saddle of Phi, so the coupled loop (a "
-                         "gradient flow of Phi once headings align) leaves it"), info
-        return Check("formation.closed_loop", INCONCLUSIVE,
-                     "no local certificate: the formation equilibrium is not a resolved strict "
-                     "local minimum of Phi (" + str(formation_data.get("stability_evidence"))
-                     + "); a degenerate minimum may still be stable, but not asymptotically "
-                       "by this argument"), info
-    if not reasons:
-        from ..tracking import checks as tracking_checks
-
-        spec = formation_data.get("spectrum") or {}
-        bound = tracking_checks.certified_bound(params.tracking, W)
-        if bound.status != PASS:
-            info["method"] = None
-            return Check("formation.closed_loop", INCONCLUSIVE,
-                         f"the local certificate needs the single-robot tracking bound, which "
-                         f"is not proved: {bound.message}"), info
-        info.update(method="local: gradient flow of Phi + rigid translation",
-                    tracking_bound=bound.d, min_hessian_eigenvalue=spec.get("min_eigenvalue"),
-                    transverse_rate=(gamma * params.formation.alpha1 * spec["min_eigenvalue"]
-                                     if spec.get("min_eigenvalue") is not None else None))
-        rate = info["transverse_rate"]
-        rate_txt = f", transverse rate gamma alpha1 lambda_min = {rate:.3g}" if rate else ""
-        return Check(
-            "formation.closed_loop", PASS,
-            f"locally asymptotically stable: with exact feed-forward the equilibrium formation "
-            f"translates rigidly behind P_r with every rho_i -> at most the certified "
-            f"d = {bound.d:.4g} for |dP_r/dt| <= {W:g} (W/gamma = {W / gamma:.4g} while no "
-            f"pass-through happens), and attracts nearby formations (Hessian of Phi positive "
-            f"definite modulo the rotation about P_r{rate_txt}); local, not global"), info
-    # Local certificate unavailable: fall back to the small-gain condition.
-    from ..tracking import checks as tracking_checks
+def small_gain_fallback(params):
+    """(single-robot bound, small-gain result or None) of the fallback certificate: the small
+    gain of :mod:`cno_analysis.tracking.coupled` with kappa = d / W, evaluated only for a proved
+    bound, W > 0 and a continuous unsaturated law without obstacles (else ``None``)."""
     from ..tracking import coupled
+    from ..tracking.analysis import certified_bound
 
-    cert = tracking_checks.certified_bound(params.tracking, W)
+    W = params.reference.max_speed
+    cert = certified_bound(params.tracking, W)
     kappa = None
     if cert.status == PASS and W > 0:
         kappa = cert.d / W
     if kappa is not None and not (math.isfinite(params.tracking.v_max)
                                   or math.isfinite(params.tracking.w_max)
                                   or params.tracking.sample_period > 0 or params.obstacles):
-        sg = coupled.small_gain(params, kappa)
-        info["small_gain"] = sg.to_dict()
-        if sg.holds:
-            info.update(method="small gain", tracking_bound=sg.d)
-            return Check("formation.closed_loop", PASS,
-                         f"small-gain condition holds: loop gain {sg.loop_gain:.3g} < 1, "
-                         f"lim sup rho_i <= {sg.d:.4g}"), info
-        gain_txt = f"; small-gain loop gain {sg.loop_gain:.4g} >= 1"
-    else:
-        gain_txt = "; no small-gain bound applies (no certified single-robot gain)"
-    info["method"] = None
-    return Check("formation.closed_loop", INCONCLUSIVE,
-                 "no certificate for the coupled formation loop: the local certificate does not "
-                 "apply (" + "; ".join(reasons) + ")" + gain_txt), info
-
-
-def check_section(params) -> CheckSection:
-    """The formation section with the ``formation.closed_loop`` check added."""
-    from ..formation import formation_section
-
-    section = formation_section(params)
-    check, info = assess_closed_loop(params, section.data)
-    section.data["closed_loop"] = info
-    section.checks.append(check)
-    return section
+        return cert, coupled.small_gain(params, kappa)
+    return cert, None

@@ -14,14 +14,15 @@ Public index; the work is in the submodules, one method each:
 - :mod:`.closed_forms`: N = 2, 3, 4 (with and without the cut-off) and alpha1 -> inf references.
 - :mod:`.fig3`: the basin map of the paper's Fig. 3.
 - :mod:`.scalability`: H-stability classification and spacing-vs-N curves.
-- :mod:`.checks`: the ``formation`` and ``scalability`` sections of ``check``.
+- :mod:`.resting`: the rest formation and its evidence, which ``check`` judges
+  (:mod:`cno_analysis.check.formation_section`).
 """
 
-from .checks import check_section, formation_section, scalability_section
 from .closed_forms import n2_spacing, n3_spacing, pair_spacing_limit
 from .equilibrium import (CONVERGED, NOT_CONVERGED, Equilibrium, cutoff_pairs, hessian_spectrum,
                           minimize_phi, phi_terms, solve_equilibrium, spacing_stats)
 from .fig3 import basin_map
+from .resting import RestingFormation, resting_formation
 from .scalability import CATASTROPHIC, SCALABLE, h_stability, spacing_curve
 
 __all__ = [
@@ -29,5 +30,5 @@ __all__ = [
     "phi_terms", "spacing_stats", "hessian_spectrum", "cutoff_pairs",
     "n2_spacing", "n3_spacing", "pair_spacing_limit", "basin_map",
     "SCALABLE", "CATASTROPHIC", "h_stability", "spacing_curve",
-    "check_section", "formation_section", "scalability_section",
+    "RestingFormation", "resting_formation",
 ]

@@ -364,7 +364,7 @@ def repair(params: Params, free: str | Sequence[str] | None = None,
     d_unit = d_now = None
     W = params.reference.max_speed
     if max_d is not None:
-        from ..tracking.checks import certified_bound
+        from ..tracking.analysis import certified_bound
 
         bound = certified_bound(params.tracking, W)
         if bound.status != PASS:
@@ -452,7 +452,7 @@ def repair(params: Params, free: str | Sequence[str] | None = None,
         last = candidate
         if d_unit is not None:
             # the certified bound at the new gains (a proof, cheap after the first call)
-            from ..tracking.checks import certified_bound
+            from ..tracking.analysis import certified_bound
 
             bound = certified_bound(candidate.tracking, candidate.reference.max_speed)
             record["tracking_d"] = bound.d

@@ -490,7 +490,7 @@ def _lyapunov_figure(ctx: _Context) -> str | None:
     simulated error paths; None when either is not available."""
     from . import figures as figs
 
-    fns, _ = _optional("cno_analysis.tracking.checks", "certified_bound")
+    fns, _ = _optional("cno_analysis.tracking.analysis", "certified_bound")
     run = ctx.cache.get("scenario_run")
     if fns is None or run is None or (ctx.checks.get("tracking") or {}).get("d") is None:
         return None   # no certificate of this loop (saturation, sampling): nothing to draw

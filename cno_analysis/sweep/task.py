@@ -82,12 +82,12 @@ def scalability_verdict_section(params):
 
 def tracking_analytic_section(params):
     """The sweep analysis ``tracking.analytic``: check's ``tracking`` section
-    (:func:`cno_analysis.tracking.checks.check_section`, the same call) without the adversary's
+    (:func:`cno_analysis.check.tracking_section.check_section`, the same call) without the adversary's
     simulated worst case (3-8 s a point): the certified bound d, delta of (eq. 5) and its checks
     ``tracking.certificate``, ``tracking.analytic`` and ``tracking.sampled_linear``, the closed
     forms, the linearisation and the LMI; no ``tracking.simulation`` check.
     """
-    from ..tracking.checks import check_section
+    from ..check.tracking_section import check_section
 
     return check_section(params, simulate=False)
 

@@ -64,7 +64,7 @@ def certified_tracking_bound(params: Params) -> tuple[float, str]:
     """
     params = require_params(params)
     from ..tracking import coupled
-    from ..tracking.checks import certified_bound
+    from ..tracking.analysis import certified_bound
 
     tr = params.tracking
     if math.isfinite(tr.v_max) or math.isfinite(tr.w_max) or tr.sample_period > 0:

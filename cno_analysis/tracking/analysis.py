@@ -1,13 +1,13 @@
-"""The ``tracking`` section of ``cno-analysis check`` (docs/interface.md s. 2): the ultimate bounds
-of (eq. 5), the method that certified them, and the simulated worst case beside them.
+"""Every tracking analysis of one parameter set: the ultimate bounds of (eq. 5), the method that
+certified them, and the simulated worst case beside them (the ``tracking`` section of ``check``
+judges them: :mod:`cno_analysis.check.tracking_section`).
 
 ``d`` and ``delta`` are reported only from a validated certificate (the SOS certificate of
-:mod:`cno_analysis.certify.sos`); when none is available they are ``None`` and the check is
-``inconclusive``. The extras give each method's numbers: the closed forms
-(:mod:`~cno_analysis.tracking.bounds`), the linearisation (:mod:`~cno_analysis.tracking.linear`),
-the LMI (:mod:`cno_analysis.certify.lmi`), the simulated worst case
-(:mod:`~cno_analysis.tracking.adversary`), the formation small-gain condition and the Fig. 4
-horizon bound (:mod:`~cno_analysis.tracking.coupled`).
+:mod:`cno_analysis.certify.sos`); when none is available they are ``None``. The extras give each
+method's numbers: the closed forms (:mod:`~cno_analysis.tracking.bounds`), the linearisation
+(:mod:`~cno_analysis.tracking.linear`), the LMI (:mod:`cno_analysis.certify.lmi`), the simulated
+worst case (:mod:`~cno_analysis.tracking.adversary`), the formation small-gain condition and the
+Fig. 4 horizon bound (:mod:`~cno_analysis.tracking.coupled`).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,32 +28,15 @@ from ..certify import store
 from ..certify.problem import TrackingProblem, tracking_problem
 from ..certify.verify import (EnvelopeCertificate, TrackingProof, certificate_from_json, prove,
                               scale_bound)
-from ..status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
+from ..status import INCONCLUSIVE, PASS
 from . import adversary, bounds, coupled, linear
 from .error_dynamics import feedforward_flag, polar_rates
 
-__all__ = ["SOUNDNESS_RTOL", "ENVELOPE_TIGHTNESS", "TrackingBound", "TrackingAnalysis",
-           "analyse_tracking", "certified_bound", "lmi_bounds", "check_section"]
+if TYPE_CHECKING:
+    from ..params import Params, TrackingParams
 
-#: A simulated lim sup may exceed the certified d by this relative amount before it counts as
-#: a contradiction: the integrator tolerance (1e-8) and the tail estimate of the lim sup.
-SOUNDNESS_RTOL = 1e-6
-#: ... and by this absolute amount: ten times the witnesses' absolute state tolerance
-#: (adversary._ATOL = 1e-10), so rho = 9e-15 at the end of a run is no contradiction of d = 0.
-SOUNDNESS_ATOL = 1e-9
-#: With d = 0 (a static target, reference.max_speed = 0) the bound says rho -> 0; a finite run
-#: still decaying (the last half of its tail at most this fraction of the first half's max)
-#: does not contradict it, however slowly it decays.
-TAIL_CONTRACTING = 0.5
-#: A witness whose tail maximum exceeds d > 0 contradicts d only if the run has settled: rho's
-#: maximum over the last half of its tail at least 1 - TAIL_SETTLED of the first half's (a run
-#: in its steady state or on a cycle gives 1 to the sampling; one still decaying gives less).
-TAIL_SETTLED = 1e-3
-#: Exact feed-forward: the certified d must lie within 10 % above the exact pass-through worst
-#: case (:func:`cno_analysis.certify.envelope.passthrough_envelope`); the LP reaches 1-7 %
-#: (``certify.envelope.ATTEMPTS``).
-ENVELOPE_TIGHTNESS = 0.10
-
+__all__ = ["TrackingBound", "TrackingAnalysis", "analyse_tracking", "certified_bound",
+           "lmi_bounds"]
 
 @dataclass(frozen=True)
 class TrackingBound:
@@ -184,7 +168,7 @@ def _unit_bound(problem: TrackingProblem):
                                      if isinstance(v, (int, float, bool)))), why
 
 
-def certified_bound(tracking, W) -> TrackingBound:
+def certified_bound(tracking: TrackingParams, W: float) -> TrackingBound:
     """The proved ultimate bounds (d, delta) of (eq. 5) for every target with |dP_d/dt| <= W.
 
     Parameters
@@ -211,6 +195,12 @@ def certified_bound(tracking, W) -> TrackingBound:
     >>> b = certified_bound(DEFAULT.tracking, 1.0)
     >>> b.status, b.kind, 0.2535 <= b.d <= 0.28, b.delta == math.pi
     ('pass', 'envelope', True, True)
+    >>> round(b.d, 4)
+    0.2612
+    >>> certified_bound(DEFAULT, 1.0)                     # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+        ...
+    cno_analysis.errors.ParameterError: tracking: must be the [tracking] section ...
     """
     problem = tracking_problem(tracking, W)
     unit = problem.unit()
@@ -320,9 +310,9 @@ UNSATURATED_CONTINUOUS_ASSUMPTION = ("proved for the unsaturated law (eq. 4) und
                                      "control, which this parameter set does not have: ")
 
 
-@dataclass
+@dataclass(frozen=True)
 class TrackingAnalysis:
-    """Everything the tracking section reports."""
+    """Everything the tracking section reports (frozen: the gate reads it, never changes it)."""
 
     d: float | None
     delta: float | None
@@ -446,13 +436,34 @@ def _compute_closed_forms(tr, W: float, ff: bool):
     return analytic, lin_info, lmi, t_lin, t_lmi
 
 
-def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
-    """Run every tracking analysis on ``params`` (a whole ``Params``; see module docstring).
+def analyse_tracking(params: Params, *, simulate: bool = True) -> TrackingAnalysis:
+    """Every tracking analysis of ``params``: certificate, closed forms, linearisation, LMI,
+    adversarial simulation, the formation small-gain condition and the Fig. 4 horizon.
+
+    Parameters
+    ----------
+    params : Params
+        A whole parameter set.
+    simulate : bool
+        Run the adversarial simulations (the worst simulated lim sup rho).
+
+    Returns
+    -------
+    TrackingAnalysis
+        ``d``, ``delta`` (eq. 5; ``None`` when not certified for this set), ``certificate``
+        (:func:`certified_bound`), ``analytic``, ``linearisation``, ``lmi``, ``worst``, ...
 
     Raises
     ------
     ParameterError
-        ``params`` when it is not a ``Params``.
+        ``params`` is not a whole :class:`~cno_analysis.params.Params`.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> a = analyse_tracking(DEFAULT, simulate=False)
+    >>> round(a.d, 4), round(a.analytic["exact_feedforward_d"], 4)   # d >= W/gamma = 0.2
+    (0.2612, 0.2)
     """
     from ..params import require_params
 
@@ -501,78 +512,3 @@ def analyse_tracking(params, *, simulate: bool = True) -> TrackingAnalysis:
                        "no horizon bound without feed-forward is computed"}
     return TrackingAnalysis(d, delta, cert.method, cert, analytic, lin_info, lmi, worst, sg, horizon,
                             notes, timings, notes_sim)
-
-
-def simulation_check(sim: float, d: float, shrink: float | None, where: str) -> Check:
-    """``tracking.simulation``: the worst simulated lim sup rho ``sim`` (found in ``where``)
-    against the certified ``d``; ``shrink`` is that run's tail contraction (or None). A
-    simulated value that is not a number decides nothing: inconclusive, never pass."""
-    if not sim == sim:   # NaN
-        return Check("tracking.simulation", INCONCLUSIVE,
-                     f"worst simulated lim sup rho is not a number ({where}): the witnesses "
-                     f"say nothing about d = {d:.6g}")
-    ok = sim <= d * (1 + SOUNDNESS_RTOL) + SOUNDNESS_ATOL
-    if not ok and d > 0.0 and shrink is not None and shrink < 1.0 - TAIL_SETTLED:
-        # the tail still shrinks: its maximum is a transient, an upper estimate of the lim sup
-        # that cannot contradict d (a run that settled above d would)
-        return Check("tracking.simulation", INCONCLUSIVE,
-                     f"worst simulated run ({where}) had not settled: rho over the last half of "
-                     f"its tail is {shrink:.3g} x its first half's, so its tail maximum "
-                     f"{sim:.6g} > d = {d:.6g} is a transient, not a lim sup")
-    if not ok and d == 0.0 and shrink is not None and shrink <= TAIL_CONTRACTING:
-        return Check("tracking.simulation", PASS,
-                     f"worst simulated run ({where}) still decaying at its end: rho over the "
-                     f"last half of its tail is at most {shrink:.3g} x its first half's (lim sup "
-                     f"estimate {sim:.3g}), consistent with the certified d = 0 (rho -> 0)")
-    if sim > 0:
-        return Check("tracking.simulation", PASS if ok else FAIL,
-                     f"worst simulated lim sup rho = {sim:.6g} ({where}) "
-                     f"{'<=' if ok else '>'} certified d = {d:.6g}"
-                     + (f"; ratio {d / sim:.3g}" if d > 0 else
-                        f" (+ {SOUNDNESS_ATOL:g}, the witnesses' accuracy)"))
-    return Check("tracking.simulation", PASS, f"simulated 0, d = {d:.6g}")
-
-
-def check_section(params, *, simulate: bool = True) -> CheckSection:
-    """The ``tracking`` section and its checks (docs/interface.md s. 2).
-
-    ``simulate=False`` (the sweep analysis ``tracking.analytic``) leaves out the adversary's
-    simulated worst case and so the ``tracking.simulation`` check; every other number and
-    check is the same computation.
-    """
-    a = analyse_tracking(params, simulate=simulate)
-    cert = a.certificate
-    W = params.reference.max_speed
-    checks = []
-    if a.applicable:
-        checks.append(Check("tracking.certificate", INCONCLUSIVE,
-                            "no certified bound for this parameter set: " + "; ".join(a.applicable)))
-    elif cert.status == PASS:
-        checks.append(Check("tracking.certificate", PASS,
-                            f"lim sup rho <= d = {a.d:.6g}, lim sup |dphi| <= {a.delta:.6g} for "
-                            f"every target with |u| <= {W:g}: {cert.message}"))
-    else:
-        checks.append(Check("tracking.certificate", INCONCLUSIVE, cert.message))
-    if a.d is not None and params.tracking.feedforward == "exact":
-        ref = a.analytic["passthrough_worst_d"]
-        upper = ref * (1 + ENVELOPE_TIGHTNESS)
-        ok = ref * (1 - SOUNDNESS_RTOL) <= a.d <= upper
-        checks.append(Check("tracking.analytic", PASS if ok else FAIL,
-                            f"certified d = {a.d:.6g} vs the exact worst case over every target "
-                            f"(pass-through envelope, an ODE integration) {ref:.6g}: must lie in "
-                            f"[{ref:.6g}, {upper:.6g}] (sound, and within "
-                            f"{ENVELOPE_TIGHTNESS:.0%}); W/gamma = {a.analytic['exact_feedforward_d']:.6g} "
-                            f"holds only if no target passes through the robot"))
-    if a.worst is not None and a.d is not None:
-        checks.append(simulation_check(a.worst.limsup_rho, a.d, a.worst.tail_contraction,
-                                       a.worst.where))
-    # The coupled formation loop is judged by ``formation.closed_loop`` (cno_analysis/
-    # closed_loop.py), which tries a local certificate first and this small-gain condition
-    # second; the small-gain numbers stay in this section's data.
-    if params.tracking.sample_period > 0 and "sampled_spectral_radius" in a.linearisation:
-        rad = a.linearisation["sampled_spectral_radius"]
-        checks.append(Check("tracking.sampled_linear", PASS if rad < 1 else FAIL,
-                            f"ZOH linearisation at h = {params.tracking.sample_period:g}: "
-                            f"spectral radius {rad:.4g} (largest stable h "
-                            f"{a.linearisation.get('max_stable_sample_period')})"))
-    return CheckSection("tracking", a.to_dict(), checks)

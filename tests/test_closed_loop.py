@@ -1,4 +1,4 @@
-"""The coupled-loop certificate (cno_analysis/closed_loop.py) against the simulator.
+"""The coupled-loop certificate (cno_analysis/check/formation_section.py) against the simulator.
 
 The certificate predicts (proofs/formation.md s. 7): with exact feed-forward the equilibrium
 formation of (eq. 10) translates rigidly behind a reference moving at speed W, every robot's

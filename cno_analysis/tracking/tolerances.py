@@ -2,8 +2,10 @@
 
 Module-level tolerances that the analyses themselves use live next to their code and are
 re-exported here so the tests read them from one module:
-``POLY_FIT_ATOL`` (error_dynamics), ``EQUILIBRIUM_ATOL`` (linear), ``SOUNDNESS_RTOL`` (checks),
-``MARGIN`` (certify.sos), ``LMI_MARGIN`` (certify.validate).
+``POLY_FIT_ATOL`` (error_dynamics), ``EQUILIBRIUM_ATOL`` (linear), ``MARGIN`` (certify.sos),
+``LMI_MARGIN`` (certify.validate). The thresholds of the ``tracking`` verdicts
+(``SOUNDNESS_RTOL``, ``TAIL_SETTLED``, ...) live beside the gate, in
+:mod:`cno_analysis.check.tracking_section`.
 """
 
 from __future__ import annotations

@@ -416,7 +416,7 @@ def _refuse_at_once(run: _Run, check0: CheckResult, c0: dict):
     d_unit = d_now = None
     W = params.reference.max_speed
     if max_d is not None:
-        from ..tracking.checks import certified_bound
+        from ..tracking.analysis import certified_bound
 
         bound = certified_bound(params.tracking, W)
         if bound.status != PASS:
@@ -539,7 +539,7 @@ def _starts(st: _Rounds, analytic: nlp.NlpSolution, P1: np.ndarray) -> list:
 def _tracking_tightened(run: _Run, st: _Rounds, candidate: Params, record: dict) -> bool:
     """Tighten the tracking margin when the certified bound at the new gains (a proof, cheap
     after the first call) exceeds --max-d."""
-    from ..tracking.checks import certified_bound
+    from ..tracking.analysis import certified_bound
 
     bound = certified_bound(candidate.tracking, candidate.reference.max_speed)
     record["tracking_d"] = bound.d

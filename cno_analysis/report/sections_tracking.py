@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from ..status import PASS
-from ..tracking.checks import certified_bound
+from ..tracking.analysis import certified_bound
 from .context import Context, fmt
 from .section import Section
 

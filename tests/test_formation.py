@@ -21,6 +21,7 @@ from scipy.optimize import minimize
 
 from cno_analysis.formation import closed_forms as cf
 from cno_analysis.formation import equilibrium as E
+from cno_analysis.formation import phi
 from cno_analysis.model import numeric as num
 from cno_analysis.model import symbolic as sym
 from cno_analysis.params import DEFAULT, PotentialParams
@@ -306,8 +307,8 @@ def test_compiled_pair_terms_match_mapped_casadi(pot):
     rng = np.random.default_rng(11)
     d = np.vstack([rng.normal(scale=0.7, size=(500, 2)), [[0.0, 0.0], [1e-9, -2e-9], [3.0, 4.0]]])
     th = num.theta(pot)
-    uc, fc, jc = E._eval_pairs(d, th, "compiled")
-    um, fm, jm = E._eval_pairs(d, th, "casadi")
+    uc, fc, jc = phi.eval_pairs(d, th, "compiled")
+    um, fm, jm = phi.eval_pairs(d, th, "casadi")
     np.testing.assert_allclose(uc, um, rtol=COMPILED_RTOL, atol=0)
     scale_f = np.abs(fm).max()
     np.testing.assert_allclose(fc, fm, rtol=COMPILED_RTOL, atol=COMPILED_RTOL * scale_f)
@@ -369,14 +370,14 @@ def test_sparse_factorisation_path(monkeypatch):
     H = t.hessian
     tau = 1.0 + float(np.abs(H).sum(axis=1).max())        # Gershgorin: H + tau I is SPD
     b = np.random.default_rng(1).normal(size=H.shape[0])
-    dense = E._cholesky(H.toarray(), tau)
     from cno_analysis.formation import spectrum as spm
 
+    dense = spm.cholesky_solver(H.toarray(), tau)
     monkeypatch.setattr(spm, "DENSE_FACTOR_MAX", 0)
-    sparse = E._cholesky(H, tau)
+    sparse = spm.cholesky_solver(H, tau)
     assert dense is not None and sparse is not None
     np.testing.assert_allclose(sparse(b), dense(b), rtol=1e-10, atol=1e-14)
-    assert E._cholesky(H, -tau) is None                     # negative definite: refused
+    assert spm.cholesky_solver(H, -tau) is None                     # negative definite: refused
 
 
 def test_blas_thread_limit_is_restored():

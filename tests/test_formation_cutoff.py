@@ -147,7 +147,7 @@ def test_n4_square_stationary_point_matches_the_closed_form(s_d):
     sol = cfm.solve_on_cutoff(P0, pot, a1, contacts=[]) if math.isfinite(s_d) else None
     if sol is None:   # no cut-off: the smooth Newton iteration of the KKT solver on all pairs
         i, j = np.triu_indices(4, 1)
-        x, _, ok, *_ = cfm._kkt_newton(P0.ravel(), 4, pot, a1, (0.0, 0.0),
+        x, _, ok, *_ = cfm.kkt_newton(P0.ravel(), 4, pot, a1, (0.0, 0.0),
                                        list(zip(i.tolist(), j.tolist())), [], 1e-8, None, None)
         assert ok
         P = x.reshape(4, 2)

@@ -40,7 +40,7 @@ from .budget import Budget, add_work
 from .spectrum import ZERO_EIG_RTOL, Spectrum, symmetry_modes
 
 __all__ = ["CUTOFF_BAND", "CutoffPair", "cutoff_pairs", "CONTACT_RTOL", "MULTIPLIER_RTOL", "CutoffSolution", "contact_jump",
-           "solve_on_cutoff", "near_contact_pairs"]
+           "solve_on_cutoff", "near_contact_pairs", "kkt_newton", "pair_arrays"]
 
 #: Pairs with | |P_i - P_j| - s_d | <= CUTOFF_BAND * s_d are reported (issue 4: "within 5%").
 CUTOFF_BAND = 0.05
@@ -539,3 +539,7 @@ def solve_on_cutoff(P0, potential, alpha1=math.inf, reference=(0.0, 0.0), *, con
         why = f"{MAX_ROUNDS} active-set rounds without a consistent set"
     return CutoffSolution(phm.NOT_CONVERGED, why, x.reshape(n, 2).copy(),
                           iterations=iterations, rounds=len(seen))
+
+
+kkt_newton = _kkt_newton
+pair_arrays = _pair_arrays

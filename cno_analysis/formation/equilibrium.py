@@ -1,7 +1,7 @@
 """N-robot rest formations of the desired trajectory (eq. 10) with a fixed reference point.
 
 The lowest stable rest point found by :func:`~.search.search_minima` and the evidence behind it.
-The methods live in one module each (this module re-exports their names for old imports):
+The methods live in one module each (their public names are importable from here too):
 
 - :mod:`.phi`: Phi, its gradient and Hessian, the continuous energy Phi_c;
 - :mod:`.local`: one local solve (L-BFGS, shifted Newton, smooth active set);
@@ -27,15 +27,12 @@ from .. import _blas
 from .budget import Budget
 from .cutoff import (CUTOFF_BAND, CutoffPair, CutoffSolution, contact_jump, cutoff_pairs,
                      solve_on_cutoff)
-from .local import (METHODS, LocalMinimum, _descend, _newton, _newton_polish, minimize_phi,
-                    reference_spacing)
-from .local import _reference_spacing  # noqa: F401  (old import path)
+from .local import METHODS, LocalMinimum, minimize_phi, reference_spacing
 from .phi import (BACKENDS, CONVERGED, GRAD_ATOL, GRAD_RTOL, NOT_CONVERGED, PhiTerms,
-                  _backend, _candidate_pairs, _eval_pairs, cutoff_shift, pair_terms, phi_terms,
-                  sensed_pairs)
-from .search import SMALL_N, SMALL_N_STARTS, initial_configurations, search_minima
+                  cutoff_shift, pair_terms, phi_terms, sensed_pairs)
+from .search import SMALL_N, SMALL_N_STARTS, Minimum, initial_configurations, search_minima
 from .spectrum import (DENSE_SPECTRUM_MAX, LANCZOS_MAXITER, ZERO_EIG_RTOL, Spectrum,
-                       SpectrumUndetermined, _cholesky, hessian_spectrum, symmetry_modes)
+                       SpectrumUndetermined, hessian_spectrum, symmetry_modes)
 from .stats import SpacingStats, spacing_stats
 
 __all__ = [
@@ -47,11 +44,6 @@ __all__ = [
     "initial_configurations", "solve_equilibrium", "classify_local", "Budget",
     "DENSE_SPECTRUM_MAX", "LANCZOS_MAXITER", "SMALL_N", "SMALL_N_STARTS",
 ]
-
-# names kept importable from here for older callers and tests
-_kept = (_descend, _newton, _newton_polish, _backend, _candidate_pairs, _eval_pairs, _cholesky,
-         reference_spacing)
-
 
 @dataclass(frozen=True)
 class Equilibrium:
@@ -245,48 +237,22 @@ def solve_equilibrium(potential: PotentialParams, n_robots: int, alpha1: float =
                           starts=starts, rtol=rtol, method=method, backend=backend,
                           budget=budget)
     records = found.records
-    classify = spectrum and n_robots <= SMALL_N
-    for m in found.minima:
-        if classify or (spectrum and m is min(found.minima, key=lambda q: q.phi_c)):
-            if budget.expired():
-                m.stability, m.stability_evidence = "unresolved", budget.reason()
-                continue
-            m.stability, m.stability_evidence, m.spectrum = classify_local(
-                m.result, potential, alpha1, reference, backend)
+    _classify_minima(found, spectrum and n_robots <= SMALL_N, spectrum, potential, alpha1,
+                     reference, backend, budget)
     resting = [m for m in found.minima if m.stability != "saddle"]
     pool = resting or found.minima
     best_m = min(pool, key=lambda m: m.phi_c) if pool else None
-    escapes = 0
-    while (spectrum and best_m is not None and best_m.stability == "saddle"
-           and best_m.result.kind == "interior" and escapes < max_escapes
-           and 2 * n_robots <= DENSE_SPECTRUM_MAX and not budget.expired()):
-        escapes += 1
-        cand = [c for c in _escape_saddle(best_m.result, best_m.spectrum, potential, alpha1,
-                                          reference, rtol, method, backend, budget)
-                if c.success and c.phi_continuous < best_m.phi_c]
-        found.owners.extend([None] * len(cand))
-        records.extend({"start": "saddle escape", "phi": c.phi,
-                        "phi_continuous": c.phi_continuous, "residual": c.residual,
-                        "status": c.status, "kind": c.kind, "iterations": c.iterations,
-                        "method": c.method + " (saddle escape)",
-                        "min_spacing": spacing_stats(c.positions).min_spacing}
-                       for c in cand)
-        if not cand:
-            break
-        from .search import Minimum
+    if spectrum and 2 * n_robots <= DENSE_SPECTRUM_MAX:
+        best_m = _escape_saddles(found, best_m, max_escapes, potential, alpha1, reference, rtol,
+                                 method, backend, budget)
+    _label_records(records, found)
+    return _equilibrium(found, best_m, spectrum, potential, n_robots, alpha1, backend, budget,
+                        t0)
 
-        c = min(cand, key=lambda r: r.phi_continuous)
-        best_m = Minimum(c, "saddle escape")
-        best_m.stability, best_m.stability_evidence, best_m.spectrum = classify_local(
-            c, potential, alpha1, reference, backend)
-        found.minima.append(best_m)
-    # each record learns the classification of the rest point it reached
-    for rec, m in zip(records, found.owners + [None] * (len(records) - len(found.owners))):
-        rec["stability"] = m.stability if m is not None else "unresolved"
-        neg = m.spectrum.negative if m is not None and m.spectrum is not None else None
-        if m is not None and m.stability == "saddle" and not neg:
-            neg = 1   # an unstable sliding point on the cut-off counts as one unstable mode
-        rec["negative_eigenvalues"] = neg
+
+def _equilibrium(found, best_m, spectrum, potential, n_robots, alpha1, backend, budget, t0):
+    """The :class:`Equilibrium` of the lowest rest point ``best_m`` (None: the best residual)."""
+    records = found.records
     minima = [{"phi": m.result.phi, "phi_continuous": m.phi_c, "min_spacing": m.min_spacing,
                "kind": m.result.kind, "stability": m.stability, "count": m.count,
                "first_start": m.label} for m in sorted(found.minima, key=lambda m: m.phi_c)]
@@ -300,25 +266,90 @@ def solve_equilibrium(potential: PotentialParams, n_robots: int, alpha1: float =
             stab, why, spec = "unresolved", "not classified (spectrum=False)", None
     stats = spacing_stats(best.positions)
     n_rest = sum(1 for m in found.minima if m.stability != "saddle")
+    contacts = []
+    if best.success and best.kind == "on-cutoff":
+        contacts = best.cutoff.contacts
+    return Equilibrium(
+        status=best.status, message=_message(best, found, budget), n_robots=n_robots,
+        alpha1=alpha1, sensing_distance=potential.sensing_distance, positions=best.positions,
+        phi=best.phi, residual=best.residual, tolerance=best.tolerance, spacing=stats,
+        spectrum=spec, stable=bool(stab == "strict_minimum"),
+        cutoff=cutoff_pairs(best.positions, potential, backend=backend), starts=records,
+        distinct_minima=n_rest, wall_time_s=time.perf_counter() - t0, kind=best.kind,
+        contacts=contacts, stability=stab, stability_evidence=why, minima=minima,
+        phi_continuous=best.phi_continuous, search_stopped=found.stopped,
+        contact_jump=contact_jump(potential))
+
+
+def _classify_minima(found, classify, spectrum, potential, alpha1, reference, backend, budget):
+    """Classify every minimum (``classify``) or, with ``spectrum``, only the lowest; in place.
+
+    Stops classifying (its stop reason) when the budget ran out: the rest are "unresolved".
+    Assumes the validated input of :func:`solve_equilibrium`.
+    """
+    for m in found.minima:
+        if classify or (spectrum and m is min(found.minima, key=lambda q: q.phi_c)):
+            if budget.expired():
+                m.stability, m.stability_evidence = "unresolved", budget.reason()
+                continue
+            m.stability, m.stability_evidence, m.spectrum = classify_local(
+                m.result, potential, alpha1, reference, backend)
+
+
+def _escape_saddles(found, best_m, max_escapes, potential, alpha1, reference, rtol, method,
+                    backend, budget):
+    """While the lowest rest point is an interior saddle, minimise again from both its sides.
+
+    Each escape that lowers Phi_c is recorded and classified; returns the new lowest minimum.
+    Stops (its stop reason): the lowest is not an interior saddle, ``max_escapes`` escapes, an
+    escape that found nothing lower, or the budget. Assumes the validated input of
+    :func:`solve_equilibrium`.
+    """
+    escapes = 0
+    while (best_m is not None and best_m.stability == "saddle"
+           and best_m.result.kind == "interior" and escapes < max_escapes
+           and not budget.expired()):
+        escapes += 1
+        cand = [c for c in _escape_saddle(best_m.result, best_m.spectrum, potential, alpha1,
+                                          reference, rtol, method, backend, budget)
+                if c.success and c.phi_continuous < best_m.phi_c]
+        found.owners.extend([None] * len(cand))
+        found.records.extend({"start": "saddle escape", "phi": c.phi,
+                              "phi_continuous": c.phi_continuous, "residual": c.residual,
+                              "status": c.status, "kind": c.kind, "iterations": c.iterations,
+                              "method": c.method + " (saddle escape)",
+                              "min_spacing": spacing_stats(c.positions).min_spacing}
+                             for c in cand)
+        if not cand:
+            break
+        c = min(cand, key=lambda r: r.phi_continuous)
+        best_m = Minimum(c, "saddle escape")
+        best_m.stability, best_m.stability_evidence, best_m.spectrum = classify_local(
+            c, potential, alpha1, reference, backend)
+        found.minima.append(best_m)
+    return best_m
+
+
+def _label_records(records, found) -> None:
+    """Each record learns the classification of the rest point it reached (in place)."""
+    for rec, m in zip(records, found.owners + [None] * (len(records) - len(found.owners))):
+        rec["stability"] = m.stability if m is not None else "unresolved"
+        neg = m.spectrum.negative if m is not None and m.spectrum is not None else None
+        if m is not None and m.stability == "saddle" and not neg:
+            neg = 1   # an unstable sliding point on the cut-off counts as one unstable mode
+        rec["negative_eigenvalues"] = neg
+
+
+def _message(best: LocalMinimum, found, budget: Budget) -> str:
+    """The solve's message: the lowest rest point and the search's stop, or why none converged."""
     if best.success:
-        msg = (f"lowest of {len(found.minima)} distinct rest point(s) from {len(records)} local "
-               f"solves ({found.stopped}): Phi_c = {best.phi_continuous:.12g}, {best.message}")
+        msg = (f"lowest of {len(found.minima)} distinct rest point(s) from {len(found.records)} "
+               f"local solves ({found.stopped}): Phi_c = {best.phi_continuous:.12g}, "
+               f"{best.message}")
     else:
         reasons = sorted({r.message.split('; ')[-1] for r in found.results if not r.success})
         msg = (f"no start converged ({found.stopped}); best residual: {best.message}"
                + (f"; reasons seen: {' | '.join(reasons[:3])}" if reasons else ""))
     if budget.expired():
         msg += f"; {budget.reason()}"
-    contacts = []
-    if best.success and best.kind == "on-cutoff":
-        contacts = best.cutoff.contacts
-    return Equilibrium(
-        status=best.status, message=msg, n_robots=n_robots, alpha1=alpha1,
-        sensing_distance=potential.sensing_distance, positions=best.positions, phi=best.phi,
-        residual=best.residual, tolerance=best.tolerance, spacing=stats, spectrum=spec,
-        stable=bool(stab == "strict_minimum"),
-        cutoff=cutoff_pairs(best.positions, potential, backend=backend), starts=records,
-        distinct_minima=n_rest, wall_time_s=time.perf_counter() - t0, kind=best.kind,
-        contacts=contacts, stability=stab, stability_evidence=why, minima=minima,
-        phi_continuous=best.phi_continuous, search_stopped=found.stopped,
-        contact_jump=contact_jump(potential))
+    return msg

@@ -39,7 +39,7 @@ from .budget import add_work
 
 __all__ = ["GRAD_RTOL", "GRAD_ATOL", "CONVERGED", "NOT_CONVERGED", "BACKENDS", "pair_terms",
            "candidate_pairs", "sensed_pairs", "cutoff_shift", "PhiTerms", "phi_terms",
-           "within_tolerance"]
+           "within_tolerance", "eval_pairs"]
 
 #: Convergence: ||grad Phi||_inf <= GRAD_RTOL * force_scale, where force_scale is the largest
 #: sum of magnitudes that cancel in one robot's gradient, max_i (|P_i - P_r|/alpha1 +
@@ -307,7 +307,8 @@ def phi_terms(P: ArrayLike, potential: PotentialParams, alpha1: float = math.inf
         (see :func:`_backend`); the numbers agree to rounding.
     candidates : (i, j) index arrays, optional
         Compiled backend: a superset of the sensed pairs (a neighbour list with a skin, see
-        :class:`_NeighbourList`) to which the cut-off is applied, instead of a fresh k-d tree.
+        :class:`~.descent.NeighbourList`) to which the cut-off is applied, instead of a fresh
+        k-d tree.
 
     Returns
     -------
@@ -457,3 +458,4 @@ def _assemble_hessian(n, i, j, jac, diag, pull, sparse, compiled=True):
 
 
 candidate_pairs = _candidate_pairs
+eval_pairs = _eval_pairs

@@ -50,10 +50,7 @@ SCALABLE = "scalable"
 CATASTROPHIC = "catastrophic"
 UNDETERMINED = "undetermined"
 
-#: Rounding margin of the sign tests, relative to the size of the terms compared (for w(r),
-#: c_r e^{-r^2/l_r} + c_a e^{-r^2/l_a}, plus that size at s_d when the shift is u(s_d), see
-#: :func:`_margin`; 1 + the log terms for the log-form conditions): the model's u is exact to a
-#: few ulp (1e-16 relative), so a margin of 1e-12 leaves 4 orders for the sums.
+#: Sign tests' rounding margin relative to the terms compared (:func:`_margin`): u is exact to ulps.
 SIGN_MARGIN = 1e-12
 #: Candidate widths mu / l_r of the minorant (log-spaced; each one is checked exactly).
 MINORANT_GRID = 4000

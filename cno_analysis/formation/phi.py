@@ -293,8 +293,7 @@ def phi_terms(P: ArrayLike, potential: PotentialParams, alpha1: float = math.inf
     hessian : bool
         Also assemble the Hessian.
     sparse : bool or None
-        Hessian format; ``None`` picks sparse when fewer than half of the N(N-1)/2 pairs are
-        sensed (then the csr matrix has fewer stored entries than the dense one).
+        Hessian format; ``None``: csr when under half of the N(N-1)/2 pairs are sensed.
     pairs : (i, j) index arrays, optional
         Use this frozen set of interacting pairs instead of the sensed ones (the smooth
         branch of Phi on which the polish works; see :func:`minimize_phi`).
@@ -303,7 +302,8 @@ def phi_terms(P: ArrayLike, potential: PotentialParams, alpha1: float = math.inf
         (see :func:`resolve_backend`); the numbers agree to rounding.
     candidates : (i, j) index arrays, optional
         Compiled backend: a superset of the sensed pairs (a neighbour list with a skin, see
-        :class:`_NeighbourList`) to which the cut-off is applied, instead of a fresh k-d tree.
+        :class:`~.descent.NeighbourList`) to which the cut-off is applied, instead of a fresh
+        k-d tree.
 
     Returns
     -------

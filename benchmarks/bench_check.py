@@ -22,13 +22,13 @@ import time
 import numpy as np
 from scipy.optimize import brentq
 
-from cno_analysis import audit, pair
+from cno_analysis.check import audit_section, pair_section
 from cno_analysis.params import DEFAULT
 
 
 def pairwise_part(params):
-    return (audit.check_section(params), pair.check_section(params),
-            pair.theorem1_check_section(params))
+    return (audit_section.section(params), pair_section.pair_section(params),
+            pair_section.theorem1_section(params))
 
 
 def baseline(params):

@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 
 from cno_analysis import audit
+from cno_analysis.check.audit_section import audit_data
 from cno_analysis.model import symbolic as sym
 from cno_analysis.params import DEFAULT
 from cno_analysis.prove import HOLDS, REFUTED, ClaimVerdict, emit, unavailable
@@ -43,7 +44,7 @@ def main() -> ClaimVerdict:
     gap = neg_grad_eq6 - eq7
     hand_agrees = bool(np.allclose(gap, predicted_gap, rtol=1e-12, atol=0.0))
     evidence = {
-        "audit": res.to_dict(),
+        "audit": audit_data(res),
         "hand_derivation": "-grad U6 - F7 = -(4 c_r/l_r) exp(-r^2/l_r) d (proofs/theorem1.md s. 1)",
         "hand_derivation_agrees": hand_agrees,
     }

@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from cno_analysis import pair
+from cno_analysis.check.pair_section import SPACING_RTOL, pair_data
 from cno_analysis.model import numeric as num
 from cno_analysis.params import DEFAULT
 from cno_analysis.prove import HOLDS_UNDER, ClaimVerdict, emit, unavailable
@@ -72,9 +73,9 @@ def main() -> ClaimVerdict:
                                  "derived": t.derived, "numerical": numeric, "literal": lit})
     # (ii) Fig. 5 set: u' < 0 below r* and > 0 between r* and s_d.
     a = pair.analyse_pair(base)
-    if not a.exists or a.spacing_rel_error is None or a.spacing_rel_error > pair.SPACING_RTOL:
+    if not a.exists or a.spacing_rel_error is None or a.spacing_rel_error > SPACING_RTOL:
         return unavailable(ID, STATEMENT, "the pair analysis of the Fig. 5 set did not validate",
-                           pair=a.to_dict())
+                           pair=pair_data(a))
     r = np.linspace(1e-4, base.sensing_distance, 20001)
     _, du, _ = num.radial(r, base)
     margin = 1e-6 * a.spacing

@@ -126,9 +126,9 @@ def _whole_set_functions():
 
     return [
         lambda v: check.run_check(v, providers=[]),
-        lambda v: pair.check_section(v),
-        lambda v: pair.theorem1_check_section(v),
-        lambda v: audit.check_section(v),
+        lambda v: check.pair_section.pair_section(v),
+        lambda v: check.pair_section.theorem1_section(v),
+        lambda v: check.audit_section.section(v),
         lambda v: formation.formation_section(v),
         lambda v: formation.scalability_section(v, ns=(2,)),
         lambda v: formation.check_section(v),

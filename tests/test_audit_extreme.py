@@ -22,13 +22,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cno_analysis import audit
+from cno_analysis.check import audit_section
 from cno_analysis.model import symbolic as sym
 from cno_analysis.params import from_dict
 from cno_analysis.status import FAIL, INCONCLUSIVE, PASS
 
-EQ6 = audit._neg_grad(sym.pair_potential_eq6_printed())
+EQ6 = audit.neg_grad(sym.pair_potential_eq6_printed())
 EQ7 = sym.pair_force_eq7_printed()
-CORRECTED = audit._neg_grad(sym.pair_potential())
+CORRECTED = audit.neg_grad(sym.pair_potential())
 
 #: |a - b| of the corrected potential is rounding of two terms of size <= |rep| + |att|, each
 #: formed in ~6 operations: <= ~12 eps of the scale; 1e-14 leaves a margin of 4.
@@ -55,7 +56,7 @@ def by_hand(theta, d) -> tuple[float, float]:
 @pytest.mark.parametrize("potential", NEAR_DEGENERATE)
 def test_corrected_potential_passes_where_the_net_force_cancels(potential):
     params = from_dict({"potential": potential})
-    sec = audit.check_section(params)
+    sec = audit_section.section(params)
     assert [c.status for c in sec.checks] == [PASS]
     r = audit.audit_equations(params.potential)
     assert r.corrected_matches_eq7 and r.corrected_max_rel_error <= ROUNDING
@@ -64,7 +65,7 @@ def test_corrected_potential_passes_where_the_net_force_cancels(potential):
     assert not r.eq6_matches_eq7 and r.repulsive_term_sign == "opposite"
     theta = [sym.potential_vector(params.potential)]
     pts = np.random.default_rng(0).uniform(-1.5, 1.5, size=(24, 2))
-    own = audit._max_rel_error(EQ6, EQ7, pts, theta)
+    own = audit.max_rel_error(EQ6, EQ7, pts, theta)
     want = max(2 * rp / (rp + at) for rp, at in (by_hand(theta[0], p) for p in pts))
     assert own == pytest.approx(want, abs=ROUNDING)
     assert own > 0.9
@@ -74,9 +75,9 @@ def test_measure_is_relative_to_the_terms_by_hand():
     theta = [1.0, 1.0, 1.0000000000000002, 0.9999999999999999]
     for d in ([0.3, -0.2], [1.2, 0.4], [0.05, 0.01]):
         rep, att = by_hand(theta, d)
-        got = audit._max_rel_error(EQ6, EQ7, [d], [theta])
+        got = audit.max_rel_error(EQ6, EQ7, [d], [theta])
         assert got == pytest.approx(2 * rep / (rep + att), abs=ROUNDING)
-        assert audit._max_rel_error(CORRECTED, EQ7, [d], [theta]) <= ROUNDING
+        assert audit.max_rel_error(CORRECTED, EQ7, [d], [theta]) <= ROUNDING
 
 
 def test_strengths_of_1e300_compare_finitely_and_pass():
@@ -84,7 +85,7 @@ def test_strengths_of_1e300_compare_finitely_and_pass():
     params = from_dict({"potential": {"c_a": 1e300, "c_r": 1e300}})
     r = audit.audit_equations(params.potential)
     assert math.isfinite(r.eq6_max_rel_error) and r.corrected_max_rel_error <= ROUNDING
-    assert [c.status for c in audit.check_section(params).checks] == [PASS]
+    assert [c.status for c in audit_section.section(params).checks] == [PASS]
 
 
 _exp = st.floats(-300.0, 300.0)
@@ -115,12 +116,12 @@ def formable(c, l, d) -> bool:
 @given(_potentials())
 def test_audit_is_never_a_false_fail_and_finds_eq6_where_detectable(potential):
     params = from_dict({"potential": potential})
-    [check] = audit.check_section(params).checks
+    [check] = audit_section.section(params).checks
     assert check.status in (PASS, INCONCLUSIVE)     # the corrected potential IS eq. 7's
     assert check.status != FAIL
     theta = [sym.potential_vector(params.potential)]
     pts = np.random.default_rng(0).uniform(-1.5, 1.5, size=(24, 2))
-    corr = audit._max_rel_error(CORRECTED, EQ7, pts, theta)
+    corr = audit.max_rel_error(CORRECTED, EQ7, pts, theta)
     assert not corr > ROUNDING
     # eq. 6 on this set alone: detected wherever by hand its measure is not rounding, at the
     # samples where the float model can form the terms (its factors 2 c / l and e^{-r^2/l}
@@ -135,6 +136,6 @@ def test_audit_is_never_a_false_fail_and_finds_eq6_where_detectable(potential):
             want = max(want, 2 * rep / (rep + att))
             ok.append(p)
     if ok and want > 1e-10:
-        own = audit._max_rel_error(EQ6, EQ7, ok, theta)
+        own = audit.max_rel_error(EQ6, EQ7, ok, theta)
         assert own > audit.MATCH_RTOL
         assert own == pytest.approx(want, abs=ROUNDING)

@@ -72,7 +72,7 @@ def test_check_progress_lines_only_when_asked():
     from cno_analysis import check, params
 
     lines = []
-    quick = [("audit", check.audit.check_section), ("pair", check.pair.check_section)]
+    quick = [("audit", check.audit_section.section), ("pair", check.pair_section.pair_section)]
     check.run_check(params.DEFAULT, providers=quick, progress=lines.append)
     assert lines == ["[1/2] audit ...", "[2/2] pair ..."]
     # Through a pipe (not a terminal) stderr stays silent.

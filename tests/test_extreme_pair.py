@@ -26,6 +26,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cno_analysis import pair
+from cno_analysis.check.pair_section import pair_section, theorem1_section
+from cno_analysis.pair.analysis import analyse_pair_uncached
+from cno_analysis.pair.closed_form import CLOSED_FORM_RTOL
+from cno_analysis.pair.stability import ScaledHessian, radial_stability, scaled_hessian
 from cno_analysis.params import PotentialParams, from_dict
 from cno_analysis.status import FAIL, INCONCLUSIVE, PASS
 
@@ -80,7 +84,7 @@ def exact_curvature_at_root(pot) -> Decimal:
 
 def statuses(params) -> dict:
     return {c.name: c.status for c in
-            pair.check_section(params).checks + pair.theorem1_check_section(params).checks}
+            pair_section(params).checks + theorem1_section(params).checks}
 
 
 # ----------------------------------------------------------------------------- D4: closed form
@@ -93,7 +97,7 @@ def test_closed_form_spacing_where_the_ratio_rounds_to_one_is_sqrt3():
     want = exact_spacing(pot)
     assert abs(want - math.sqrt(3.0)) <= 2 * EPS       # the exact value is sqrt(3) + O(2^-51)
     got = pair.closed_form_spacing(pot)
-    assert abs(got - want) <= pair.CLOSED_FORM_RTOL * want, (got, want)
+    assert abs(got - want) <= CLOSED_FORM_RTOL * want, (got, want)
 
 
 def _random_sets(n: int, seed: int):
@@ -129,7 +133,7 @@ def test_closed_form_spacing_matches_60_digit_decimal_on_random_and_near_degener
         want = exact_spacing(pot)
         assert (got is None) == (want is None), (c_a, l_a, c_r, l_r, got, want)
         if want is not None:
-            assert abs(got - want) <= pair.CLOSED_FORM_RTOL * want, (c_a, l_a, c_r, l_r, got, want)
+            assert abs(got - want) <= CLOSED_FORM_RTOL * want, (c_a, l_a, c_r, l_r, got, want)
             checked += 1
     assert checked > 2000
 
@@ -165,7 +169,7 @@ def test_closed_form_spacing_property_over_all_positive_doubles(theta):
     want = exact_spacing(pot)
     assert (got is None) == (want is None)
     if want is not None:
-        assert abs(got - want) <= pair.CLOSED_FORM_RTOL * want
+        assert abs(got - want) <= CLOSED_FORM_RTOL * want
 
 
 # ----------------------------------------------------------------------------- D2: u''(r*)
@@ -176,19 +180,19 @@ def test_pair_equilibrium_at_extreme_lengths_is_a_stable_minimum(params, value):
     pot = params.potential
     with warnings.catch_warnings():
         warnings.simplefilter("error")          # docs/interface.md s. 6: no numpy warnings
-        a = pair._analyse_pair(pot)             # not the per-process cache: evaluate here
+        a = analyse_pair_uncached(pot)             # not the per-process cache: evaluate here
         st_ = statuses(params)
     assert a.exists and a.stable and a.stability == "strict_minimum"
     assert st_["pair.equilibrium"] == PASS and st_["theorem1.condition"] == PASS
     rad = a.hessian_eigenvalues[0]
     # against the closed form at the exact r*: the rootfinder's r is within
     # spacing_rel_error + CLOSED_FORM_RTOL (~1e-14) of r*, which moves u'' by <= (2 rho + 2)
-    # times that times S (pair._radial_stability), rho ~ 8 and S / u'' ~ 1.4 here: <= 1e-12
+    # times that times S (radial_stability), rho ~ 8 and S / u'' ~ 1.4 here: <= 1e-12
     want = float(exact_curvature_at_root(pot))
     assert want == pytest.approx(value, rel=1e-4)
     assert rad == pytest.approx(want, rel=1e-11)
     # against u'' by hand at the float r itself: only the model's rounding, which the error
-    # bound of pair._radial_stability puts at (16 + 4 rho) eps S
+    # bound of radial_stability puts at (16 + 4 rho) eps S
     at_r, size = exact_curvature(pot, a.spacing)
     rho = a.spacing ** 2 / min(pot.l_a, pot.l_r)
     assert abs(rad - float(at_r)) <= (16 + 4 * rho) * EPS * float(size)
@@ -200,7 +204,7 @@ def test_unresolvable_curvature_is_inconclusive_never_a_maximum():
     l_r = 1 - 1e-9
     p = from_dict({"potential": {"c_a": 1.0, "l_a": 1.0, "c_r": math.exp(5e-10) * l_r,
                                  "l_r": l_r, "sensing_distance": math.inf}})
-    a = pair._analyse_pair(p.potential)
+    a = analyse_pair_uncached(p.potential)
     assert a.exists and a.stability == "unresolved" and not a.stable
     assert statuses(p)["pair.equilibrium"] == INCONCLUSIVE
 
@@ -208,12 +212,12 @@ def test_unresolvable_curvature_is_inconclusive_never_a_maximum():
 def test_no_exact_rescaling_or_a_non_finite_curvature_is_unresolved():
     # c_r / c_a ~ 2e631: no power of two brings both strengths into range
     pot = PotentialParams(c_a=5e-324, l_a=1.0, c_r=1e308, l_r=0.1, sensing_distance=math.inf)
-    h = pair._scaled_hessian(3.0, pot)
+    h = scaled_hessian(3.0, pot)
     assert not h.exact
-    assert pair._radial_stability(h, 0.0)[0] == "unresolved"
-    nan = pair._ScaledHessian(np.full((2, 2), math.nan), 1.0, 1.0, 0, True)
-    assert pair._radial_stability(nan, 0.0)[0] == "unresolved"
-    assert pair._radial_stability(pair._scaled_hessian(0.5, pot), None)[0] == "unresolved"
+    assert radial_stability(h, 0.0)[0] == "unresolved"
+    nan = ScaledHessian(np.full((2, 2), math.nan), 1.0, 1.0, 0, True)
+    assert radial_stability(nan, 0.0)[0] == "unresolved"
+    assert radial_stability(scaled_hessian(0.5, pot), None)[0] == "unresolved"
 
 
 def test_a_maximum_still_fails():
@@ -256,7 +260,7 @@ def test_pair_stability_verdict_is_right_or_unresolved_over_the_range(pot):
     u'' by hand at the same r (60 digits)."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        a = pair._analyse_pair(pot)
+        a = analyse_pair_uncached(pot)
     if not a.exists:
         assert a.stability == "none"
         return

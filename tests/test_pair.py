@@ -15,6 +15,7 @@ from hypothesis import given
 from scipy.optimize import brentq
 
 from cno_analysis import pair
+from cno_analysis.check.pair_section import SPACING_RTOL
 from cno_analysis.params import DEFAULT, PotentialParams
 
 from .strategies import potentials
@@ -46,7 +47,7 @@ def test_fig5_spacing_three_ways():
     closed = math.sqrt(1 * 0.1 * math.log(1 * 1 / (1 * 0.1)) / (1 - 0.1))  # Fig. 5 set in the closed form
     a = pair.analyse_pair(pot)
     assert a.exists and a.stable and a.sensed_at_equilibrium
-    assert a.spacing == pytest.approx(closed, rel=pair.SPACING_RTOL)
+    assert a.spacing == pytest.approx(closed, rel=SPACING_RTOL)
     assert a.spacing == pytest.approx(brentq_spacing(pot), rel=BRENTQ_RTOL)
 
 
@@ -62,7 +63,7 @@ def test_closed_form_rootfinder_and_brentq_agree(pot):
     # The defining equation first: u'(r*) = 0 relative to the size of its two terms.
     scale = 2 * a.spacing * pot.c_a / pot.l_a * math.exp(-a.spacing ** 2 / pot.l_a)
     assert abs(du_reference(a.spacing, pot.c_a, pot.l_a, pot.c_r, pot.l_r)) <= 1e-9 * scale
-    assert a.spacing == pytest.approx(closed, rel=pair.SPACING_RTOL)
+    assert a.spacing == pytest.approx(closed, rel=SPACING_RTOL)
     assert a.spacing == pytest.approx(ref, rel=BRENTQ_RTOL)
 
 

@@ -18,6 +18,9 @@ import numpy as np
 import pytest
 
 from cno_analysis import pair
+from cno_analysis.check.pair_section import pair_data
+from cno_analysis.pair.analysis import analyse_pair_uncached
+from cno_analysis.pair.rootfinder import ROOT_ABSTOL, sign_change_bracket
 from cno_analysis.model import numeric as num
 from cno_analysis.model import symbolic as sym
 from cno_analysis.params import PotentialParams
@@ -53,7 +56,7 @@ def reference_rootfinder(potential):
     """The per-call construction: the potential folded into the residual as constants."""
     theta = num.theta(potential)
     r_max = math.sqrt(700.0 * max(potential.l_a, potential.l_r))
-    bracket = pair._bracket(potential, r_max)
+    bracket = sign_change_bracket(potential, r_max)
     if bracket is None:
         return None
     r = ca.SX.sym("r")
@@ -64,7 +67,7 @@ def reference_rootfinder(potential):
     residual = ca.Function("radial_gradient_residual", [s], [g])
     scale = max(potential.c_a / potential.l_a, potential.c_r / potential.l_r)
     solver = ca.rootfinder("pair_spacing", "newton", residual,
-                           {"abstol": pair.ROOT_ABSTOL * scale, "max_iter": 100,
+                           {"abstol": ROOT_ABSTOL * scale, "max_iter": 100,
                             "error_on_fail": False})
     s_star = float(solver(math.log(0.5 * (bracket[0] + bracket[1]))))
     return (math.exp(s_star), bool(solver.stats().get("success", False)),
@@ -101,8 +104,8 @@ def test_repeated_pair_analysis_is_a_copy_of_the_first():
     first = pair.analyse_pair(pot)
     first.hessian_eigenvalues.append(-1.0)      # a caller's edit must not reach the cache
     again = pair.analyse_pair(pot)
-    fresh = pair._analyse_pair(pot)
-    assert again.to_dict() == fresh.to_dict()
+    fresh = analyse_pair_uncached(pot)
+    assert pair_data(again) == pair_data(fresh)
     assert again.hessian_eigenvalues is not first.hessian_eigenvalues
 
 

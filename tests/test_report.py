@@ -182,9 +182,9 @@ def test_committed_report_cheap_sections_reproduce(name):
     committed = json.loads(path.read_text())
     p = params_mod.load(ROOT / regenerate.REPORTS[name])
     assert committed["report"]["parameters"] == json_safe(params_mod.to_dict(p))
-    from cno_analysis import audit, pair
-    fresh = {"audit": audit.check_section(p).data, "pair": pair.check_section(p).data,
-             "theorem1": pair.theorem1_check_section(p).data}
+    from cno_analysis.check import audit_section, pair_section
+    fresh = {"audit": audit_section.section(p).data, "pair": pair_section.pair_section(p).data,
+             "theorem1": pair_section.theorem1_section(p).data}
     for key, data in fresh.items():
         _close(_numbers(json.loads(json.dumps(json_safe(data)))),
                _numbers(committed[key]), 1e-9)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from cno_analysis import params
-from cno_analysis.scenario import run as scenario_check
+from cno_analysis.check import scenario_section
 from cno_analysis.simulate import simulate
 from cno_analysis.status import FAIL, INCONCLUSIVE, PASS
 
@@ -26,7 +26,7 @@ def _colliding_pairs(state, need):
 
 
 def test_fig5_transient_collisions_fail_the_gate_and_match_the_trajectory():
-    sec = scenario_check.check_section(params.DEFAULT)
+    sec = scenario_section.section(params.DEFAULT)
     assert [c.status for c in sec.checks] == [FAIL]
     # every step is recorded at N = 20, so brute force over the frames sees what the
     # simulator's metrics saw
@@ -37,14 +37,14 @@ def test_fig5_transient_collisions_fail_the_gate_and_match_the_trajectory():
 
 
 def test_the_passing_set_runs_without_collisions():
-    sec = scenario_check.check_section(H_STABLE)
+    sec = scenario_section.section(H_STABLE)
     assert [c.status for c in sec.checks] == [PASS]
     assert sec.data["collisions"] == 0 and sec.data["step_stability"]["within_limits"]
 
 
 def test_a_step_beyond_the_rk4_limit_is_not_evidence():
     # dt = 0.02 exceeds the static-reference limit 0.016 of the passing set's formation
-    sec = scenario_check.check_section(H_STABLE.replace(scenario={"dt": 0.02}))
+    sec = scenario_section.section(H_STABLE.replace(scenario={"dt": 0.02}))
     assert sec.data["collisions"] == 0
     assert [c.status for c in sec.checks] == [INCONCLUSIVE]
     assert "exceeds the RK4 stability limit" in sec.checks[0].detail
@@ -56,5 +56,5 @@ def test_a_run_too_large_for_check_is_inconclusive_without_simulating(monkeypatc
     monkeypatch.setattr(sim_pkg, "simulate", lambda *a, **k: (_ for _ in ()).throw(
         AssertionError("must not simulate")))
     p = params.DEFAULT.replace(formation={"n_robots": 2000})
-    sec = scenario_check.check_section(p)
+    sec = scenario_section.section(p)
     assert [c.status for c in sec.checks] == [INCONCLUSIVE] and not sec.data["simulated"]

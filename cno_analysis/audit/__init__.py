@@ -11,23 +11,18 @@ formula is restated here.
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..model import symbolic as sym
-from ..params import Params, PotentialParams, require_params, require_section
-from ..status import FAIL, INCONCLUSIVE, PASS, Check, CheckSection
+from ..params import PotentialParams, require_section
 
-__all__ = ["AuditResult", "audit_equations", "check_section", "MATCH_RTOL"]
+__all__ = ["AuditResult", "audit_equations", "neg_grad", "max_rel_error", "MATCH_RTOL"]
 
-#: Agreement that counts as "the same expression": |a - b| <= MATCH_RTOL times the size of
-#: eq. 7's two terms (:func:`_max_rel_error`), ~4500 ulps of it: each side is a sum of two
-#: terms made of exp and products, so rounding leaves ~10 eps of the terms' size, whatever
-#: their sum cancels to (2.9e-16 on the audit's own sets; tests/test_audit_extreme.py holds it
-#: below 1e-14 over 1e-300..1e300 and near-degenerate sets).
+#: |a - b| within this of eq. 7's term size is "the same expression" (~4500 ulps; docs/pair.md).
 MATCH_RTOL = 1e-12
 
 
@@ -47,7 +42,7 @@ class AuditResult:
         ``"same"`` or ``"opposite"``: eq. 6's repulsive term against eq. 7's.
     eq6_max_rel_error, corrected_max_rel_error : float
         Largest |difference| / (|repulsive term of eq. 7| + |attractive term of eq. 7|) over
-        the samples (see :func:`_max_rel_error`).
+        the samples (see :func:`max_rel_error`).
     n_samples : int
     """
 
@@ -59,32 +54,33 @@ class AuditResult:
     corrected_max_rel_error: float
     n_samples: int
 
-    @property
-    def explanation(self) -> str:
-        if self.eq6_matches_eq7:
-            return "eq. 7 is the negative gradient of eq. 6 as printed"
-        terms = [name for name, s in (("attractive", self.attractive_term_sign),
-                                      ("repulsive", self.repulsive_term_sign)) if s == "opposite"]
-        return (f"-grad(eq. 6 as printed) differs from eq. 7 in the sign of the {' and '.join(terms)} "
-                f"term (max relative error {self.eq6_max_rel_error:.3g}); the potential consistent "
-                f"with eq. 7 is u(r) = c_r exp(-r^2/l_r) - c_a exp(-r^2/l_a)")
-
-    def to_dict(self) -> dict:
-        return {
-            "eq6_matches_eq7": self.eq6_matches_eq7,
-            "corrected_matches_eq7": self.corrected_matches_eq7,
-            "attractive_term_sign": self.attractive_term_sign,
-            "repulsive_term_sign": self.repulsive_term_sign,
-            "eq6_max_rel_error": self.eq6_max_rel_error,
-            "corrected_max_rel_error": self.corrected_max_rel_error,
-            "n_samples": self.n_samples,
-            "potential_used": "u(r) = c_r*exp(-r^2/l_r) - c_a*exp(-r^2/l_a)",
-            "explanation": self.explanation,
-        }
-
 
 @functools.cache
-def _neg_grad(potential_fn: ca.Function) -> ca.Function:
+def neg_grad(potential_fn: ca.Function) -> ca.Function:
+    """The negative gradient of a pair potential, as a CasADi Function (built once per Function).
+
+    Parameters
+    ----------
+    potential_fn : casadi.Function
+        (d, potential) -> u: the energy of a relative position d (2,) under the parameters
+        [c_a, l_a, c_r, l_r] (:mod:`cno_analysis.model.symbolic`).
+
+    Returns
+    -------
+    casadi.Function
+        ``neg_grad_<name>``: (d, potential) -> f = -grad_d u.
+
+    Raises
+    ------
+    RuntimeError
+        ``potential_fn`` does not take (2,) and (4,) inputs (CasADi's error).
+
+    Examples
+    --------
+    >>> from cno_analysis.model import symbolic as sym
+    >>> neg_grad(sym.pair_potential()).name()
+    'neg_grad_pair_potential'
+    """
     d = ca.SX.sym("d", 2)
     theta = ca.SX.sym("potential", 4)
     g = -ca.gradient(potential_fn(d, theta), d)
@@ -98,7 +94,8 @@ def _negated(fn: ca.Function) -> ca.Function:
     return ca.Function(f"minus_{fn.name()}", [d, theta], [-fn(d, theta)], ["d", "potential"], ["f"])
 
 
-def _max_rel_error(a_fn: ca.Function, b_fn: ca.Function, points, thetas) -> float:
+def max_rel_error(a_fn: ca.Function, b_fn: ca.Function, points: ArrayLike,
+                  thetas: ArrayLike) -> float:
     """max over all (point, parameter set) pairs of |a - b| / (|b_rep| + |b_att|).
 
     b_rep and b_att are the reference ``b_fn`` (eq. 7) with c_a = 0 and with c_r = 0: its
@@ -112,6 +109,35 @@ def _max_rel_error(a_fn: ca.Function, b_fn: ca.Function, points, thetas) -> floa
     one. A sample where both terms underflow to 0 is compared against the smallest normal
     number instead (it can only show a difference that is not rounding). Evaluated in mapped
     calls, one per Function and parameter switch.
+
+    Parameters
+    ----------
+    a_fn, b_fn : casadi.Function
+        (d, potential) -> f, compared; ``b_fn`` is the reference (eq. 7).
+    points : array_like, shape (M, 2)
+        Relative positions d.
+    thetas : array_like, shape (K, 4)
+        Parameter sets [c_a, l_a, c_r, l_r].
+
+    Returns
+    -------
+    float
+        The largest relative difference over the M K samples (inf or NaN where it overflows).
+
+    Raises
+    ------
+    ValueError
+        ``points`` or ``thetas`` do not reshape to (M, 2) or (K, 4).
+
+    Examples
+    --------
+    >>> from cno_analysis.model import symbolic as sym
+    >>> eq7 = sym.pair_force_eq7_printed()
+    >>> d, theta = [[0.3, 0.4]], [[1.0, 1.0, 1.0, 0.1]]
+    >>> max_rel_error(neg_grad(sym.pair_potential()), eq7, d, theta) <= MATCH_RTOL
+    True
+    >>> round(max_rel_error(neg_grad(sym.pair_potential_eq6_printed()), eq7, d, theta), 3)
+    1.026
     """
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     thetas = np.asarray(thetas, dtype=float).reshape(-1, 4)
@@ -127,7 +153,7 @@ def _max_rel_error(a_fn: ca.Function, b_fn: ca.Function, points, thetas) -> floa
         terms.append(np.asarray(b_fn.map(m)(D, only)))
     # hypot, not norm: |f|^2 under- or overflows for |f| ~ 1e-297 or 1e301 (the ratio came out
     # 0/0 or inf/inf on sets whose terms are representable)
-    with np.errstate(all="ignore"):   # overflow gives inf/nan, which check_section reports
+    with np.errstate(all="ignore"):   # overflow gives inf/nan, which the gate reports
         scale = np.hypot(*terms[0]) + np.hypot(*terms[1])
         scale = np.maximum(scale, np.finfo(float).tiny)
         return float(np.max(np.hypot(*(a - b)) / scale))
@@ -172,20 +198,20 @@ def audit_equations(potential: PotentialParams | None = None, n_points: int = 24
     thetas = [[1.0, 1.0, 1.0, 0.1], [2.0, 0.5, 3.0, 0.2], [0.5, 3.0, 1.5, 0.7], [1.0, 0.2, 1.0, 1.0]]
     if potential is not None:
         thetas.append(sym.potential_vector(potential))
-    eq6 = _neg_grad(sym.pair_potential_eq6_printed())
+    eq6 = neg_grad(sym.pair_potential_eq6_printed())
     eq7 = sym.pair_force_eq7_printed()
-    corrected = _neg_grad(sym.pair_potential())
+    corrected = neg_grad(sym.pair_potential())
 
-    eq6_err = _max_rel_error(eq6, eq7, points, thetas)
-    corr_err = _max_rel_error(corrected, eq7, points, thetas)
+    eq6_err = max_rel_error(eq6, eq7, points, thetas)
+    corr_err = max_rel_error(corrected, eq7, points, thetas)
 
     def term_sign(switch_off: int) -> str:
         # Zero one strength (c_a is index 0, c_r index 2) to isolate the other term.
         only = [list(t) for t in thetas]
         for t in only:
             t[switch_off] = 0.0
-        same = _max_rel_error(eq6, eq7, points, only)
-        flipped = _max_rel_error(_negated(eq6), eq7, points, only)
+        same = max_rel_error(eq6, eq7, points, only)
+        flipped = max_rel_error(_negated(eq6), eq7, points, only)
         if same <= MATCH_RTOL:
             return "same"
         if flipped <= MATCH_RTOL:
@@ -201,48 +227,3 @@ def audit_equations(potential: PotentialParams | None = None, n_points: int = 24
         corrected_max_rel_error=corr_err,
         n_samples=len(points) * len(thetas),
     )
-
-
-def check_section(params: Params) -> CheckSection:
-    """The ``audit`` section of ``check`` (docs/interface.md s. 2): :func:`audit_equations`.
-
-    Parameters
-    ----------
-    params : Params
-        A whole parameter set; the audit samples ``params.potential`` among its sets.
-
-    Returns
-    -------
-    CheckSection
-        Key ``"audit"``; its one check ``audit.eq6_vs_eq7`` passes when the corrected potential
-        reproduces eq. 7 (inconclusive when the comparison overflows).
-
-    Raises
-    ------
-    ParameterError
-        ``params`` is not a whole :class:`~cno_analysis.params.Params`.
-
-    Examples
-    --------
-    >>> from cno_analysis.params import DEFAULT
-    >>> [(c.name, c.status) for c in check_section(DEFAULT).checks]
-    [('audit.eq6_vs_eq7', 'pass')]
-    """
-    params = require_params(params)
-    result = audit_equations(params.potential)
-    ok = result.corrected_matches_eq7
-    if not (math.isfinite(result.eq6_max_rel_error)
-            and math.isfinite(result.corrected_max_rel_error)):
-        # e.g. c_a = c_r = 1e300: the comparison itself overflows, which proves nothing
-        check = Check("audit.eq6_vs_eq7", INCONCLUSIVE,
-                      "the comparison of eq. 6 and eq. 7 is not finite for this parameter set "
-                      f"(max relative errors {result.eq6_max_rel_error}, "
-                      f"{result.corrected_max_rel_error})")
-        return CheckSection("audit", result.to_dict(), [check])
-    check = Check(
-        "audit.eq6_vs_eq7",
-        PASS if ok else FAIL,
-        result.explanation + ("; the toolkit uses that potential" if ok else
-                              "; the corrected potential does NOT reproduce eq. 7"),
-    )
-    return CheckSection("audit", result.to_dict(), [check])

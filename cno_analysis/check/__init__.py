@@ -1,9 +1,9 @@
 """``cno-analysis check``: run every analysis that applies and combine them into one verdict.
 
-Each analysis module contributes a :class:`~cno_analysis.status.CheckSection` through a
-``check_section(params)`` function listed in :data:`PROVIDERS`. A provider that raises is
-recorded as an ``inconclusive`` check: the gate never says ``pass`` on an analysis that did not
-finish (docs/interface.md s. 2).
+Each analysis contributes a :class:`~cno_analysis.status.CheckSection` through a section
+function listed in :data:`PROVIDERS`; the section modules beside this one turn an analysis's
+result into JSON data and verdicts. A provider that raises is recorded as an ``inconclusive``
+check: the gate never says ``pass`` on an analysis that did not finish (docs/interface.md s. 2).
 """
 
 from __future__ import annotations
@@ -13,17 +13,17 @@ from dataclasses import dataclass, field
 from collections.abc import Sequence
 from typing import Any, Callable
 
-from .. import audit, pair
 from .. import closed_loop, tracking
-from ..scenario import run as scenario_run
 from ..formation.checks import scalability_section
+from . import audit_section, pair_section, scenario_section
 from ..interrupt import reraise_if_interrupted
 from ..jsonio import json_safe
 from ..params import Params, require_params
 from ..progress import Progress, checked
 from ..status import INCONCLUSIVE, Check, CheckSection, combine
 
-__all__ = ["SCHEMA", "PROVIDERS", "CONTRACT_KEYS", "CheckResult", "run_check"]
+__all__ = ["SCHEMA", "PROVIDERS", "CONTRACT_KEYS", "CheckResult", "run_check",
+           "unfinished_section"]
 
 SCHEMA = "cno-analysis/check/1"
 
@@ -31,13 +31,13 @@ SCHEMA = "cno-analysis/check/1"
 #: the section keys it produces). Providers are independent, so one that raises cannot keep
 #: another's checks (say the N-independent scalability verdict) out of the gate.
 PROVIDERS: list[tuple[str, Callable[[Params], Any], tuple[str, ...]]] = [
-    ("audit", audit.check_section, ("audit",)),
-    ("pair", pair.check_section, ("pair",)),
-    ("theorem1", pair.theorem1_check_section, ("theorem1",)),
+    ("audit", audit_section.section, ("audit",)),
+    ("pair", pair_section.pair_section, ("pair",)),
+    ("theorem1", pair_section.theorem1_section, ("theorem1",)),
     ("tracking", tracking.check_section, ("tracking",)),
     ("formation", closed_loop.check_section, ("formation",)),  # + formation.closed_loop
     ("scalability", scalability_section, ("scalability",)),
-    ("scenario", scenario_run.check_section, ("scenario",)),   # the file's own run
+    ("scenario", scenario_section.section, ("scenario",)),   # the file's own run
 ]
 
 #: The keys docs/interface.md s. 2 gives each section; a section whose analysis did not finish still
@@ -129,7 +129,7 @@ def run_check(params: Params, providers: Sequence[tuple] | None = None,
                    f"({last.filename.rsplit('/', 1)[-1]}:{last.lineno})")
             checks.append(Check(name, INCONCLUSIVE, why))
             for key in keys:
-                sections[key] = _unfinished_section(key, params, why)
+                sections[key] = unfinished_section(key, params, why)
             continue
         # an analysis may have swallowed Ctrl-C inside a fallback (except Exception): honour it
         reraise_if_interrupted()
@@ -141,8 +141,35 @@ def run_check(params: Params, providers: Sequence[tuple] | None = None,
                        sections=sections)
 
 
-def _unfinished_section(key: str, params: Params, why: str) -> dict:
-    """The contract keys of ``key`` as null (``formation.n_robots`` is known) and the error."""
+def unfinished_section(key: str, params: Params, why: str) -> dict:
+    """The data of section ``key`` whose analysis did not finish (docs/interface.md s. 2).
+
+    Parameters
+    ----------
+    key : str
+        The section's key (``"pair"``, ``"formation"``, ...).
+    params : Params
+        The parameter set the analysis ran on.
+    why : str
+        The error, stored as ``error``.
+
+    Returns
+    -------
+    dict
+        The contract keys of :data:`CONTRACT_KEYS` as null (``formation.n_robots`` is known)
+        and ``error``.
+
+    Raises
+    ------
+    AttributeError
+        ``key`` is ``"formation"`` and ``params`` has no ``formation`` section.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> unfinished_section("theorem1", DEFAULT, "timed out")
+    {'printed': None, 'derived': None, 'error': 'timed out'}
+    """
     data: dict[str, Any] = {k: None for k in CONTRACT_KEYS.get(key, ())}
     if key == "formation":
         data["n_robots"] = params.formation.n_robots

@@ -288,7 +288,7 @@ def _evaluate(items, analyses, timeout: float) -> list[dict]:
 
 def _fill(row, params, providers, results, i, stuck, timeout, parse_s) -> None:
     """Complete ``row`` from the analyses of point ``i``: as run_check combines them."""
-    from ..check import _unfinished_section
+    from ..check import unfinished_section
     from ..status import Check, combine
 
     checks, sections, timed_out = [], {}, []
@@ -316,7 +316,7 @@ def _fill(row, params, providers, results, i, stuck, timeout, parse_s) -> None:
             timed_out.append(name)
             checks.append(Check(name, INCONCLUSIVE, why))
             for key in (provider[2] if len(provider) > 2 else ()):
-                sections[key] = _unfinished_section(key, params, why)
+                sections[key] = unfinished_section(key, params, why)
             seconds += timeout if secs is None else secs
             row[f"seconds.{name}"] = timeout if secs is None else secs
             continue

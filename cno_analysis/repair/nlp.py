@@ -6,13 +6,13 @@ sum_f w_f (z_f - z0_f)^2. Constraints, each from an analysis of the toolkit (nam
 :data:`GROUPS`, margins in :class:`Margins`):
 
 - ``order``: l_a > l_r. The pair equilibrium is a stable minimum iff l_a > l_r and
-  c_r l_a > c_a l_r (Theorem 1 as derived in ``proofs/theorem1.md``, cno_analysis/pair.py);
+  c_r l_a > c_a l_r (Theorem 1 as derived in ``proofs/theorem1.md``, cno_analysis/pair/);
   with l_r > l_a no stable pair spacing exists, so ``check`` fails whatever the rest.
 - ``h_stability``: c_r l_r >= c_a l_a, the H-stability rule for l_r < l_a
   (cno_analysis/formation/scalability.py, ``proofs/scalability.md``); it implies
   c_r l_a > c_a l_r, so with ``order`` the pair equilibrium exists and is stable.
 - ``pair``: u'(r) = 0 at r > 0 (the radial gradient of the CasADi pair energy, rescaled by
-  e^{r^2/l_a} as in cno_analysis/pair.py) and r (1 + m) <= s_d: the pair spacing is sensed.
+  e^{r^2/l_a} as in cno_analysis/pair/) and r (1 + m) <= s_d: the pair spacing is sensed.
 - ``equilibrium``: P_i = P_d,i of (eq. 10) with a fixed reference point (s_oi = 0), P_d from the
   CasADi Functions ``n_robot_force`` and ``desired_point``: the rest points of the formation.
   The formation may rotate about P_r, so the robot farthest from P_r is pinned to the ray
@@ -20,14 +20,14 @@ sum_f w_f (z_f - z0_f)^2. Constraints, each from an analysis of the toolkit (nam
   = 0 of central pair forces makes it redundant).
 - ``spacing``: |P_i - P_j| >= 2 robot_radius (1 + m) for every pair (``formation.safe_separation``).
 - ``cutoff``: no pair within the band of s_d where the force jumps (the coupled-loop
-  certificate of cno_analysis/closed_loop.py needs none within 5 %):
+  certificate of cno_analysis/closed_loop/ needs none within 5 %):
   (|d|^2 - a^2)(|d|^2 - b^2) >= 0, a = (0.95 - m) s_d, b = (1.05 + m) s_d.
 - ``tracking`` (with ``max_d``): d = W d_unit(k, gamma) <= max_d (1 - m), where the certified
   bound scales as d = (W / gamma) g(k / gamma) (time scaling of the error dynamics,
   ``proofs/tracking.md``): with k / gamma held at the starting ratio, g is the certified value
   there, so the constraint is exact in gamma.
 - ``heading_step``: k dt <= 2.785 (1 - m), RK4's stability interval on the heading mode
-  dphi' = -k dphi (cno_analysis/simulate/step_stability.py).
+  dphi' = -k dphi (cno_analysis/scenario/step_stability.py).
 - ``formation_step`` (added when a verification reports a step beyond its limit):
   gamma dt lambda_max(alpha1 H) <= 2.785 (1 - m), H the Hessian of Phi, alpha1 H the Jacobian
   of the equilibrium residual, bounded above by Gershgorin's circles (a sufficient condition).

@@ -85,7 +85,7 @@ def from_params(reference) -> Reference:
         return chirp()
     if kind == "waypoints":
         return waypoints(reference.points, reference.speed)
-    raise InputError(f"reference.type: unknown reference {kind!r}")  # params.py validates first
+    raise InputError(f"reference.type: unknown reference {kind!r}")  # the params package validates first
 
 
 def checked(reference: Reference) -> Reference:

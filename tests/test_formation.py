@@ -387,3 +387,23 @@ def test_blas_thread_limit_is_restored():
     with _blas.limited(1):
         assert all(get() == 1 for get, _ in controls)
     assert [get() for get, _ in controls] == before
+
+
+def test_a_solve_validates_its_potential_at_the_entries_only(monkeypatch):
+    """The inner loops evaluate Phi unchecked (evaluate_phi); the potential is checked at the
+    public entries (solve_equilibrium, minimize_phi per start, the spectrum), not per evaluation."""
+    from cno_analysis.formation import phi as phm
+
+    calls = []
+    real = phm.require_section
+    monkeypatch.setattr(phm, "require_section", lambda v, s: calls.append(s) or real(v, s))
+    E.solve_equilibrium(DEFAULT.potential, 6, 0.5, (0.0, 0.0))
+    assert len(calls) <= 4, len(calls)        # was one per evaluation of Phi (510 here)
+
+
+def test_phi_terms_still_refuses_a_whole_parameter_set():
+    from cno_analysis.errors import ParameterError
+    from cno_analysis.formation.phi import phi_terms
+
+    with pytest.raises(ParameterError):
+        phi_terms([[0.0, 0.0], [0.5, 0.0]], DEFAULT)

@@ -272,7 +272,7 @@ def reduced_spectrum(P, potential, alpha1, reference, sensed, contacts, nu, *,
     P = np.asarray(P, dtype=float)
     n = P.shape[0]
     si, sj = pair_arrays(sensed)
-    t = phm.phi_terms(P, potential, alpha1, reference, pairs=(si, sj), sparse=False,
+    t = phm.evaluate_phi(P, potential, alpha1, reference, pairs=(si, sj), sparse=False,
                       backend=backend)
     H = np.asarray(t.hessian.toarray() if hasattr(t.hessian, "toarray") else t.hessian)
     r, Jh, e, ci, cj = _constraints(P, contacts)
@@ -341,7 +341,7 @@ def kkt_newton(x, n, potential, alpha1, reference, sensed, contacts, rtol, budge
 
     def residual(z, nu):
         P = z.reshape(n, 2)
-        t = phm.phi_terms(P, potential, alpha1, reference, pairs=(si, sj), sparse=False,
+        t = phm.evaluate_phi(P, potential, alpha1, reference, pairs=(si, sj), sparse=False,
                           backend=backend)
         r, Jh, e, ci, cj = _constraints(P, contacts)
         R1 = t.gradient - Jh.T @ nu
@@ -412,11 +412,11 @@ def _contact_nlp(x0, n, potential, alpha1, reference, sensed, contacts, budget, 
 
     si, sj = pair_arrays(sensed)
     s_d = potential.sensing_distance
-    scale = max(phm.phi_terms(x0.reshape(n, 2), potential, alpha1, reference, pairs=(si, sj),
+    scale = max(phm.evaluate_phi(x0.reshape(n, 2), potential, alpha1, reference, pairs=(si, sj),
                               hessian=False, backend=backend).force_scale, 1e-300) * s_d
 
     def fun(z):
-        t = phm.phi_terms(z.reshape(n, 2), potential, alpha1, reference, pairs=(si, sj),
+        t = phm.evaluate_phi(z.reshape(n, 2), potential, alpha1, reference, pairs=(si, sj),
                           hessian=False, backend=backend)
         return t.continuous_value / scale, t.gradient / scale
 
@@ -447,6 +447,7 @@ def solve_on_cutoff(P0, potential, alpha1=math.inf, reference=(0.0, 0.0), *, con
     The returned :class:`CutoffSolution` may end with no contact at all (a smooth rest point
     reached from a start near the cut-off); its ``stability()`` classifies the result.
     """
+    require_section(potential, "potential")
     P0 = np.asarray(P0, dtype=float)
     n = P0.shape[0]
     s_d = potential.sensing_distance
@@ -530,7 +531,7 @@ def _contact_multipliers(P, potential, alpha1, reference, sensed, contacts, lo, 
     """The multipliers nu_k of the cut-off pairs and their margin in [lo, hi] (see
     :func:`_multipliers`), from grad Phi_S at ``P``."""
     r, Jh, e, ci, cj = _constraints(P, contacts)
-    t = phm.phi_terms(P, potential, alpha1, reference, pairs=pair_arrays(sensed),
+    t = phm.evaluate_phi(P, potential, alpha1, reference, pairs=pair_arrays(sensed),
                       hessian=False, backend=backend)
     return _multipliers(Jh, t.gradient, lo, hi, t.tolerance(rtol))
 

@@ -16,7 +16,7 @@ import scipy.linalg as sla
 import scipy.optimize as so
 import scipy.sparse as sp
 
-from .phi import PhiTerms, candidate_pairs, phi_terms, within_tolerance
+from .phi import PhiTerms, candidate_pairs, evaluate_phi, within_tolerance
 from .spectrum import DENSE_SPECTRUM_MAX, cholesky_solver
 
 __all__ = ["NeighbourList", "round_kinks", "descend", "newton", "newton_polish"]
@@ -263,7 +263,7 @@ def newton_polish(x, n, potential, alpha1, reference, tol, max_iter: int = 30, p
     """
     import scipy.sparse.linalg as spla
 
-    t = phi_terms(x.reshape(n, 2), potential, alpha1, reference, pairs=pairs, backend=backend)
+    t = evaluate_phi(x.reshape(n, 2), potential, alpha1, reference, pairs=pairs, backend=backend)
     g = t.gradient
     r2 = float(g @ g)
     mu = None
@@ -287,7 +287,7 @@ def newton_polish(x, n, potential, alpha1, reference, tol, max_iter: int = 30, p
         else:
             step = -V @ ((lam / (lam ** 2 + mu)) * (V.T @ g))
         xn = x + step
-        tn = phi_terms(xn.reshape(n, 2), potential, alpha1, reference, pairs=pairs,
+        tn = evaluate_phi(xn.reshape(n, 2), potential, alpha1, reference, pairs=pairs,
                        backend=backend)
         gn = tn.gradient
         rn2 = float(gn @ gn)

@@ -25,7 +25,7 @@ import scipy.sparse as sp
 
 from ..params import PotentialParams, require_section
 from .. import _blas
-from .phi import (CONVERGED, GRAD_RTOL, NOT_CONVERGED, candidate_pairs, phi_terms,
+from .phi import (CONVERGED, GRAD_RTOL, NOT_CONVERGED, candidate_pairs, evaluate_phi,
                   resolve_backend, sensed_pairs, within_tolerance)
 from . import cutoff as cfm
 from .budget import Budget
@@ -166,7 +166,7 @@ def minimize_phi(P0: ArrayLike, potential: PotentialParams, alpha1: float = math
     backend = resolve_backend(backend)
     n = P0.shape[0]
     if n < 2 and math.isinf(alpha1):
-        t = phi_terms(P0, potential, alpha1, reference, hessian=False, backend=backend)
+        t = evaluate_phi(P0, potential, alpha1, reference, hessian=False, backend=backend)
         return LocalMinimum(CONVERGED, "a single robot without pull is at rest anywhere",
                             P0.copy(), t.value, float(np.max(np.abs(t.gradient), initial=0.0)),
                             0, 1, "none", time.perf_counter() - t0, t.tolerance(rtol))
@@ -235,14 +235,14 @@ class _Solve:
 
     def terms(self, x, pairs=None):
         """Phi and its gradient at ``x`` (uncounted: the judgement of a stage's end point)."""
-        return phi_terms(x.reshape(self.n, 2), self.potential, self.alpha1, self.reference,
-                         hessian=False, pairs=pairs, backend=self.backend)
+        return evaluate_phi(x.reshape(self.n, 2), self.potential, self.alpha1, self.reference,
+                            hessian=False, pairs=pairs, backend=self.backend)
 
     def count_eval(self, z, nl):
         self.count += 1
         P = z.reshape(self.n, 2)
-        return phi_terms(P, self.potential, self.alpha1, self.reference, hessian=False,
-                         backend=self.backend, candidates=nl(P) if nl is not None else None)
+        return evaluate_phi(P, self.potential, self.alpha1, self.reference, hessian=False,
+                            backend=self.backend, candidates=nl(P) if nl is not None else None)
 
     def smoothed_eval(self, z, nl, delta):
         """Phi_c with each pair's kink at s_d rounded off over |r - s_d| < delta (a warm start
@@ -254,8 +254,8 @@ class _Solve:
 
     def evaluate(self, z, pairs, hessian=True):
         self.count += 1
-        return phi_terms(z.reshape(self.n, 2), self.potential, self.alpha1, self.reference,
-                         hessian=hessian, pairs=pairs, backend=self.backend, sparse=self.fmt)
+        return evaluate_phi(z.reshape(self.n, 2), self.potential, self.alpha1, self.reference,
+                            hessian=hessian, pairs=pairs, backend=self.backend, sparse=self.fmt)
 
     def stop_at_cutoff(self, z):
         """A cut-off pair or the budget ends L-BFGS restarts: they do not help at a kink."""
@@ -271,8 +271,8 @@ class _Solve:
             if cache.get("key") != key:
                 self.count += 1
                 cache["key"] = key
-                cache["t"] = phi_terms(z.reshape(self.n, 2), self.potential, self.alpha1,
-                                       self.reference, pairs=pairs, backend=self.backend)
+                cache["t"] = evaluate_phi(z.reshape(self.n, 2), self.potential, self.alpha1,
+                                          self.reference, pairs=pairs, backend=self.backend)
             return cache["t"]
 
         def dense_hessian(z):
@@ -303,8 +303,8 @@ class _Solve:
             self.cut_why.append(f"the cut-off rest point found is a {sol.stability()[0]}")
             return None
         # a pair at |d| = s_d is not sensed (strict <), whichever side rounding left it on
-        fin = phi_terms(sol.positions, self.potential, self.alpha1, self.reference,
-                        hessian=False, pairs=cfm.pair_arrays(sol.sensed), backend=self.backend)
+        fin = evaluate_phi(sol.positions, self.potential, self.alpha1, self.reference,
+                           hessian=False, pairs=cfm.pair_arrays(sol.sensed), backend=self.backend)
         kind = "on-cutoff" if sol.contacts else "interior"
         msg = f"{sol.message} (after {self.iterations} descent iterations)"
         return LocalMinimum(CONVERGED, msg, sol.positions, fin.value, sol.residual,

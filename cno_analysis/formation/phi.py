@@ -39,7 +39,7 @@ from .budget import add_work
 
 __all__ = ["GRAD_RTOL", "GRAD_ATOL", "CONVERGED", "NOT_CONVERGED", "BACKENDS", "pair_terms",
            "resolve_backend", "eval_pairs", "candidate_pairs", "sensed_pairs", "cutoff_shift",
-           "PhiTerms", "phi_terms", "within_tolerance"]
+           "PhiTerms", "phi_terms", "evaluate_phi", "within_tolerance"]
 
 #: Converged when ||grad Phi||_inf <= GRAD_RTOL * force_scale: relative, as rounding grows with it.
 GRAD_RTOL = 1e-8
@@ -332,7 +332,29 @@ def phi_terms(P: ArrayLike, potential: PotentialParams, alpha1: float = math.inf
     -0.696716
     """
     require_section(potential, "potential")
-    P = _as_positions(P)
+    return evaluate_phi(_as_positions(P), potential, alpha1, reference, hessian=hessian,
+                        sparse=sparse, pairs=pairs, backend=backend, candidates=candidates)
+
+
+def evaluate_phi(P: np.ndarray, potential: PotentialParams, alpha1: float = math.inf,
+                 reference: ArrayLike = (0.0, 0.0), *, hessian: bool = True,
+                 sparse: bool | None = None,
+                 pairs: tuple[np.ndarray, np.ndarray] | None = None,
+                 backend: str | None = None,
+                 candidates: tuple[np.ndarray, np.ndarray] | None = None) -> PhiTerms:
+    """:func:`phi_terms` without its input checks, for the solver's inner loops.
+
+    ``P`` must be a float array of shape (N, 2) and ``potential`` a
+    :class:`~cno_analysis.params.PotentialParams`: the public entry (:func:`phi_terms`,
+    :func:`~.local.minimize_phi`, :func:`~.equilibrium.solve_equilibrium`) has checked them once.
+
+    Examples
+    --------
+    >>> from cno_analysis.params import DEFAULT
+    >>> t = evaluate_phi(np.array([[0.0, 0.0], [0.5, 0.0]]), DEFAULT.potential)
+    >>> round(t.value, 6)
+    -0.696716
+    """
     n = P.shape[0]
     theta = num.theta(potential)
     pull = 0.0 if math.isinf(alpha1) else 1.0 / alpha1

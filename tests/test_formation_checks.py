@@ -275,3 +275,28 @@ def test_one_robot_has_no_separation_to_report():
     s = formation_section(Params().replace(formation={"n_robots": 1}))
     assert s.data["safe_separation"] is None and s.data["min_spacing"] is None
     assert "formation.safe_separation" not in [c.name for c in s.checks]
+
+
+def test_a_search_cut_short_by_its_budget_never_passes_safe_separation(monkeypatch):
+    """Issue 25: a pass rested on 9 starts of a search stopped by its work cap, and a tighter
+    stable formation existed. A truncated search may fail (a violation found is real) but
+    never pass."""
+    from cno_analysis.check.formation_section import formation_section
+    from cno_analysis.formation import search
+
+    p = params.DEFAULT.replace(formation={"n_robots": 6})
+    full = formation_section(p)
+    assert not full.data["search_truncated"]
+    assert {c.name: c.status for c in full.checks}["formation.safe_separation"] == "pass"
+    monkeypatch.setattr(search, "search_work", lambda n: 100.0)   # a few starts, then the cap
+    cut = formation_section(p)
+    assert cut.data["search_truncated"] and cut.data["safe_separation"] is True
+    chk = {c.name: c for c in cut.checks}["formation.safe_separation"]
+    assert chk.status == INCONCLUSIVE and "stopped on its budget" in chk.detail
+
+
+def test_the_work_cap_grows_with_the_pairs():
+    from cno_analysis.formation import search
+
+    assert search.search_work(2) == search.search_work(search.SEARCH_WORK_N) == search.SEARCH_WORK
+    assert search.search_work(4 * search.SEARCH_WORK_N) == pytest.approx(16 * search.SEARCH_WORK)

@@ -117,6 +117,7 @@ def _formation_data(params: Params, r: RestingFormation, kind: str, kind_why: st
         "lowest_minimum": r.lowest,
         "smallest_spacing_minimum": r.tightest,
         "search_stopped": eq.search_stopped,
+        "search_truncated": eq.search_truncated,
         "wall_time_s": eq.wall_time_s,
     }
 
@@ -145,14 +146,22 @@ def _separation_check(params: Params, r: RestingFormation, safe: bool | None) ->
     eq, n, need = r.eq, params.formation.n_robots, r.required_spacing
     stats = eq.spacing
     worst = min(stats.min_spacing, r.worst_found)
+    status = PASS if safe else FAIL
+    cut_short = ""
+    if safe and eq.search_truncated:
+        # a search that ran out of work or time before its stop rule is no evidence that no
+        # tighter rest formation exists (issue 25: a pass on 9 starts missed a 0.086 minimum)
+        status = INCONCLUSIVE
+        cut_short = ("; the search stopped on its budget before its stop rule (patience or "
+                     "max starts), so a tighter rest formation may exist: not passed")
     return Check(
-        "formation.safe_separation", PASS if safe else FAIL,
+        "formation.safe_separation", status,
         f"smallest spacing over the resting formations found, {worst:.4g}, "
         f"{'>=' if safe else '<'} 2 robot_radius = {need:.4g} at N = {n} (lowest-Phi "
         f"equilibrium {stats.min_spacing:.4g}, mean nearest-neighbour spacing "
         f"{stats.mean_nearest_spacing:.4g}; {len(r.found)} of {len(eq.starts)} starts "
         f"converged to resting formations, {len(r.resting)} distinct; search stopped: "
-        f"{eq.search_stopped}; other local minima may exist)")
+        f"{eq.search_stopped}; other local minima may exist){cut_short}")
 
 
 def formation_section(params: Params, eq: Equilibrium | None = None) -> CheckSection:

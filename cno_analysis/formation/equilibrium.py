@@ -112,6 +112,7 @@ class Equilibrium:
     minima: list = field(default_factory=list)
     phi_continuous: float = math.nan
     search_stopped: str = ""
+    search_truncated: bool = False
     contact_jump: float = math.nan
 
     @property
@@ -131,6 +132,7 @@ class Equilibrium:
             "max_cutoff_force_jump": max((c.force_jump for c in self.cutoff), default=0.0),
             "starts": self.starts, "distinct_minima": self.distinct_minima,
             "minima": self.minima, "search_stopped": self.search_stopped,
+            "search_truncated": self.search_truncated,
             "wall_time_s": self.wall_time_s,
         }
 
@@ -278,6 +280,7 @@ def _equilibrium(found, best_m, spectrum, potential, n_robots, alpha1, backend, 
         distinct_minima=n_rest, wall_time_s=time.perf_counter() - t0, kind=best.kind,
         contacts=contacts, stability=stab, stability_evidence=why, minima=minima,
         phi_continuous=best.phi_continuous, search_stopped=found.stopped,
+        search_truncated=found.truncated,
         contact_jump=contact_jump(potential))
 
 

@@ -39,7 +39,7 @@ from .closed_forms import ring_spacing
 from .local import LocalMinimum, minimize_phi, reference_spacing
 from .stats import spacing_stats
 
-__all__ = ["SMALL_N", "SMALL_N_STARTS", "collapse_curvature", "length_scales", "diverse_starts",
+__all__ = ["SMALL_N", "SMALL_N_STARTS", "SEARCH_WORK", "search_work", "collapse_curvature", "length_scales", "diverse_starts",
            "initial_configurations", "compact_starts",
            "Minimum", "SearchResult", "search_minima", "search_limits"]
 
@@ -56,7 +56,15 @@ START_SHARE = 0.5
 START_CLOCK_SHARE = 0.5
 #: Work after which a budgeted search begins no new start (calibration: docs/formation_search.md).
 SEARCH_WORK = 3200.0
+#: Swarm size up to which SEARCH_WORK suffices for the stop rule (calibration: same doc).
+SEARCH_WORK_N = 12
 SPACING_RTOL = 1e-4
+
+
+def search_work(n: int) -> float:
+    """The work cap of a budgeted search of N robots: :data:`SEARCH_WORK` up to
+    :data:`SEARCH_WORK_N` robots, growing as N^2 above (a start's work grows with its pairs)."""
+    return SEARCH_WORK * max(1.0, (n / SEARCH_WORK_N) ** 2)
 
 
 def search_limits(n: int) -> tuple[int, int, int]:
@@ -245,6 +253,9 @@ class SearchResult:
     #: for each record, the Minimum its solve reached (None when it did not converge)
     owners: list = field(default_factory=list)
     stopped: str = ""
+    #: the work cap or the clock stopped the search before its own stop rule (patience or
+    #: max starts): the minima found are not evidence that no other one exists
+    truncated: bool = False
     #: work done by the search (:func:`~.budget.work_done`), as of its last stop test
     work: float = 0.0
 
@@ -298,7 +309,7 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
                                                    n_starts, starts, hops)
     fixed = starts is not None or n_starts is not None
     if max_work is None and budget is not None and math.isfinite(budget.seconds):
-        max_work = SEARCH_WORK
+        max_work = search_work(n)
     work_cap = math.inf if fixed or max_work is None else max_work
     work0 = work_ticks()
 
@@ -408,9 +419,11 @@ def _stop_reason(k, lo, hi, patience, quiet, used, work_cap, max_work, budget, f
     if k >= lo and quiet >= patience:
         return f"{patience} starts in a row found no lower Phi_c and no smaller spacing"
     if k >= 1 and used() >= work_cap:
+        out.truncated = True
         return (f"{out.work:.0f} units of work done (cap {max_work:g}; a unit is about "
                 "one evaluation of Phi)")
     if budget is not None and k >= 1 and not fixed and budget.fraction_left() < 0.5:
+        out.truncated = True
         return f"half of {budget.reason().split('budget of ')[-1].split(' ran')[0]} spent"
     return ""
 

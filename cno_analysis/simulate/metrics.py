@@ -23,7 +23,8 @@ from .neighbours import pairs_within
 __all__ = ["Metrics", "SUMMARY_KEYS", "SCHEMA"]
 
 SCHEMA = "cno-analysis/simulate/1"
-SUMMARY_KEYS = ("schema", "n_robots", "duration", "steps", "min_distance", "final_min_spacing",
+SUMMARY_KEYS = ("schema", "n_robots", "duration", "steps", "min_distance", "min_distance_time",
+                "min_distance_pair", "final_min_spacing",
                 "final_mean_nearest_spacing", "max_tracking_error_final", "collisions",
                 "obstacle_intrusions", "wall_time_s", "step_stability", "setup_time_s",
                 "stepping_time_s", "output_time_s")
@@ -69,6 +70,17 @@ def unique_sorted(keys: np.ndarray) -> np.ndarray:
     return out[new]
 
 
+def _closest_pair(q: np.ndarray, near2: np.ndarray, radius2: float) -> tuple[int, int]:
+    """The pair (i < j) at the sample's smallest distance: i from the nearest-neighbour
+    distances (exact within the cell radius), j by one O(N) scan from robot i."""
+    i = int(np.argmin(near2)) if float(np.min(near2)) < radius2 else int(
+        np.argmin(exact_nearest(q)))
+    d2 = ((q[:, :2] - q[i, :2]) ** 2).sum(axis=1)
+    d2[i] = math.inf
+    j = int(np.argmin(d2))
+    return (i, j) if i < j else (j, i)
+
+
 class Metrics:
     """Accumulates min distance, collisions, intrusions and the final-window tracking error."""
 
@@ -80,6 +92,8 @@ class Metrics:
         self.radius2 = radius * radius
         self.obstacles = tuple(obstacles)
         self.min_r2 = math.inf
+        self.min_time = None          # the sample time and the pair (i < j) of min_r2
+        self.min_pair = None
         # colliding pairs as keys i n + j (i < j): arrays per sample, merged now and then
         self._pairs = np.zeros(0, dtype=np.int64)
         self._pending: list[np.ndarray] = []
@@ -102,7 +116,10 @@ class Metrics:
             if not smallest2 < self.radius2:
                 smallest2 = float(np.min(exact_nearest(q))) ** 2
             smallest = math.sqrt(smallest2)
-            self.min_r2 = min(self.min_r2, smallest2)
+            if smallest2 < self.min_r2:
+                self.min_r2 = smallest2
+                self.min_time = float(t)
+                self.min_pair = _closest_pair(q, near2, self.radius2)
             if colliding is not None:
                 if colliding.size:
                     self._pending.append(colliding)
@@ -158,6 +175,8 @@ class Metrics:
             "duration": float(duration),
             "steps": int(steps),
             "min_distance": math.sqrt(self.min_r2) if math.isfinite(self.min_r2) else None,
+            "min_distance_time": self.min_time,
+            "min_distance_pair": list(self.min_pair) if self.min_pair is not None else None,
             "final_min_spacing": float(np.min(finite)) if finite.size else None,
             "final_mean_nearest_spacing": float(np.mean(finite)) if finite.size else None,
             "max_tracking_error_final": self._max_rho_final(duration),

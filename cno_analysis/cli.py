@@ -70,6 +70,9 @@ def _add_check_parser(sub) -> None:
                          help="parameter file (TOML); default: the paper's Fig. 5 set")
     p_check.add_argument("--json", action="store_true",
                          help="print exactly one JSON object (schema cno-analysis/check/1)")
+    p_check.add_argument("--workers", type=_positive_int, metavar="N", default=None,
+                         help="processes for the scenario's seeded runs (default: the "
+                              "machine's cores); no number of the output depends on it")
     _add_quiet(p_check)
 
 
@@ -216,7 +219,8 @@ def _cmd_check(args) -> int:
     from .check import run_check
     from .status import PASS
 
-    result = run_check(params, progress=_progress_printer(args))
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    result = run_check(params, progress=_progress_printer(args), workers=workers)
     if args.json:
         print(jsonio.dumps(result.to_dict()))
     else:

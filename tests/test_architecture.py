@@ -23,6 +23,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("formation", "tracking"),
     ("closed_loop",),
     ("scenario",),
+    ("safety",),
     ("check",),
     ("sweep", "repair", "prove", "testing"),
     ("report",),

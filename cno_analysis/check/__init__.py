@@ -39,6 +39,9 @@ PROVIDERS: list[tuple[str, Callable[[Params], Any], tuple[str, ...]]] = [
     ("scenario", scenario_section.section, ("scenario",)),   # the file's own run
 ]
 
+#: Providers that take ``workers`` (their runs are independent and seeded).
+PARALLEL_PROVIDERS = frozenset({"scenario"})
+
 #: The keys docs/interface.md s. 2 gives each section; a section whose analysis did not finish still
 #: carries them (null) plus ``error``, so a consumer never meets a missing contract key.
 CONTRACT_KEYS: dict[str, tuple[str, ...]] = {
@@ -68,7 +71,7 @@ class CheckResult:
 
 
 def run_check(params: Params, providers: Sequence[tuple] | None = None,
-              progress: Progress | None = None) -> CheckResult:
+              progress: Progress | None = None, workers: int = 1) -> CheckResult:
     """Run every provider on ``params`` and combine the checks into one verdict.
 
     A provider that raises contributes an ``inconclusive`` check named after it, with the error
@@ -86,6 +89,9 @@ def run_check(params: Params, providers: Sequence[tuple] | None = None,
         sections a provider fills, written as nulls with the error if it raises.
     progress : callable, optional
         Called with one line (``[2/7] pair ...``) before each analysis; ``None`` is silent.
+    workers : int
+        Processes for the scenario's seeded runs (:data:`PARALLEL_PROVIDERS`); no number of
+        the result depends on it.
 
     Returns
     -------
@@ -120,7 +126,8 @@ def run_check(params: Params, providers: Sequence[tuple] | None = None,
         if progress is not None:
             progress(f"[{i}/{len(todo)}] {name} ...")
         try:
-            produced = provider(params)
+            produced = (provider(params, workers=workers) if name in PARALLEL_PROVIDERS
+                        else provider(params))
         except Exception as exc:  # noqa: BLE001 - any failure must surface as inconclusive
             reraise_if_interrupted()
             last = traceback.extract_tb(exc.__traceback__)[-1]

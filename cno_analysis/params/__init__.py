@@ -17,7 +17,8 @@ from .paramset import (DEFAULT, Params, from_dict, hold_steps, require_params, r
                        to_dict)
 from .sections import (COORDINATE_BOUND, INF, MAX_ROBOTS, MAX_STEPS, FormationParams,
                        LeaderParams, Obstacle, ObstacleAvoidanceParams, PotentialParams,
-                       ReferenceParams, ScenarioParams, TrackingParams, to_dict_section)
+                       ReferenceParams, SafetyParams, ScenarioParams, TrackingParams,
+                       to_dict_section)
 from .tomlio import load, loads, parse_toml, to_toml
 
 # hold_steps, parse_toml, to_dict_section and INF serve the toolkit's own layers, not users.
@@ -33,6 +34,7 @@ __all__ = [
     "LeaderParams",
     "Obstacle",
     "ObstacleAvoidanceParams",
+    "SafetyParams",
     "Params",
     "DEFAULT",
     "load",

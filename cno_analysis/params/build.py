@@ -6,9 +6,10 @@ from __future__ import annotations
 from ..errors import ParameterError
 from .rules import (boolean, bounded, check_keys, choice, integer, nonnegative, number, point,
                     positive, vector, vector_list)
-from .sections import (COORDINATE_BOUND, MAX_ROBOTS, MAX_STEPS, FormationParams, LeaderParams,
-                       Obstacle, ObstacleAvoidanceParams, PotentialParams, ReferenceParams,
-                       ScenarioParams, TrackingParams)
+from .sections import (COORDINATE_BOUND, MAX_ROBOTS, MAX_SAFETY_RUNS, MAX_STEPS,
+                       FormationParams, LeaderParams, Obstacle, ObstacleAvoidanceParams,
+                       PotentialParams, ReferenceParams, SafetyParams, ScenarioParams,
+                       TrackingParams)
 
 
 def build_potential(d: dict) -> PotentialParams:
@@ -145,6 +146,23 @@ def build_obstacle_avoidance(d: dict) -> ObstacleAvoidanceParams:
     )
 
 
+def build_safety(d: dict) -> SafetyParams:
+    p = SafetyParams()
+    runs = integer("safety.runs", d.get("runs", p.runs), 1, MAX_SAFETY_RUNS)
+    first = integer("safety.first_look", d.get("first_look", p.first_look), 1)
+    if first > runs:
+        raise ParameterError("safety.first_look", first, f"must be <= safety.runs = {runs}")
+    conf = number("safety.confidence", d.get("confidence", p.confidence))
+    if not 0.5 <= conf < 1.0:
+        raise ParameterError("safety.confidence", conf, "must be in [0.5, 1)")
+    pmax = number("safety.max_collision_probability",
+                  d.get("max_collision_probability", p.max_collision_probability))
+    if not 0.0 < pmax < 1.0:
+        raise ParameterError("safety.max_collision_probability", pmax, "must be in (0, 1)")
+    return SafetyParams(runs=runs, first_look=first, confidence=conf,
+                        max_collision_probability=pmax)
+
+
 BUILDERS = {
     "potential": build_potential,
     "tracking": build_tracking,
@@ -153,4 +171,5 @@ BUILDERS = {
     "scenario": build_scenario,
     "leader": build_leader,
     "obstacle_avoidance": build_obstacle_avoidance,
+    "safety": build_safety,
 }

@@ -11,8 +11,8 @@ from ..errors import InputError, ParameterError
 from .build import BUILDERS, build_obstacle
 from .rules import check_keys, suggest
 from .sections import (ARRAY_SECTIONS, SECTIONS, FormationParams, LeaderParams, Obstacle,
-                       ObstacleAvoidanceParams, PotentialParams, ReferenceParams, ScenarioParams,
-                       TrackingParams, to_dict_section)
+                       ObstacleAvoidanceParams, PotentialParams, ReferenceParams, SafetyParams,
+                       ScenarioParams, TrackingParams, to_dict_section)
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,7 @@ class Params:
     leader: LeaderParams = field(default_factory=LeaderParams)
     obstacles: tuple[Obstacle, ...] = ()
     obstacle_avoidance: ObstacleAvoidanceParams = field(default_factory=ObstacleAvoidanceParams)
+    safety: SafetyParams = field(default_factory=SafetyParams)
 
     def replace(self, **sections: Any) -> "Params":
         """Return a copy with whole sections, or ``section={field: value}`` updates, replaced.

@@ -116,6 +116,26 @@ class ObstacleAvoidanceParams:
     mode: str = "direction"
 
 
+#: Most simulated starts one ``check`` may spend on the collision probability.
+MAX_SAFETY_RUNS = 100_000
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """The collision-probability check over the start distribution (docs/interface.md s. 1).
+
+    ``runs`` seeded starts at most (seeds ``scenario.seed``, ``seed + 1``, ...), looked at after
+    ``first_look`` runs and at every doubling; the check passes when the one-sided exact
+    (Clopper-Pearson) upper bound on the collision probability, at ``confidence`` shared over
+    the looks, is at most ``max_collision_probability`` (``proofs/safety.md``).
+    """
+
+    runs: int = 64
+    first_look: int = 8
+    confidence: float = 0.95
+    max_collision_probability: float = 0.1
+
+
 SECTIONS: dict[str, type] = {
     "potential": PotentialParams,
     "tracking": TrackingParams,
@@ -124,6 +144,7 @@ SECTIONS: dict[str, type] = {
     "scenario": ScenarioParams,
     "leader": LeaderParams,
     "obstacle_avoidance": ObstacleAvoidanceParams,
+    "safety": SafetyParams,
 }
 ARRAY_SECTIONS: dict[str, type] = {"obstacles": Obstacle}
 

@@ -30,6 +30,8 @@ class ScenarioRun:
     collisions: int
     obstacle_intrusions: int
     min_distance: float | None
+    min_distance_time: float | None
+    min_distance_pair: tuple[int, int] | None
     final_min_spacing: float | None
     max_tracking_error_final: float | None
     step_stability: dict | None
@@ -52,6 +54,8 @@ def run_scenario(params) -> ScenarioRun:
     return ScenarioRun(
         status=r.status, message=r.message, duration=s["duration"], collisions=s["collisions"],
         obstacle_intrusions=s["obstacle_intrusions"], min_distance=s["min_distance"],
+        min_distance_time=s["min_distance_time"],
+        min_distance_pair=None if s["min_distance_pair"] is None else tuple(s["min_distance_pair"]),
         final_min_spacing=s["final_min_spacing"],
         max_tracking_error_final=s["max_tracking_error_final"],
         step_stability=s["step_stability"], warnings=tuple(r.warnings))

@@ -28,7 +28,7 @@ __all__ = ["ANALYSES", "DEFAULT_ANALYSES", "SAMPLING_METHODS", "MAX_POINTS", "Ax
 
 #: check's analyses (``check.PROVIDERS``) plus two cheap parts of them, run by ``sweep.task``.
 ANALYSES = ("audit", "pair", "theorem1", "tracking", "formation", "scalability", "scenario",
-            "scalability.verdict", "tracking.analytic")
+            "scalability.verdict", "tracking.analytic", "safety")
 #: The default of ``sweep.analyses`` (docs/interface.md s. 8).
 DEFAULT_ANALYSES = ("pair", "theorem1", "scalability", "tracking")
 SAMPLING_METHODS = ("sobol", "latin")
@@ -358,7 +358,7 @@ def _analyses(analyses: Any) -> list:
     if len(set(analyses)) != len(analyses):
         raise ParameterError("sweep.analyses", analyses, "must not repeat an analysis")
     for whole, part in (("scalability", "scalability.verdict"),
-                        ("tracking", "tracking.analytic")):
+                        ("tracking", "tracking.analytic"), ("scenario", "safety")):
         if whole in analyses and part in analyses:
             raise ParameterError("sweep.analyses", analyses, f'must not hold both "{whole}" '
                                  f'and "{part}" (the first includes the second)')

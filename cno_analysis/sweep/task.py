@@ -37,6 +37,9 @@ RESULT_COLUMNS: dict[str, tuple[str, str, str, type]] = {
     "tracking.d": ("tracking", "tracking", "d", float),      # or tracking.analytic
     "tracking.delta": ("tracking", "tracking", "delta", float),
     "scenario.collisions": ("scenario", "scenario", "collisions", int),
+    # the collision probability over seeded starts (docs/interface.md s. 2, scenario.safety)
+    "safety.upper_bound": ("safety", "scenario", "safety.upper_bound", float),
+    "safety.rate": ("safety", "scenario", "safety.rate", float),
 }
 
 
@@ -56,7 +59,7 @@ def parameter_columns() -> dict[str, type]:
 #: (and keeps its thread busy until the worker restarts) delays as few others as possible.
 #: The verdict does not depend on it: check's providers are independent and combined alike.
 RUN_ORDER = ("audit", "pair", "theorem1", "scalability.verdict", "tracking.analytic",
-             "scalability", "tracking", "formation", "scenario")
+             "scalability", "tracking", "formation", "scenario", "safety")
 
 
 def scalability_verdict_section(params):
@@ -92,9 +95,20 @@ def tracking_analytic_section(params):
     return check_section(params, simulate=False)
 
 
+def safety_section(params):
+    """The sweep analysis ``safety``: check's ``scenario`` section, whose ``safety`` object is
+    the collision probability over seeded starts (:mod:`cno_analysis.safety`), under the name
+    of what it decides; its runs are serial inside the point's worker (no number depends on it).
+    """
+    from ..check.scenario_section import section
+
+    return section(params)
+
+
 #: Sweep-only analyses: a documented part of one of check's providers, under its own name.
 SWEEP_PROVIDERS = [("scalability.verdict", scalability_verdict_section, ("scalability",)),
-                   ("tracking.analytic", tracking_analytic_section, ("tracking",))]
+                   ("tracking.analytic", tracking_analytic_section, ("tracking",)),
+                   ("safety", safety_section, ("scenario",))]
 
 
 def _providers(analyses):
@@ -330,7 +344,10 @@ def _fill(row, params, providers, results, i, stuck, timeout, parse_s) -> None:
         row[f"status.{check.name}"] = check.status
     for column, (analysis, section, name, typ) in RESULT_COLUMNS.items():
         if section in sections:
-            row[column] = _number(sections[section].get(name), typ)
+            value = sections[section]
+            for part in name.split("."):   # "safety.upper_bound": a key of a nested object
+                value = value.get(part) if isinstance(value, dict) else None
+            row[column] = _number(value, typ)
     errors = [f"{c.name}: {c.detail}" for c in checks
               if c.status == INCONCLUSIVE and "analysis did not finish" in c.detail]
     row["error"] = "; ".join(errors) if errors else None

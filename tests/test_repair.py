@@ -17,7 +17,7 @@ import pytest
 
 import cno_analysis
 from cno_analysis import cli
-from cno_analysis.check import run_check
+from cno_analysis.check import PROVIDERS, run_check
 from cno_analysis.params import DEFAULT, load, loads, to_dict
 from cno_analysis.repair import DEFAULT_FREE, log_distance, repaired_toml
 from cno_analysis.repair.search import initial_min_distance
@@ -49,11 +49,18 @@ def fig5_repair():
 
 def h_only_set():
     """Fails only H-stability: l_r = 0.2 < l_a = 1, c_r l_r = 0.9 < c_a l_a = 1 (the rest as
-    reports/sources/h_stable.toml, which passes; like it, 128 seeded starts, since about 3% of
-    its random starts are drawn near contact and collide at once)."""
-    return DEFAULT.replace(potential={"c_r": 4.5, "l_r": 0.2, "sensing_distance": 4.0},
-                           scenario={"seed": 3, "initial_region": [-4.0, 4.0, -4.0, 4.0]},
-                           safety={"runs": 128})
+    reports/sources/h_stable.toml, which passes). Its start is fixed, the seed-3 draw of that
+    file's region given as ``initial_state``, so ``scenario.collisions`` is one run (the
+    collision probability over random starts is tests/test_safety.py's subject)."""
+    import numpy as np
+
+    from cno_analysis.simulate.initial import initial_state
+
+    drawn = DEFAULT.replace(scenario={"seed": 3, "initial_region": [-4.0, 4.0, -4.0, 4.0]})
+    seeds = np.random.SeedSequence(3).spawn(2)    # the simulator's start seed (simulate/loop.py)
+    q0 = initial_state(drawn, np.random.default_rng(seeds[0]))
+    return drawn.replace(potential={"c_r": 4.5, "l_r": 0.2, "sensing_distance": 4.0},
+                         scenario={"initial_state": q0.tolist()})
 
 
 @pytest.fixture(scope="module")
@@ -238,11 +245,17 @@ def test_fixed_only_conditions_are_refused_without_solving():
 # ----------------------------------------------------------------------------- --max-d
 
 
-def test_max_d_is_met_through_the_linear_scaling_in_gamma(capsys):
+def test_max_d_is_met_through_the_linear_scaling_in_gamma(capsys, tmp_path):
     # h_stable.toml passes check with d = d0 (k = gamma = 5); d = (W/gamma) g(k/gamma), so with
-    # k/gamma held the nearest gains for d <= 0.2 are gamma = 5 d0 / (0.2 (1 - margin))
-    src = "reports/sources/h_stable.toml"
-    d0 = run_check(load(src)).sections["tracking"]["d"]
+    # k/gamma held the nearest gains for d <= 0.2 are gamma = 5 d0 / (0.2 (1 - margin)); its
+    # start is fixed here (h_only_set's), so each check simulates one run, not 128
+    fixed = load("reports/sources/h_stable.toml").replace(
+        scenario={"initial_state": h_only_set().scenario.initial_state})
+    src = tmp_path / "h_stable_fixed_start.toml"
+    src.write_text(cno_analysis.params.to_toml(fixed))
+    src = str(src)
+    d0 = run_check(load(src), providers=[p for p in PROVIDERS if p[0] == "tracking"]
+                   ).sections["tracking"]["d"]
     assert d0 > 0.2
     rc = cli.main(["repair", src, "--free", "tracking.k,tracking.gamma", "--max-d", "0.2",
                    "--json"])

@@ -232,3 +232,18 @@ def test_safety_is_a_sweep_analysis_with_the_checks_numbers():
     with pytest.raises(Exception, match="includes the second"):
         sweep_spec.loads('[sweep]\nanalyses = ["scenario", "safety"]\n[axes]\n'
                          '"potential.c_r" = [1.0, 2.0]\n')
+
+
+@pytest.mark.parametrize("section, field", [
+    ({"runs": 0}, "safety.runs"), ({"runs": 1.5}, "safety.runs"),
+    ({"first_look": 100}, "safety.first_look"), ({"confidence": 1.0}, "safety.confidence"),
+    ({"confidence": 0.2}, "safety.confidence"),
+    ({"max_collision_probability": 0.0}, "safety.max_collision_probability"),
+    ({"max_collision_probability": float("nan")}, "safety.max_collision_probability"),
+    ({"rns": 5}, "safety.rns")])
+def test_bad_safety_fields_are_refused_by_name(section, field):
+    from cno_analysis.errors import ParameterError
+
+    with pytest.raises(ParameterError) as info:
+        DEFAULT.replace(safety=section)
+    assert info.value.field == field

@@ -339,11 +339,14 @@ def search_minima(potential, n: int, alpha1: float = math.inf, reference=(0.0, 0
         k += 1
     else:
         out.stopped = out.stopped or f"{k} starts"
-    for _ in range(hops):
+    for h in range(hops):
         if not out.minima or used() >= work_cap or \
                 (budget is not None and budget.fraction_left() < 0.5):
             break
-        run("basin hop from the lowest minimum", _hop_start(out, n, potential, rng))
+        # alternate: the lowest minimum (where the swarm most often rests) and the tightest
+        # resting one (where an unsafe neighbour is likeliest)
+        which = "lowest" if h % 2 == 0 else "tightest"
+        run(f"basin hop from the {which} minimum", _hop_start(out, n, potential, rng, which))
     return out
 
 
@@ -428,9 +431,12 @@ def _stop_reason(k, lo, hi, patience, quiet, used, work_cap, max_work, budget, f
     return ""
 
 
-def _hop_start(out: SearchResult, n: int, potential, rng) -> np.ndarray:
-    """A basin hop: the lowest minimum kicked by a third of its median nearest spacing."""
-    best = min(out.minima, key=lambda m: m.phi_c).result
+def _hop_start(out: SearchResult, n: int, potential, rng, which: str = "lowest") -> np.ndarray:
+    """A basin hop: the lowest (or the tightest resting) minimum kicked by a third of its
+    median nearest spacing."""
+    resting = [m for m in out.minima if m.stability != "saddle"] or out.minima
+    best = (min(out.minima, key=lambda m: m.phi_c) if which == "lowest"
+            else min(resting, key=lambda m: m.min_spacing)).result
     P = best.positions
     a = spacing_stats(P).median_nearest_spacing if n >= 2 else 1.0
     if not math.isfinite(a) or a <= 0:

@@ -15,7 +15,8 @@ smallest spacing (safe separation). Starts, in this order (:func:`diverse_starts
    comes before every other structured start (second in the search, after the compact hex
    patch) when it is a minimum (:func:`collapse_curvature` >= 0), often the lowest one;
 3. seeded random clouds at the scales above;
-4. basin hopping: random kicks of 1/3 of the nearest spacing from the lowest minimum found.
+4. basin hopping: random kicks of 1/3 of the nearest spacing, alternately from the lowest and
+   from the tightest minimum found.
 
 :func:`search_minima` stops when ``patience`` starts in a row found neither a lower Phi_c nor a
 smaller spacing than the best so far (after at least ``min_starts``), at ``max_starts``, or,

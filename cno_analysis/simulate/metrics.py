@@ -70,11 +70,8 @@ def unique_sorted(keys: np.ndarray) -> np.ndarray:
     return out[new]
 
 
-def _closest_pair(q: np.ndarray, near2: np.ndarray, radius2: float) -> tuple[int, int]:
-    """The pair (i < j) at the sample's smallest distance: i from the nearest-neighbour
-    distances (exact within the cell radius), j by one O(N) scan from robot i."""
-    i = int(np.argmin(near2)) if float(np.min(near2)) < radius2 else int(
-        np.argmin(exact_nearest(q)))
+def _pair_of(q: np.ndarray, i: int) -> tuple[int, int]:
+    """The pair (i < j) of robot ``i`` and its nearest other robot (one O(N) scan)."""
     d2 = ((q[:, :2] - q[i, :2]) ** 2).sum(axis=1)
     d2[i] = math.inf
     j = int(np.argmin(d2))
@@ -112,14 +109,17 @@ class Metrics:
         None: they are searched here."""
         smallest = math.inf
         if self.n >= 2:
-            smallest2 = float(np.min(near2))
+            closest = int(np.argmin(near2))
+            smallest2 = float(near2[closest])
             if not smallest2 < self.radius2:
-                smallest2 = float(np.min(exact_nearest(q))) ** 2
+                nearest = exact_nearest(q)
+                closest = int(np.argmin(nearest))
+                smallest2 = float(nearest[closest]) ** 2
             smallest = math.sqrt(smallest2)
             if smallest2 < self.min_r2:
                 self.min_r2 = smallest2
                 self.min_time = float(t)
-                self.min_pair = _closest_pair(q, near2, self.radius2)
+                self.min_pair = _pair_of(q, closest)
             if colliding is not None:
                 if colliding.size:
                     self._pending.append(colliding)
